@@ -1,0 +1,1 @@
+//! The PAM arm simulator (rigid-body chain, muscles, friction, sensors).

@@ -1,0 +1,1 @@
+//! The simulated ball world: flight truth, contacts, launcher, vision.
