@@ -10,7 +10,7 @@ pub mod time;
 
 pub use plant::{Observation, Plant, PlantError, PlantStats};
 pub use seed::{derive_seed, rng_for};
-pub use time::{TimeNs, CONTROL_PERIOD_NS, CONTROL_DT_S};
+pub use time::{CONTROL_DT_S, CONTROL_PERIOD_NS, TimeNs};
 
 /// Number of actuated degrees of freedom of the arm (DoF0..DoF3).
 pub const NUM_DOFS: usize = 4;

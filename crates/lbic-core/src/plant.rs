@@ -41,7 +41,9 @@ pub struct PlantStats {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlantError {
     /// A command component was NaN or infinite; the command was not applied.
-    #[error("command for DoF{dof} is not finite ({value}); muscles keep their last valid pressures")]
+    #[error(
+        "command for DoF{dof} is not finite ({value}); muscles keep their last valid pressures"
+    )]
     NonFiniteCommand {
         /// Index of the offending DoF.
         dof: usize,

@@ -1,0 +1,196 @@
+//! The planner's cylinder frame `c = (theta, eta, xi)`: `theta = q0` (rad), `eta` the
+//! end effector's distance from the vertical shoulder axis (m), `xi` its height above
+//! the shoulder (m). Conversions with joint space carry velocities and accelerations:
+//!
+//! `dc = J dq`, `ddc = J ddq + dJ dq` (J the planar Jacobian for (q1, q2); theta = q0),
+//! `dq = J^-1 dc`, `ddq = J^-1 (ddc - dJ dq)`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{ArmError, ArmGeometry};
+
+/// Position, velocity and acceleration of three coordinates (joint angles
+/// q0..q2 in rad, rad/s, rad/s^2, or cylinder coordinates theta, eta, xi).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Kin3 {
+    /// Positions.
+    pub pos: [f64; 3],
+    /// First time derivatives.
+    pub vel: [f64; 3],
+    /// Second time derivatives.
+    pub acc: [f64; 3],
+}
+
+/// Cylinder coordinates `(theta, eta, xi)` of a world point.
+pub fn cylinder_from_world(geom: &ArmGeometry, p_w: &[f64; 3]) -> [f64; 3] {
+    let p = geom.shoulder_from_world(p_w);
+    [p[1].atan2(p[0]), p[0].hypot(p[1]), p[2]]
+}
+
+/// World point of cylinder coordinates `(theta, eta, xi)`.
+pub fn world_from_cylinder(geom: &ArmGeometry, c: &[f64; 3]) -> [f64; 3] {
+    let (s, co) = c[0].sin_cos();
+    geom.world_from_shoulder(&[co * c[1], s * c[1], c[2]])
+}
+
+/// Joint state (q0..q2 with rates and accelerations) to cylinder state.
+pub fn cylinder_from_joint(geom: &ArmGeometry, j: &Kin3) -> Kin3 {
+    let (q, dq, ddq) = (j.pos, j.vel, j.acc);
+    let [eta, xi] = geom.planar_fk(q[1], q[2]);
+    let jac = geom.jacobian_planar(q[1], q[2]);
+    let jd = geom.jacobian_planar_dot(q[1], q[2], dq[1], dq[2]);
+    let mv = |m: &[[f64; 2]; 2], v: [f64; 2]| {
+        [
+            m[0][0] * v[0] + m[0][1] * v[1],
+            m[1][0] * v[0] + m[1][1] * v[1],
+        ]
+    };
+    let dc = mv(&jac, [dq[1], dq[2]]);
+    let a1 = mv(&jac, [ddq[1], ddq[2]]);
+    let a2 = mv(&jd, [dq[1], dq[2]]);
+    Kin3 {
+        pos: [q[0], eta, xi],
+        vel: [dq[0], dc[0], dc[1]],
+        acc: [ddq[0], a1[0] + a2[0], a1[1] + a2[1]],
+    }
+}
+
+/// Cylinder state to joint state on the elbow branch `q2 >= 0`.
+///
+/// Fails if `(eta, xi)` is out of reach or the Jacobian is singular (arm stretched).
+pub fn joint_from_cylinder(geom: &ArmGeometry, c: &Kin3) -> Result<Kin3, ArmError> {
+    let [q1, q2] = geom.planar_ik(c.pos[1], c.pos[2])?;
+    geom.check_regular(q2)?;
+    let jac = geom.jacobian_planar(q1, q2);
+    let det = jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0];
+    let solve = |b: [f64; 2]| {
+        [
+            (jac[1][1] * b[0] - jac[0][1] * b[1]) / det,
+            (-jac[1][0] * b[0] + jac[0][0] * b[1]) / det,
+        ]
+    };
+    let dq = solve([c.vel[1], c.vel[2]]);
+    let jd = geom.jacobian_planar_dot(q1, q2, dq[0], dq[1]);
+    let rhs = [
+        c.acc[1] - (jd[0][0] * dq[0] + jd[0][1] * dq[1]),
+        c.acc[2] - (jd[1][0] * dq[0] + jd[1][1] * dq[1]),
+    ];
+    let ddq = solve(rhs);
+    Ok(Kin3 {
+        pos: [c.pos[0], q1, q2],
+        vel: [c.vel[0], dq[0], dq[1]],
+        acc: [c.acc[0], ddq[0], ddq[1]],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+    fn runner(cases: u32) -> TestRunner {
+        let cfg = Config {
+            cases,
+            failure_persistence: None,
+            ..Config::default()
+        };
+        TestRunner::new_with_rng(cfg, TestRng::from_seed(RngAlgorithm::ChaCha, &[11; 32]))
+    }
+
+    /// A smooth joint trajectory q(t) with analytic derivatives.
+    fn joint_traj(t: f64, a: [f64; 3], w: [f64; 3]) -> Kin3 {
+        let base = [0.1, 1.0, 0.8];
+        let mut k = Kin3::default();
+        for i in 0..3 {
+            k.pos[i] = base[i] + a[i] * (w[i] * t).sin();
+            k.vel[i] = a[i] * w[i] * (w[i] * t).cos();
+            k.acc[i] = -a[i] * w[i] * w[i] * (w[i] * t).sin();
+        }
+        k
+    }
+
+    #[test]
+    fn cylinder_derivatives_match_finite_differences() {
+        let g = ArmGeometry::default();
+        let (a, w) = ([0.4, 0.3, 0.5], [3.0, 5.0, 7.0]);
+        let h = 1e-5;
+        for &t in &[0.0, 0.13, 0.41, 0.77] {
+            let c = cylinder_from_joint(&g, &joint_traj(t, a, w));
+            let cp = cylinder_from_joint(&g, &joint_traj(t + h, a, w));
+            let cm = cylinder_from_joint(&g, &joint_traj(t - h, a, w));
+            for i in 0..3 {
+                let v_fd = (cp.pos[i] - cm.pos[i]) / (2.0 * h);
+                let a_fd = (cp.pos[i] - 2.0 * c.pos[i] + cm.pos[i]) / (h * h);
+                assert!((c.vel[i] - v_fd).abs() < 1e-7, "vel {i} at {t}");
+                assert!((c.acc[i] - a_fd).abs() < 1e-3, "acc {i} at {t}");
+                let a_fd2 = (cp.vel[i] - cm.vel[i]) / (2.0 * h);
+                assert!((c.acc[i] - a_fd2).abs() < 1e-6, "acc(vel) {i} at {t}");
+            }
+        }
+    }
+
+    #[test]
+    fn cylinder_world_consistent_with_fk() {
+        let g = ArmGeometry::default();
+        let q = [0.4, 1.2, 0.7];
+        let c = cylinder_from_joint(
+            &g,
+            &Kin3 {
+                pos: q,
+                ..Kin3::default()
+            },
+        );
+        let p1 = world_from_cylinder(&g, &c.pos);
+        let p2 = g.fk_world(&q);
+        let c2 = cylinder_from_world(&g, &p2);
+        for i in 0..3 {
+            assert!((p1[i] - p2[i]).abs() < 1e-14);
+            assert!((c2[i] - c.pos[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn joint_cylinder_round_trip_with_derivatives() {
+        let g = ArmGeometry::default();
+        let strat = (
+            (-1.5f64..1.5, 0.1f64..2.5, 0.05f64..2.8),
+            (-5.0f64..5.0, -5.0f64..5.0, -5.0f64..5.0),
+            (-50.0f64..50.0, -50.0f64..50.0, -50.0f64..50.0),
+        );
+        runner(1000)
+            .run(&strat, |((q0, q1, q2), (v0, v1, v2), (a0, a1, a2))| {
+                let j = Kin3 {
+                    pos: [q0, q1, q2],
+                    vel: [v0, v1, v2],
+                    acc: [a0, a1, a2],
+                };
+                let [r, _] = g.planar_fk(q1, q2);
+                prop_assume!(r > 1e-3);
+                let c = cylinder_from_joint(&g, &j);
+                let back =
+                    joint_from_cylinder(&g, &c).map_err(|e| TestCaseError::fail(e.to_string()))?;
+                let scale = 1.0 / q2.sin().abs().max(0.05);
+                for i in 0..3 {
+                    prop_assert!((back.pos[i] - j.pos[i]).abs() < 1e-8 * scale);
+                    prop_assert!((back.vel[i] - j.vel[i]).abs() < 1e-7 * scale * scale);
+                    prop_assert!((back.acc[i] - j.acc[i]).abs() < 1e-5 * scale.powi(3));
+                }
+                Ok(())
+            })
+            .unwrap();
+    }
+
+    #[test]
+    fn stretched_arm_is_singular() {
+        let g = ArmGeometry::default();
+        let c = Kin3 {
+            pos: [0.0, 0.78, 0.0],
+            ..Kin3::default()
+        };
+        assert!(matches!(
+            joint_from_cylinder(&g, &c),
+            Err(ArmError::Singular(_))
+        ));
+    }
+}
