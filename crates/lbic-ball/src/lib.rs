@@ -1,1 +1,11 @@
-//! placeholder
+//! Ball flight and contact models, the ball EKF, the impact-model fit and
+//! interception-point prediction (the paper's Sect. 3.1 and 3.4).
+
+pub mod contact;
+pub mod error;
+pub mod flight;
+pub mod params;
+
+pub use error::{BallError, ParamError};
+pub use flight::BallState;
+pub use params::{FlightParams, ImpactModel, TableGeometry};
