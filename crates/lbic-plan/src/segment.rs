@@ -1,0 +1,773 @@
+//! Closed-form solve of one penalised minimum-jerk segment (paper eq. 3-4).
+//!
+//! For one coordinate `tau` (relative to the start of the trajectory) over `[0, T]`:
+//!
+//! ```text
+//! minimise  J = ∫_0^T  tau'''(t)^2 + alpha^6 tau(t)^2  dt
+//! s.t.      (tau, tau', tau'')(0) = (p0, v0, a0),   (tau, tau', tau'')(T) = (p1, v1, a1).
+//! ```
+//!
+//! The Euler-Lagrange equation is `tau^(6) = alpha^6 tau`; its characteristic roots are
+//! `alpha * w` with `w^6 = 1`, `w in {±1, ±1/2 ± i sqrt(3)/2}`. Two bases are used, both exact
+//! solutions of that ODE, so switching between them changes the result only by round-off:
+//!
+//! * **Exponential basis** (`alpha T >= SERIES_SWITCH`): with `u = alpha t`, `U = alpha T`,
+//!   `e^(u-U)`, `e^(-u)`, `e^((u-U)/2) cos(sqrt3 (u-U)/2)`, `e^((u-U)/2) sin(sqrt3 (u-U)/2)`,
+//!   `e^(-u/2) cos(sqrt3 u/2)`, `e^(-u/2) sin(sqrt3 u/2)`. The growing exponentials are
+//!   referred to the segment end, so every basis function is bounded by 1 on `[0, T]`;
+//!   derivatives are taken in `u` and the boundary rows are `tau^(j) / alpha^j`, so the 6x6
+//!   system is well scaled for any `alpha T` (tested up to 60).
+//! * **Series basis** (`alpha T < SERIES_SWITCH`, including `alpha = 0`): the fundamental
+//!   solutions `phi_k(t) = sum_n alpha^(6n) t^(6n+k) / (6n+k)!`, `k = 0..5`, with
+//!   `phi_k^(j)(0) = delta_jk`, so `tau = sum_k tau^(k)(0) phi_k`. For `alpha = 0` this is the
+//!   quintic exactly, and the solution is analytic in `alpha^6`: continuous as `alpha -> 0`.
+//!   The three unknown `tau^(3..5)(0)` solve a 3x3 system in the scaled time `s = t / T`.
+//!
+//! Both systems are solved by LU with partial pivoting ([`crate::lu`]); no inverse is formed.
+//! The optimal cost has the closed form (integration by parts and `tau^(6) = alpha^6 tau`)
+//! `J = [tau'' tau''' - tau' tau'''' + tau tau^(5)]_0^T` ([`Segment::cost`]).
+//!
+//! Units: `t` in s, `alpha` in 1/s, positions in the coordinate's unit (rad or m).
+
+use crate::error::PlanError;
+use crate::lu::lu_solve;
+
+/// Below this `alpha * T` the series basis is used, at and above it the exponential basis.
+pub const SERIES_SWITCH: f64 = 2.0;
+
+/// Number of terms `n` of the series basis; the first omitted term is below
+/// `2^30 / 30! ≈ 4e-24` relative for `alpha T < 2`.
+const SERIES_TERMS: usize = 5;
+
+const SQRT3_2: f64 = 0.866_025_403_784_438_6;
+
+/// `1 / m!` for `m = 0..6 * SERIES_TERMS + 6`.
+const INV_FACT: [f64; 6 * SERIES_TERMS + 6] = {
+    let mut t = [0.0; 6 * SERIES_TERMS + 6];
+    let mut f = 1.0;
+    let mut m = 0;
+    while m < t.len() {
+        if m > 0 {
+            f *= m as f64;
+        }
+        t[m] = 1.0 / f;
+        m += 1;
+    }
+    t
+};
+
+/// `e^(i m pi / 3)` for `m = 0..5` as `(re, im)`.
+const UNIT6: [(f64, f64); 6] = [
+    (1.0, 0.0),
+    (0.5, SQRT3_2),
+    (-0.5, SQRT3_2),
+    (-1.0, 0.0),
+    (-0.5, -SQRT3_2),
+    (0.5, -SQRT3_2),
+];
+
+/// Position, velocity and acceleration of one coordinate.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Kin1 {
+    /// Position (rad or m).
+    pub pos: f64,
+    /// Velocity (per s).
+    pub vel: f64,
+    /// Acceleration (per s^2).
+    pub acc: f64,
+}
+
+impl Kin1 {
+    /// A state at rest at `pos`.
+    pub fn at_rest(pos: f64) -> Self {
+        Self {
+            pos,
+            vel: 0.0,
+            acc: 0.0,
+        }
+    }
+
+    fn get(&self, j: usize) -> f64 {
+        match j {
+            0 => self.pos,
+            1 => self.vel,
+            _ => self.acc,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Basis {
+    /// `tau(t) = sum_k c[k] phi_k(t)`, `c[k] = tau^(k)(0)`.
+    Series { c: [f64; 6] },
+    /// `tau(t) = sum_i c[i] b_i(alpha t)` with the scaled exponential basis.
+    Exp { c: [f64; 6] },
+}
+
+/// One solved segment `tau: [0, T] -> R` of the penalised minimum-jerk problem.
+///
+/// Local time `t` runs from 0 (segment start) to `duration_s`; evaluation outside that
+/// interval extrapolates the closed form.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    alpha: f64,
+    duration_s: f64,
+    basis: Basis,
+}
+
+/// Complex multiply of `(re, im)` pairs.
+#[inline]
+fn cmul(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0)
+}
+
+/// The six scaled exponential basis values at `u` (segment length `uu` = alpha T):
+/// `[e^(u-U), e^(-u), Re E, Im E, Re M, Im M]` with `E = e^(w (u-U))`, `w = e^(i pi/3)`,
+/// `M = e^(m u)`, `m = e^(2 i pi/3)`.
+#[inline]
+fn exp_basis(u: f64, uu: f64) -> (f64, f64, (f64, f64), (f64, f64)) {
+    let g = (u - uu).exp();
+    let d = (-u).exp();
+    let (se, ce) = (SQRT3_2 * (u - uu)).sin_cos();
+    let he = (0.5 * (u - uu)).exp();
+    let (sm, cm) = (SQRT3_2 * u).sin_cos();
+    let hm = (-0.5 * u).exp();
+    (g, d, (he * ce, he * se), (hm * cm, hm * sm))
+}
+
+/// Row of `j`-th `u`-derivatives of the exponential basis from its values.
+#[inline]
+fn exp_row(j: usize, g: f64, d: f64, e: (f64, f64), m: (f64, f64)) -> [f64; 6] {
+    let we = cmul(UNIT6[j % 6], e);
+    let mm = cmul(UNIT6[(2 * j) % 6], m);
+    let sd = if j.is_multiple_of(2) { d } else { -d };
+    [g, sd, we.0, we.1, mm.0, mm.1]
+}
+
+/// `psi_k(s) = sum_n U6^n s^(6n+k) / (6n+k)!` (scaled series basis, `U6 = (alpha T)^6`).
+#[inline]
+fn psi(k: usize, s: f64, u6: f64) -> f64 {
+    let x = u6 * s.powi(6);
+    let mut acc = 0.0;
+    for n in (0..SERIES_TERMS).rev() {
+        acc = acc * x + INV_FACT[6 * n + k];
+    }
+    acc * s.powi(k as i32)
+}
+
+/// `j`-th derivative of the series basis function `psi_k` in terms of `psi_r` values:
+/// returns `(r, factor)` with `psi_k^(j) = factor * psi_r`, `factor = U6^p`.
+#[inline]
+fn series_shift(k: usize, j: usize, u6: f64) -> (usize, f64) {
+    if k >= j {
+        (k - j, 1.0)
+    } else {
+        let p = (j - k).div_ceil(6);
+        (k + 6 * p - j, u6.powi(p as i32))
+    }
+}
+
+impl Segment {
+    /// Solves the segment: the minimiser of `∫_0^T jerk^2 + alpha^6 tau^2 dt` with
+    /// `(tau, tau', tau'')` fixed to `start` at `t = 0` and to `end` at `t = T = duration_s`.
+    ///
+    /// `alpha` in 1/s (>= 0, finite), `duration_s` > 0, boundary values finite.
+    pub fn solve(alpha: f64, duration_s: f64, start: Kin1, end: Kin1) -> Result<Self, PlanError> {
+        if !(alpha.is_finite() && alpha >= 0.0) {
+            return Err(PlanError::invalid(
+                "alpha",
+                alpha,
+                "must be finite and >= 0 (1/s)",
+            ));
+        }
+        if !(duration_s.is_finite() && duration_s > 0.0) {
+            return Err(PlanError::invalid(
+                "duration_s",
+                duration_s,
+                "segment duration must be finite and > 0 s",
+            ));
+        }
+        for (name, v) in [
+            ("start.pos", start.pos),
+            ("start.vel", start.vel),
+            ("start.acc", start.acc),
+            ("end.pos", end.pos),
+            ("end.vel", end.vel),
+            ("end.acc", end.acc),
+        ] {
+            if !v.is_finite() {
+                return Err(PlanError::invalid(name, v, "boundary value must be finite"));
+            }
+        }
+        let uu = alpha * duration_s;
+        let singular = |e: crate::lu::SingularMatrix| PlanError::SingularBoundarySystem {
+            alpha,
+            duration_s,
+            step: e.step,
+            pivot: e.pivot,
+        };
+        let basis = if uu < SERIES_SWITCH {
+            let t = duration_s;
+            let u6 = uu.powi(6);
+            // Scaled known coefficients c~_k = tau^(k)(0) T^k, k = 0..2.
+            let known = [start.pos, start.vel * t, start.acc * t * t];
+            let mut m = [[0.0; 3]; 3];
+            let mut rhs = [0.0; 3];
+            let mut tj = 1.0;
+            for j in 0..3 {
+                for k in 3..6 {
+                    let (r, f) = series_shift(k, j, u6);
+                    m[j][k - 3] = f * psi(r, 1.0, u6);
+                }
+                let mut b = end.get(j) * tj;
+                for k in 0..3 {
+                    let (r, f) = series_shift(k, j, u6);
+                    b -= known[k] * f * psi(r, 1.0, u6);
+                }
+                rhs[j] = b;
+                tj *= t;
+            }
+            let x = lu_solve(m, rhs).map_err(singular)?;
+            Basis::Series {
+                c: [
+                    start.pos,
+                    start.vel,
+                    start.acc,
+                    x[0] / t.powi(3),
+                    x[1] / t.powi(4),
+                    x[2] / t.powi(5),
+                ],
+            }
+        } else {
+            let (g0, d0, e0, m0) = exp_basis(0.0, uu);
+            let (g1, d1, e1, m1) = exp_basis(uu, uu);
+            let mut a = [[0.0; 6]; 6];
+            let mut b = [0.0; 6];
+            let mut aj = 1.0;
+            for j in 0..3 {
+                a[j] = exp_row(j, g0, d0, e0, m0);
+                a[j + 3] = exp_row(j, g1, d1, e1, m1);
+                b[j] = start.get(j) / aj;
+                b[j + 3] = end.get(j) / aj;
+                aj *= alpha;
+            }
+            let c = lu_solve(a, b).map_err(singular)?;
+            Basis::Exp { c }
+        };
+        Ok(Self {
+            alpha,
+            duration_s,
+            basis,
+        })
+    }
+
+    /// The penalty weight alpha, 1/s.
+    pub fn alpha(&self) -> f64 {
+        self.alpha
+    }
+
+    /// Segment length T, s.
+    pub fn duration_s(&self) -> f64 {
+        self.duration_s
+    }
+
+    /// `true` if the series basis (small `alpha T`) is used.
+    pub fn uses_series(&self) -> bool {
+        matches!(self.basis, Basis::Series { .. })
+    }
+
+    /// The `j`-th time derivative `tau^(j)(t)` at local time `t` (s), any order `j`.
+    pub fn derivative(&self, t: f64, j: usize) -> f64 {
+        match self.basis {
+            Basis::Series { c } => {
+                // phi_k(t) = T^k psi_k(t/T) with U6 = (alpha T)^6; use T = 1 here:
+                // phi_k(t) = psi_k(t) with U6 = alpha^6.
+                let a6 = self.alpha.powi(6);
+                let mut s = 0.0;
+                for k in 0..6 {
+                    let (r, f) = series_shift(k, j, a6);
+                    s += c[k] * f * psi(r, t, a6);
+                }
+                s
+            }
+            Basis::Exp { c } => {
+                let (g, d, e, m) = exp_basis(self.alpha * t, self.alpha * self.duration_s);
+                let row = exp_row(j, g, d, e, m);
+                let s: f64 = row.iter().zip(c.iter()).map(|(r, c)| r * c).sum();
+                s * self.alpha.powi(j as i32)
+            }
+        }
+    }
+
+    /// Position, velocity and acceleration at local time `t` (s).
+    pub fn state(&self, t: f64) -> Kin1 {
+        let k = self.kin(t);
+        Kin1 {
+            pos: k[0],
+            vel: k[1],
+            acc: k[2],
+        }
+    }
+
+    /// `[tau, tau', tau'', tau''']` (position, velocity, acceleration, jerk) at local time `t` (s).
+    pub fn kin(&self, t: f64) -> [f64; 4] {
+        match self.basis {
+            Basis::Series { c } => {
+                let a6 = self.alpha.powi(6);
+                let mut phi = [0.0; 6];
+                for (k, p) in phi.iter_mut().enumerate() {
+                    *p = psi(k, t, a6);
+                }
+                let mut out = [0.0; 4];
+                for (j, o) in out.iter_mut().enumerate() {
+                    for k in 0..6 {
+                        let (r, f) = series_shift(k, j, a6);
+                        *o += c[k] * f * phi[r];
+                    }
+                }
+                out
+            }
+            Basis::Exp { c } => {
+                let (g, d, e, m) = exp_basis(self.alpha * t, self.alpha * self.duration_s);
+                let mut out = [0.0; 4];
+                let mut aj = 1.0;
+                for (j, o) in out.iter_mut().enumerate() {
+                    let row = exp_row(j, g, d, e, m);
+                    *o = aj * row.iter().zip(c.iter()).map(|(r, c)| r * c).sum::<f64>();
+                    aj *= self.alpha;
+                }
+                out
+            }
+        }
+    }
+
+    /// Fills `out[k]` with the state at local times `t_first + k * dt` (s).
+    ///
+    /// Same values as [`Self::state`] (to round-off, ~1e-13 relative over a few hundred
+    /// samples), but for the exponential basis the exponentials are advanced by constant
+    /// complex factors `e^(lambda dt)` instead of being re-evaluated: two exps and two
+    /// sin/cos per call instead of per sample.
+    pub fn sample_into(&self, t_first: f64, dt: f64, out: &mut [Kin1]) {
+        match self.basis {
+            Basis::Series { .. } => {
+                for (k, o) in out.iter_mut().enumerate() {
+                    *o = self.state(t_first + k as f64 * dt);
+                }
+            }
+            Basis::Exp { c } => {
+                let a = self.alpha;
+                // Evaluation coefficients per derivative order j = 0..2:
+                // tau^(j) = r0 g + r1 d + Re(z E) + Re(y M).
+                let mut r0 = [0.0; 3];
+                let mut r1 = [0.0; 3];
+                let mut z = [(0.0, 0.0); 3];
+                let mut y = [(0.0, 0.0); 3];
+                let mut aj = 1.0;
+                for j in 0..3 {
+                    r0[j] = aj * c[0];
+                    r1[j] = if j.is_multiple_of(2) { aj * c[1] } else { -aj * c[1] };
+                    let w = UNIT6[j % 6];
+                    let mu = UNIT6[(2 * j) % 6];
+                    let zz = cmul(w, (c[2], -c[3]));
+                    let yy = cmul(mu, (c[4], -c[5]));
+                    z[j] = (aj * zz.0, aj * zz.1);
+                    y[j] = (aj * yy.0, aj * yy.1);
+                    aj *= a;
+                }
+                let (mut g, mut d, mut e, mut m) = exp_basis(a * t_first, a * self.duration_s);
+                let h = a * dt;
+                let (gs, ds, es, ms) = exp_basis(h, 0.0);
+                // exp_basis(h, 0) = (e^h, e^-h, e^(w h), e^(m h)).
+                for o in out.iter_mut() {
+                    let v = |j: usize| {
+                        r0[j] * g
+                            + r1[j] * d
+                            + (z[j].0 * e.0 - z[j].1 * e.1)
+                            + (y[j].0 * m.0 - y[j].1 * m.1)
+                    };
+                    *o = Kin1 {
+                        pos: v(0),
+                        vel: v(1),
+                        acc: v(2),
+                    };
+                    g *= gs;
+                    d *= ds;
+                    e = cmul(e, es);
+                    m = cmul(m, ms);
+                }
+            }
+        }
+    }
+
+    /// The optimal cost `J = ∫_0^T jerk^2 + alpha^6 tau^2 dt` in closed form,
+    /// `[tau'' tau''' - tau' tau'''' + tau tau^(5)]_0^T`.
+    pub fn cost(&self) -> f64 {
+        let b = |t: f64| {
+            let v: [f64; 6] = std::array::from_fn(|j| self.derivative(t, j));
+            v[2] * v[3] - v[1] * v[4] + v[0] * v[5]
+        };
+        b(self.duration_s) - b(0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The plain quintic through the same boundary conditions.
+    fn quintic(t: f64, s: Kin1, e: Kin1) -> impl Fn(f64) -> f64 {
+        let (c0, c1, c2) = (s.pos, s.vel, 0.5 * s.acc);
+        let h = e.pos - c0 - c1 * t - c2 * t * t;
+        let hv = e.vel - c1 - 2.0 * c2 * t;
+        let ha = e.acc - 2.0 * c2;
+        let m = [
+            [t.powi(3), t.powi(4), t.powi(5)],
+            [3.0 * t * t, 4.0 * t.powi(3), 5.0 * t.powi(4)],
+            [6.0 * t, 12.0 * t * t, 20.0 * t.powi(3)],
+        ];
+        let x = lu_solve(m, [h, hv, ha]).unwrap();
+        move |tt: f64| {
+            c0 + c1 * tt + c2 * tt * tt + x[0] * tt.powi(3) + x[1] * tt.powi(4) + x[2] * tt.powi(5)
+        }
+    }
+
+    fn bc() -> (Kin1, Kin1) {
+        (
+            Kin1 {
+                pos: 0.1,
+                vel: -0.3,
+                acc: 2.0,
+            },
+            Kin1 {
+                pos: 0.7,
+                vel: 8.0,
+                acc: 0.0,
+            },
+        )
+    }
+
+    fn check_bc(seg: &Segment, s: Kin1, e: Kin1, tol: f64) {
+        let a = seg.state(0.0);
+        let b = seg.state(seg.duration_s());
+        for (got, want, what) in [
+            (a.pos, s.pos, "p0"),
+            (a.vel, s.vel, "v0"),
+            (a.acc, s.acc, "a0"),
+            (b.pos, e.pos, "p1"),
+            (b.vel, e.vel, "v1"),
+            (b.acc, e.acc, "a1"),
+        ] {
+            let scale = want.abs().max(1.0);
+            assert!(
+                (got - want).abs() < tol * scale,
+                "{what}: got {got}, want {want} (alpha {}, T {})",
+                seg.alpha(),
+                seg.duration_s()
+            );
+        }
+    }
+
+    #[test]
+    fn boundary_conditions_hold_over_alpha_range() {
+        let (s, e) = bc();
+        for &t in &[0.2, 0.9, 1.5] {
+            for &alpha in &[0.0, 1e-6, 0.1, 1.0, 2.0, 2.2, 5.0, 6.0, 10.0, 13.3, 40.0] {
+                let seg = Segment::solve(alpha, t, s, e).unwrap();
+                check_bc(&seg, s, e, 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn euler_lagrange_holds_in_the_interior() {
+        let (s, e) = bc();
+        for &(alpha, t) in &[(1.0, 0.9), (1.5, 1.2), (6.0, 0.9), (10.0, 1.5), (13.0, 1.5)] {
+            let seg = Segment::solve(alpha, t, s, e).unwrap();
+            let a6 = alpha.powi(6);
+            for i in 1..10 {
+                let tt = t * i as f64 / 10.0;
+                // Analytic: tau^(6) - alpha^6 tau, relative to the terms' size.
+                let d6 = seg.derivative(tt, 6);
+                let d0 = seg.derivative(tt, 0);
+                let scale = d6.abs().max(a6 * d0.abs()).max(1e-12);
+                assert!((d6 - a6 * d0).abs() < 1e-8 * scale, "analytic EL at {tt}");
+                // Finite differences of the evaluated jerk (central third difference):
+                // tau^(6) ≈ δ^3 tau''' / h^3, truncation O(h^2 tau^(8)), round-off O(eps/h^3).
+                let h = 5e-3;
+                let f = |x: f64| seg.derivative(x, 3);
+                let d3 = |h: f64| {
+                    (f(tt + 1.5 * h) - 3.0 * f(tt + 0.5 * h) + 3.0 * f(tt - 0.5 * h)
+                        - f(tt - 1.5 * h))
+                        / h.powi(3)
+                };
+                // Richardson extrapolation removes the O(h^2) term.
+                let fd6 = (4.0 * d3(0.5 * h) - d3(h)) / 3.0;
+                assert!(
+                    (fd6 - a6 * d0).abs() < 1e-4 * scale.max(1.0),
+                    "FD EL at {tt}: fd {fd6} vs {}",
+                    a6 * d0
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let (s, e) = bc();
+        for &(alpha, t) in &[(0.5, 0.9), (6.0, 0.9), (10.0, 1.5)] {
+            let seg = Segment::solve(alpha, t, s, e).unwrap();
+            let h = 1e-6;
+            for i in 1..10 {
+                let tt = t * i as f64 / 10.0;
+                for j in 0..5 {
+                    let fd = (seg.derivative(tt + h, j) - seg.derivative(tt - h, j)) / (2.0 * h);
+                    let an = seg.derivative(tt, j + 1);
+                    assert!(
+                        (fd - an).abs() < 1e-5 * an.abs().max(1.0),
+                        "alpha {alpha} order {j}: fd {fd} an {an}"
+                    );
+                }
+                let k = seg.kin(tt);
+                for j in 0..4 {
+                    assert!((k[j] - seg.derivative(tt, j)).abs() < 1e-10 * k[j].abs().max(1.0));
+                }
+            }
+        }
+    }
+
+    /// A perturbation vanishing with its first two derivatives at 0 and T.
+    fn bump(t: f64, tt: f64, n: i32) -> f64 {
+        let s = t / tt;
+        (s * (1.0 - s)).powi(3) * (std::f64::consts::PI * n as f64 * s).sin()
+    }
+
+    /// Numerical cost by Simpson on the given function (jerk by central differences).
+    fn cost_numeric(f: &dyn Fn(f64) -> (f64, f64), alpha: f64, tt: f64) -> f64 {
+        let n = 4000;
+        let h = tt / n as f64;
+        let mut acc = 0.0;
+        for i in 0..=n {
+            let t = i as f64 * h;
+            let (p, j) = f(t);
+            let w = if i == 0 || i == n {
+                1.0
+            } else if i % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
+            acc += w * (j * j + alpha.powi(6) * p * p);
+        }
+        acc * h / 3.0
+    }
+
+    #[test]
+    fn cost_is_minimal_against_perturbations() {
+        let (s, e) = bc();
+        for &(alpha, tt) in &[(0.0, 0.9), (1.0, 0.9), (6.0, 0.9), (10.0, 1.5)] {
+            let seg = Segment::solve(alpha, tt, s, e).unwrap();
+            let base = cost_numeric(&|t| (seg.derivative(t, 0), seg.derivative(t, 3)), alpha, tt);
+            // Closed-form cost equals the numerical integral.
+            let cf = seg.cost();
+            assert!(
+                (cf - base).abs() < 1e-6 * base.abs().max(1.0),
+                "closed-form {cf} vs numeric {base}"
+            );
+            for n in 1..4 {
+                for &eps in &[1e-3, -1e-3, 0.05, -0.05] {
+                    let h = 1e-4;
+                    // jerk of the bump by central differences of order 3
+                    let pert = |t: f64| {
+                        let b = |x: f64| eps * bump(x, tt, n);
+                        let j3 = (b(t + 1.5 * h) - 3.0 * b(t + 0.5 * h) + 3.0 * b(t - 0.5 * h)
+                            - b(t - 1.5 * h))
+                            / h.powi(3);
+                        (seg.derivative(t, 0) + b(t), seg.derivative(t, 3) + j3)
+                    };
+                    let c = cost_numeric(&pert, alpha, tt);
+                    assert!(
+                        c > base,
+                        "alpha {alpha} n {n} eps {eps}: perturbed {c} <= optimal {base}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn alpha_to_zero_approaches_the_quintic() {
+        let (s, e) = bc();
+        let tt = 0.9;
+        let q = quintic(tt, s, e);
+        let mut prev = f64::INFINITY;
+        for &alpha in &[1.0, 0.3, 0.1, 0.01, 1e-4, 0.0] {
+            let seg = Segment::solve(alpha, tt, s, e).unwrap();
+            let err = (0..=20)
+                .map(|i| {
+                    let t = tt * i as f64 / 20.0;
+                    (seg.derivative(t, 0) - q(t)).abs()
+                })
+                .fold(0.0f64, f64::max);
+            assert!(
+                err <= prev + 1e-15,
+                "not monotone at alpha {alpha}: {err} > {prev}"
+            );
+            // The deviation is O(alpha^6).
+            assert!(err < 1.0 * alpha.powi(6) + 1e-13, "alpha {alpha}: {err}");
+            prev = err;
+        }
+    }
+
+    #[test]
+    fn bases_agree_across_the_switch() {
+        let (s, e) = bc();
+        let tt = 1.0;
+        for &u in &[0.5, 1.0, 1.999_999_999, 2.0, 3.0, 4.0] {
+            let a = Segment::solve(u / tt, tt, s, e).unwrap();
+            let other = solve_with_basis(u / tt, tt, s, e, !a.uses_series());
+            assert_ne!(a.uses_series(), other.uses_series());
+            for i in 0..=10 {
+                let t = tt * i as f64 / 10.0;
+                for j in 0..4 {
+                    let (x, y) = (a.derivative(t, j), other.derivative(t, j));
+                    assert!(
+                        (x - y).abs() < 1e-8 * x.abs().max(1.0),
+                        "U {u} t {t} order {j}: {x} vs {y}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Test helper: solve with a chosen basis regardless of the switch.
+    fn solve_with_basis(alpha: f64, tt: f64, s: Kin1, e: Kin1, series: bool) -> Segment {
+        let uu = alpha * tt;
+        if series == (uu < SERIES_SWITCH) {
+            return Segment::solve(alpha, tt, s, e).unwrap();
+        }
+        if series {
+            // Build the series system by hand.
+            let u6 = uu.powi(6);
+            let known = [s.pos, s.vel * tt, s.acc * tt * tt];
+            let mut m = [[0.0; 3]; 3];
+            let mut rhs = [0.0; 3];
+            for j in 0..3 {
+                for k in 3..6 {
+                    let (r, f) = series_shift(k, j, u6);
+                    m[j][k - 3] = f * psi_long(r, 1.0, u6);
+                }
+                let mut b = e.get(j) * tt.powi(j as i32);
+                for k in 0..3 {
+                    let (r, f) = series_shift(k, j, u6);
+                    b -= known[k] * f * psi_long(r, 1.0, u6);
+                }
+                rhs[j] = b;
+            }
+            let x = lu_solve(m, rhs).unwrap();
+            Segment {
+                alpha,
+                duration_s: tt,
+                basis: Basis::Series {
+                    c: [
+                        s.pos,
+                        s.vel,
+                        s.acc,
+                        x[0] / tt.powi(3),
+                        x[1] / tt.powi(4),
+                        x[2] / tt.powi(5),
+                    ],
+                },
+            }
+        } else {
+            let (g0, d0, e0, m0) = exp_basis(0.0, uu);
+            let (g1, d1, e1, m1) = exp_basis(uu, uu);
+            let mut a = [[0.0; 6]; 6];
+            let mut b = [0.0; 6];
+            for j in 0..3 {
+                a[j] = exp_row(j, g0, d0, e0, m0);
+                a[j + 3] = exp_row(j, g1, d1, e1, m1);
+                b[j] = s.get(j) / alpha.powi(j as i32);
+                b[j + 3] = e.get(j) / alpha.powi(j as i32);
+            }
+            Segment {
+                alpha,
+                duration_s: tt,
+                basis: Basis::Exp {
+                    c: lu_solve(a, b).unwrap(),
+                },
+            }
+        }
+    }
+
+    /// psi with many terms (valid for larger U, used only at s = 1 in the test helper).
+    fn psi_long(k: usize, s: f64, u6: f64) -> f64 {
+        let mut acc = 0.0;
+        let mut term = s.powi(k as i32) * INV_FACT[k];
+        let x = u6 * s.powi(6);
+        for n in 0..40 {
+            acc += term;
+            let m = 6 * n + k;
+            term *= x / ((m + 1) * (m + 2) * (m + 3) * (m + 4) * (m + 5) * (m + 6)) as f64;
+        }
+        acc
+    }
+
+    #[test]
+    fn stable_for_large_alpha_t() {
+        let (s, e) = bc();
+        for &(alpha, tt) in &[(20.0, 1.0), (13.3, 1.5), (40.0, 1.5), (100.0, 1.0)] {
+            let seg = Segment::solve(alpha, tt, s, e).unwrap();
+            check_bc(&seg, s, e, 1e-9);
+            for i in 0..=100 {
+                let k = seg.kin(tt * i as f64 / 100.0);
+                assert!(k.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+
+    #[test]
+    fn grid_sampling_matches_direct_evaluation() {
+        let (s, e) = bc();
+        for &(alpha, tt) in &[
+            (0.0, 0.9),
+            (1.0, 0.9),
+            (6.0, 0.93),
+            (10.0, 1.5),
+            (25.0, 1.5),
+        ] {
+            let seg = Segment::solve(alpha, tt, s, e).unwrap();
+            let dt = 0.01;
+            let t0 = 0.003;
+            let n = ((tt - t0) / dt) as usize + 1;
+            let mut out = vec![Kin1::default(); n];
+            seg.sample_into(t0, dt, &mut out);
+            for (k, o) in out.iter().enumerate() {
+                let d = seg.state(t0 + k as f64 * dt);
+                for (x, y) in [(o.pos, d.pos), (o.vel, d.vel), (o.acc, d.acc)] {
+                    assert!(
+                        (x - y).abs() < 1e-10 * y.abs().max(1.0),
+                        "alpha {alpha} k {k}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rest_to_rest_is_zero_and_bad_inputs_are_named() {
+        let z = Kin1::default();
+        let seg = Segment::solve(0.1, 0.2, z, z).unwrap();
+        assert_eq!(seg.derivative(0.1, 0), 0.0);
+        let err = Segment::solve(-1.0, 1.0, z, z).unwrap_err();
+        assert!(err.to_string().contains("alpha"));
+        let err = Segment::solve(1.0, 0.0, z, z).unwrap_err();
+        assert!(err.to_string().contains("duration_s"));
+        let bad = Kin1 { vel: f64::NAN, ..z };
+        assert!(
+            Segment::solve(1.0, 1.0, bad, z)
+                .unwrap_err()
+                .to_string()
+                .contains("start.vel")
+        );
+    }
+}
