@@ -9,10 +9,13 @@
 //! - [`pid`]: the discrete PID law and the FACTS gains.
 //! - [`linalg`]: the only module that touches the dense linear-algebra backend.
 
+#![warn(missing_docs)]
+
 pub mod complex;
 pub mod error;
 pub mod lifted;
 pub mod linalg;
+pub mod model_set;
 pub mod pid;
 pub mod plant;
 pub mod presets;
@@ -22,5 +25,8 @@ pub mod tf;
 pub use complex::C64;
 pub use error::ControlError;
 pub use lifted::LiftedModel;
+pub use model_set::ModelSet;
+pub use pid::{Pid, PidConfig, PidGains, PidState};
 pub use plant::{TfPlant, TfPlantConfig};
+pub use sysid::{SysidConfig, SysidProgress, SysidReport, identify};
 pub use tf::{SAMPLE_RATE_HZ, TfState, TransferFunction};

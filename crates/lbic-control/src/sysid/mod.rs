@@ -1,1 +1,481 @@
-//! placeholder
+//! System identification of the arm, DoF by DoF, on any [`Plant`] (FACTS.md,
+//! "how set A was obtained"):
+//!
+//! 1. **Excitation** ([`multisine`]): for each DoF in `config.dofs` and each of
+//!    `signals` realisations, the plant is reset and driven by a random-phase
+//!    multisine (flat amplitude on `f_k = k * 100 / N` Hz, `k = k_min..=k_max`,
+//!    default 0.1-4 Hz, `N = 1000`, peak `peak_u`) on that DoF, `u = 0` on the
+//!    others, for `transient_periods + periods` periods; the first
+//!    `transient_periods` are discarded. Outputs are `q - plant.rest_q_rad()`.
+//!    Sample `y_n` is the observation *before* `u_n` is applied, so the FRF is in
+//!    the FACTS convention (`b0` lags one sample).
+//! 2. **Best linear approximation** ([`bla`]): per-bin DFTs, mean over periods,
+//!    `G^[m] = Y^[m] / U^[m]`, mean over realisations, with noise, total and
+//!    nonlinear variances (robust method of Pintelon and Schoukens).
+//! 3. **Parametric fit** ([`fit`]): Levy + Sanathanan-Koerner least squares for
+//!    every delay `0..=max_delay` and orders up to `max_num_order`/`max_den_order`,
+//!    unstable fits rejected, smallest model within `selection_factor` of the best cost.
+//!
+//! Robot time used = plant steps x 0.01 s.
+
+pub mod bla;
+pub mod fit;
+pub mod multisine;
+
+use crate::complex::C64;
+use crate::error::ControlError;
+use crate::tf::{SAMPLE_RATE_HZ, TransferFunction};
+use fit::FitCandidate;
+use lbic_core::{CONTROL_DT_S, NUM_DOFS, Plant, PlantError};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Why identification failed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SysidError {
+    /// A configuration value is out of range.
+    #[error("sysid config `{field}` = {value} is invalid: {reason}")]
+    InvalidConfig {
+        /// Field name (with index where it has one).
+        field: String,
+        /// The offending value, formatted.
+        value: String,
+        /// The bound or rule it breaks.
+        reason: &'static str,
+    },
+    /// The plant failed.
+    #[error("plant failed during sysid: {0}")]
+    Plant(#[from] PlantError),
+    /// The plant returned a non-finite angle.
+    #[error("plant returned non-finite angle {value} for DoF{dof} at step {step}")]
+    NonFiniteObservation {
+        /// DoF index.
+        dof: usize,
+        /// Step within the realisation.
+        step: usize,
+        /// The value.
+        value: f64,
+    },
+    /// An excited bin has zero input spectrum.
+    #[error("bin {bin} carries no input in realisation {realisation}")]
+    NotExcited {
+        /// Bin index.
+        bin: usize,
+        /// Realisation index.
+        realisation: usize,
+    },
+    /// Fewer equations than parameters.
+    #[error("fit needs at least {params} real equations but has {bins} bins (2 per bin)")]
+    TooFewBins {
+        /// Number of bins.
+        bins: usize,
+        /// Number of parameters.
+        params: usize,
+    },
+    /// A least-squares fit could not be computed.
+    #[error("parametric fit failed: {detail}")]
+    Fit {
+        /// What went wrong.
+        detail: String,
+    },
+    /// Every candidate fit was unstable or failed.
+    #[error("no stable model found for DoF{dof}")]
+    NoStableFit {
+        /// DoF index.
+        dof: usize,
+    },
+    /// A model or linear-algebra error.
+    #[error(transparent)]
+    Control(#[from] ControlError),
+}
+
+/// How the FRF points are weighted in the parametric fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FitWeighting {
+    /// `w_k = 1 / total_var_k` (maximum-likelihood-like; a floor of 1e-6 x the median
+    /// variance keeps noiseless bins finite).
+    InverseVariance,
+    /// `w_k = 1 / |G_k|^2` (relative error, i.e. error in dB and phase).
+    Relative,
+    /// `w_k = 1`.
+    Uniform,
+}
+
+/// Parameters of the parametric fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FitConfig {
+    /// Largest delay `nd` tried, samples (default 5).
+    pub max_delay: usize,
+    /// Largest numerator order `nb` tried (default 3).
+    pub max_num_order: usize,
+    /// Largest denominator order `na` tried (default 3).
+    pub max_den_order: usize,
+    /// Sanathanan-Koerner reweighting passes after the Levy fit (default 10).
+    pub sk_iterations: usize,
+    /// Weighting of the FRF points (default inverse variance).
+    pub weighting: FitWeighting,
+    /// Accept models whose cost is at most this factor times the best (default 1.5).
+    pub selection_factor: f64,
+    /// Costs below this relative level count as exact fits (default 1e-14).
+    pub exact_cost: f64,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        Self {
+            max_delay: 5,
+            max_num_order: 3,
+            max_den_order: 3,
+            sk_iterations: 10,
+            weighting: FitWeighting::InverseVariance,
+            selection_factor: 1.5,
+            exact_cost: 1e-14,
+        }
+    }
+}
+
+/// Configuration of [`identify`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SysidConfig {
+    /// DoFs to identify, in order (default `[0, 1, 2, 3]`).
+    pub dofs: Vec<usize>,
+    /// Peak multisine amplitude per DoF, pressure units (default 2500).
+    pub peak_u: [f64; NUM_DOFS],
+    /// Samples per period `N` (default 1000: 0.1 Hz resolution at 100 Hz).
+    pub period_samples: usize,
+    /// Lowest excited bin (default 1: 0.1 Hz).
+    pub k_min: usize,
+    /// Highest excited bin (default 40: 4 Hz).
+    pub k_max: usize,
+    /// Realisations (random-phase multisines) per DoF, `M >= 2` (default 10).
+    pub signals: usize,
+    /// Steady-state periods kept per realisation, `P >= 2` (default 10).
+    pub periods: usize,
+    /// Periods discarded at the start of each realisation (default 2).
+    pub transient_periods: usize,
+    /// Seed of the multisine phases (stream `"sysid-multisine"`).
+    pub seed: u64,
+    /// Parametric fit settings.
+    pub fit: FitConfig,
+}
+
+impl Default for SysidConfig {
+    fn default() -> Self {
+        Self {
+            dofs: vec![0, 1, 2, 3],
+            peak_u: [2500.0; NUM_DOFS],
+            period_samples: 1000,
+            k_min: 1,
+            k_max: 40,
+            signals: 10,
+            periods: 10,
+            transient_periods: 2,
+            seed: 0,
+            fit: FitConfig::default(),
+        }
+    }
+}
+
+fn invalid(field: impl Into<String>, value: impl ToString, reason: &'static str) -> SysidError {
+    SysidError::InvalidConfig {
+        field: field.into(),
+        value: value.to_string(),
+        reason,
+    }
+}
+
+impl SysidConfig {
+    /// Checks every field; the error names the field and the bound.
+    pub fn validate(&self) -> Result<(), SysidError> {
+        if self.dofs.is_empty() {
+            return Err(invalid("dofs", "[]", "list at least one DoF"));
+        }
+        for (i, &d) in self.dofs.iter().enumerate() {
+            if d >= NUM_DOFS {
+                return Err(invalid(format!("dofs[{i}]"), d, "DoF index must be 0..=3"));
+            }
+            if self.dofs[..i].contains(&d) {
+                return Err(invalid(format!("dofs[{i}]"), d, "DoF listed twice"));
+            }
+        }
+        for (i, &p) in self.peak_u.iter().enumerate() {
+            if !(p.is_finite() && p > 0.0) {
+                return Err(invalid(format!("peak_u[{i}]"), p, "must be finite and > 0"));
+            }
+        }
+        if self.period_samples < 4 {
+            return Err(invalid(
+                "period_samples",
+                self.period_samples,
+                "must be >= 4",
+            ));
+        }
+        if self.k_min == 0 {
+            return Err(invalid("k_min", 0, "must be >= 1 (no DC excitation)"));
+        }
+        if self.k_max < self.k_min {
+            return Err(invalid("k_max", self.k_max, "must be >= k_min"));
+        }
+        if 2 * self.k_max >= self.period_samples {
+            return Err(invalid(
+                "k_max",
+                self.k_max,
+                "must be below period_samples / 2 (Nyquist)",
+            ));
+        }
+        if self.signals < 2 {
+            return Err(invalid(
+                "signals",
+                self.signals,
+                "must be >= 2 (total variance)",
+            ));
+        }
+        if self.periods < 2 {
+            return Err(invalid(
+                "periods",
+                self.periods,
+                "must be >= 2 (noise variance)",
+            ));
+        }
+        let f = &self.fit;
+        if !(f.selection_factor.is_finite() && f.selection_factor >= 1.0) {
+            return Err(invalid(
+                "fit.selection_factor",
+                f.selection_factor,
+                "must be >= 1",
+            ));
+        }
+        if !(f.exact_cost.is_finite() && f.exact_cost >= 0.0) {
+            return Err(invalid(
+                "fit.exact_cost",
+                f.exact_cost,
+                "must be finite and >= 0",
+            ));
+        }
+        let bins = self.k_max - self.k_min + 1;
+        if 2 * bins < f.max_num_order + f.max_den_order + 1 {
+            return Err(invalid(
+                "fit.max_num_order",
+                f.max_num_order,
+                "more parameters than equations (2 per bin)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Excited bins `k_min..=k_max`.
+    pub fn bins(&self) -> Vec<usize> {
+        (self.k_min..=self.k_max).collect()
+    }
+
+    /// Plant steps one call of [`identify`] takes:
+    /// `dofs x signals x (transient_periods + periods) x period_samples`.
+    pub fn total_steps(&self) -> u64 {
+        (self.dofs.len()
+            * self.signals
+            * (self.transient_periods + self.periods)
+            * self.period_samples) as u64
+    }
+}
+
+/// What [`identify`] is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SysidStage {
+    /// Driving the plant with realisation `realisation` of DoF `dof`.
+    Exciting,
+    /// Computing the BLA and fitting models for DoF `dof`.
+    Fitting,
+}
+
+/// Progress report passed to the callback of [`identify`] after every period
+/// and before each fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SysidProgress {
+    /// Current stage.
+    pub stage: SysidStage,
+    /// DoF being identified.
+    pub dof: usize,
+    /// Realisation index (0-based) while exciting.
+    pub realisation: usize,
+    /// Plant steps done so far.
+    pub done_steps: u64,
+    /// Plant steps in total ([`SysidConfig::total_steps`]).
+    pub total_steps: u64,
+}
+
+/// One point of the measured FRF.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrfPoint {
+    /// Frequency, Hz.
+    pub f_hz: f64,
+    /// Real part of the BLA, rad per pressure unit.
+    pub bla_re: f64,
+    /// Imaginary part of the BLA.
+    pub bla_im: f64,
+    /// `20 log10 |BLA|`, dB (of rad per pressure unit).
+    pub mag_db: f64,
+    /// Phase of the BLA, degrees in (-180, 180].
+    pub phase_deg: f64,
+    /// Noise variance of the BLA.
+    pub noise_var: f64,
+    /// Total variance of the BLA (noise + stochastic nonlinearity).
+    pub total_var: f64,
+    /// Variance of the stochastic nonlinear distortion of one realisation.
+    pub nonlinear_var: f64,
+    /// Gain of the selected model at `f_hz`, dB.
+    pub model_mag_db: f64,
+    /// Phase of the selected model at `f_hz`, degrees.
+    pub model_phase_deg: f64,
+}
+
+/// Identification result of one DoF.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DofReport {
+    /// DoF index.
+    pub dof: usize,
+    /// Measured FRF (BLA) with its variances, one point per excited bin.
+    pub frf: Vec<FrfPoint>,
+    /// The selected model (FACTS convention).
+    pub model: TransferFunction,
+    /// Index of `model` in `candidates`.
+    pub chosen: usize,
+    /// Every fitted structure with its cost.
+    pub candidates: Vec<FitCandidate>,
+    /// Commands the plant clipped while this DoF was excited (should be 0).
+    pub clipped_commands: u64,
+}
+
+/// Result of [`identify`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SysidReport {
+    /// Plant name.
+    pub plant: String,
+    /// The configuration used.
+    pub config: SysidConfig,
+    /// Plant steps taken.
+    pub steps: u64,
+    /// Robot time used, `steps x 0.01` s.
+    pub robot_time_s: f64,
+    /// Per-DoF results, in the order of `config.dofs`.
+    pub dofs: Vec<DofReport>,
+}
+
+impl SysidReport {
+    /// The identified models in the order of `config.dofs`, ready for `model.json`.
+    pub fn model_set(&self) -> crate::model_set::ModelSet {
+        crate::model_set::ModelSet {
+            dofs: self.dofs.iter().map(|d| d.model.clone()).collect(),
+        }
+    }
+}
+
+/// Runs the whole identification (module doc) on `plant`. Calls `progress`
+/// after every period and before each DoF's fit. Pure apart from the plant:
+/// no clock, no I/O; deterministic for a deterministic plant and `config.seed`.
+pub fn identify(
+    plant: &mut dyn Plant,
+    config: &SysidConfig,
+    progress: &mut dyn FnMut(SysidProgress),
+) -> Result<SysidReport, SysidError> {
+    config.validate()?;
+    let n = config.period_samples;
+    let bins = config.bins();
+    let total_steps = config.total_steps();
+    let keep = config.periods * n;
+    let skip = config.transient_periods * n;
+    let rest = plant.rest_q_rad();
+    let mut rng = lbic_core::rng_for(config.seed, "sysid-multisine");
+    let mut done: u64 = 0;
+    let mut reports = Vec::with_capacity(config.dofs.len());
+    for &dof in &config.dofs {
+        let clipped_before = plant.stats().clipped[dof];
+        let mut records = Vec::with_capacity(config.signals);
+        for r in 0..config.signals {
+            let s =
+                multisine::multisine(n, config.k_min, config.k_max, config.peak_u[dof], &mut rng);
+            let mut obs = plant.reset()?;
+            let mut rec = bla::ExperimentRecord {
+                u: Vec::with_capacity(keep),
+                y: Vec::with_capacity(keep),
+            };
+            for step in 0..skip + keep {
+                let y = obs.q_rad[dof] - rest[dof];
+                if !y.is_finite() {
+                    return Err(SysidError::NonFiniteObservation {
+                        dof,
+                        step,
+                        value: obs.q_rad[dof],
+                    });
+                }
+                let mut u = [0.0; NUM_DOFS];
+                u[dof] = s[step % n];
+                if step >= skip {
+                    rec.u.push(u[dof]);
+                    rec.y.push(y);
+                }
+                obs = plant.step(&u)?;
+                done += 1;
+                if (step + 1) % n == 0 {
+                    progress(SysidProgress {
+                        stage: SysidStage::Exciting,
+                        dof,
+                        realisation: r,
+                        done_steps: done,
+                        total_steps,
+                    });
+                }
+            }
+            records.push(rec);
+        }
+        progress(SysidProgress {
+            stage: SysidStage::Fitting,
+            dof,
+            realisation: config.signals,
+            done_steps: done,
+            total_steps,
+        });
+        let bla = bla::estimate_bla(&records, n, &bins, SAMPLE_RATE_HZ)?;
+        let f_hz: Vec<f64> = bla.iter().map(|p| p.f_hz).collect();
+        let g: Vec<C64> = bla.iter().map(|p| p.g).collect();
+        let var: Vec<f64> = bla.iter().map(|p| p.total_var).collect();
+        let w = fit::fit_weights(&g, &var, config.fit.weighting);
+        let outcome = fit::fit_and_select(&f_hz, &g, &w, &config.fit, dof)?;
+        let frf = bla
+            .iter()
+            .map(|p| {
+                let h = outcome.model.freq_response(p.f_hz);
+                FrfPoint {
+                    f_hz: p.f_hz,
+                    bla_re: p.g.re,
+                    bla_im: p.g.im,
+                    mag_db: p.g.mag_db(),
+                    phase_deg: p.g.arg().to_degrees(),
+                    noise_var: p.noise_var,
+                    total_var: p.total_var,
+                    nonlinear_var: p.nonlinear_var,
+                    model_mag_db: h.mag_db(),
+                    model_phase_deg: h.arg().to_degrees(),
+                }
+            })
+            .collect();
+        reports.push(DofReport {
+            dof,
+            frf,
+            model: outcome.model,
+            chosen: outcome.chosen,
+            candidates: outcome.candidates,
+            clipped_commands: plant.stats().clipped[dof] - clipped_before,
+        });
+    }
+    Ok(SysidReport {
+        plant: plant.name(),
+        config: config.clone(),
+        steps: done,
+        robot_time_s: done as f64 * CONTROL_DT_S,
+        dofs: reports,
+    })
+}
