@@ -81,6 +81,12 @@ pub enum PlanError {
         /// The configured minimum, s.
         min_segment_s: f64,
     },
+    /// The planned joint state became non-finite (should not happen for finite inputs).
+    #[error("planned joint state not finite at t = {t_s:.3} s")]
+    NonFinite {
+        /// Plan time, s.
+        t_s: f64,
+    },
     /// A re-plan time outside the previous plan's time span.
     #[error("time {t_s} s outside the plan's span {t_start_s}..{t_end_s} s")]
     OutOfSpan {

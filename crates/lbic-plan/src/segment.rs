@@ -365,7 +365,11 @@ impl Segment {
                 let mut aj = 1.0;
                 for j in 0..3 {
                     r0[j] = aj * c[0];
-                    r1[j] = if j.is_multiple_of(2) { aj * c[1] } else { -aj * c[1] };
+                    r1[j] = if j.is_multiple_of(2) {
+                        aj * c[1]
+                    } else {
+                        -aj * c[1]
+                    };
                     let w = UNIT6[j % 6];
                     let mu = UNIT6[(2 * j) % 6];
                     let zz = cmul(w, (c[2], -c[3]));

@@ -1,0 +1,880 @@
+//! The interception plan in the cylinder frame `c = (theta, eta, xi)` (paper Sect. 3.1)
+//! and its re-planning.
+//!
+//! Each coordinate `tau = c - c_rest` (relative to the start of the trajectory, the rest
+//! posture) is planned per segment with [`Segment::solve`], minimising
+//! `∫ jerk^2 + alpha^6 tau^2`:
+//!
+//! | segment | span | start | end |
+//! |---|---|---|---|
+//! | go   | `[t0, T1]` | rest (or the re-plan state) | interception: `c_hit`, `deta = dxi = 0`, `eta dtheta = ±v_hit`, `ddc = 0` |
+//! | back | `[T1, T1 + T2]` | interception state | rest, `dc = ddc = 0` |
+//! | hold | `[T1 + T2, T1 + T2 + T3]` | rest | rest |
+//!
+//! Time is plan time in s from the start of the first plan (the launch). Re-planning
+//! from time `t` starts from the previous plan's `(c, dc, ddc)(t)`, keeps the later via
+//! points (rest `T2` after the new interception, then the hold) and keeps the origin
+//! `c_rest` of `tau`; by the principle of optimality a re-plan towards an unchanged
+//! target reproduces the previous plan (tested). (The authors' code re-based `tau` on
+//! the re-plan start, which changes the penalty term's reference; we do not.)
+
+use lbic_arm::Kin3;
+use lbic_arm::cylinder::{cylinder_from_joint, cylinder_from_world, joint_from_cylinder};
+
+use crate::config::PlanConfig;
+use crate::error::PlanError;
+use crate::reference::{JointReference, RefSample};
+use crate::segment::{Kin1, Segment};
+
+/// Grid points within this many sample periods of a knot count as on the knot.
+const GRID_EPS: f64 = 1e-9;
+
+/// An interception request: where (world frame) and when (plan time).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HitTarget {
+    /// Interception point in the world frame, m.
+    pub point_world_m: [f64; 3],
+    /// Interception time T1 in plan time (from the launch), s.
+    pub t_hit_s: f64,
+}
+
+/// Role of a plan segment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SegmentKind {
+    /// To the interception point.
+    Go,
+    /// Back to rest.
+    Back,
+    /// Hold at rest.
+    Hold,
+}
+
+/// One time segment of a plan: three coordinate segments over `[t0_s, t1_s]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanSegment {
+    /// Role of the segment.
+    pub kind: SegmentKind,
+    /// Start, plan time, s.
+    pub t0_s: f64,
+    /// End, plan time, s.
+    pub t1_s: f64,
+    /// Solved segments of `tau = c - c_rest` for `[theta, eta, xi]` (local time `t - t0_s`).
+    pub coords: [Segment; 3],
+}
+
+/// A solved plan in the cylinder frame: up to three segments (go, back, hold).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CylinderPlan {
+    origin: [f64; 3],
+    segs: [PlanSegment; 3],
+    n: usize,
+    hit: Option<(f64, [f64; 3])>,
+}
+
+impl CylinderPlan {
+    /// The segments in time order.
+    pub fn segments(&self) -> &[PlanSegment] {
+        &self.segs[..self.n]
+    }
+
+    /// Start of the plan, s.
+    pub fn t_start_s(&self) -> f64 {
+        self.segs[0].t0_s
+    }
+
+    /// End of the plan (end of the hold), s.
+    pub fn t_end_s(&self) -> f64 {
+        self.segs[self.n - 1].t1_s
+    }
+
+    /// Time at which the arm is back at rest (end of the back segment), s.
+    pub fn t_rest_s(&self) -> f64 {
+        self.segments()
+            .iter()
+            .find(|s| s.kind == SegmentKind::Hold)
+            .map_or(self.t_end_s(), |s| s.t0_s)
+    }
+
+    /// Interception time, s (None for a return-only plan).
+    pub fn t_hit_s(&self) -> Option<f64> {
+        self.hit.map(|h| h.0)
+    }
+
+    /// Interception point in cylinder coordinates `[theta rad, eta m, xi m]`.
+    pub fn hit_cylinder(&self) -> Option<[f64; 3]> {
+        self.hit.map(|h| h.1)
+    }
+
+    /// Cylinder coordinates of the rest posture (origin of `tau`).
+    pub fn origin_cylinder(&self) -> [f64; 3] {
+        self.origin
+    }
+
+    fn segment_at(&self, t_s: f64) -> &PlanSegment {
+        let mut i = 0;
+        while i + 1 < self.n && t_s >= self.segs[i + 1].t0_s {
+            i += 1;
+        }
+        &self.segs[i]
+    }
+
+    /// `j`-th time derivative of `[theta, eta, xi]` at plan time `t_s` (absolute for
+    /// `j = 0`); outside the span the first/last segment is extrapolated.
+    pub fn derivative(&self, t_s: f64, j: usize) -> [f64; 3] {
+        let s = self.segment_at(t_s);
+        let lt = t_s - s.t0_s;
+        let mut out: [f64; 3] = std::array::from_fn(|i| s.coords[i].derivative(lt, j));
+        if j == 0 {
+            for i in 0..3 {
+                out[i] += self.origin[i];
+            }
+        }
+        out
+    }
+
+    /// Cylinder state (absolute position, velocity, acceleration) at plan time `t_s`.
+    pub fn state(&self, t_s: f64) -> Kin3 {
+        let r = self.state_rel(t_s);
+        Kin3 {
+            pos: std::array::from_fn(|i| r[i].pos + self.origin[i]),
+            vel: std::array::from_fn(|i| r[i].vel),
+            acc: std::array::from_fn(|i| r[i].acc),
+        }
+    }
+
+    /// State of `tau = c - c_rest` per coordinate at plan time `t_s`.
+    pub fn state_rel(&self, t_s: f64) -> [Kin1; 3] {
+        let s = self.segment_at(t_s);
+        let lt = t_s - s.t0_s;
+        std::array::from_fn(|i| s.coords[i].state(lt))
+    }
+}
+
+/// A checked plan: the cylinder-frame solution and its sampled joint reference.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// The closed-form solution (evaluate at any time; start of re-plans).
+    pub cylinder: CylinderPlan,
+    /// The joint reference on the `dt_s` grid, checked against the joint ranges.
+    pub reference: JointReference,
+}
+
+/// The interception planner: validated [`PlanConfig`] plus the rest posture in the
+/// cylinder frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Planner {
+    cfg: PlanConfig,
+    origin: [f64; 3],
+}
+
+impl Planner {
+    /// Validates `cfg` and precomputes the rest posture's cylinder coordinates.
+    pub fn new(cfg: PlanConfig) -> Result<Self, PlanError> {
+        cfg.validate()?;
+        let rest = Kin3 {
+            pos: cfg.rest_q_rad,
+            ..Kin3::default()
+        };
+        let origin = cylinder_from_joint(&cfg.geometry, &rest).pos;
+        Ok(Self { cfg, origin })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PlanConfig {
+        &self.cfg
+    }
+
+    /// Cylinder coordinates `[theta, eta, xi]` of the rest posture.
+    pub fn rest_cylinder(&self) -> [f64; 3] {
+        self.origin
+    }
+
+    /// Checks an interception point: finite, at least `min_eta_m` from the vertical axis,
+    /// inside the reach of the arm (IK on the elbow branch `q2 >= 0`) and inside the joint
+    /// ranges. Returns its cylinder coordinates and joint angles.
+    pub fn check_point(&self, point_world_m: &[f64; 3]) -> Result<([f64; 3], [f64; 3]), PlanError> {
+        let unreachable = |reason: String| PlanError::Unreachable {
+            point_world_m: *point_world_m,
+            reason,
+        };
+        if point_world_m.iter().any(|v| !v.is_finite()) {
+            return Err(unreachable("coordinates not finite".into()));
+        }
+        let c = cylinder_from_world(&self.cfg.geometry, point_world_m);
+        if c[1] < self.cfg.min_eta_m {
+            return Err(unreachable(format!(
+                "radius eta = {:.4} m from the vertical shoulder axis is below min_eta_m = {} m by {:.4} m",
+                c[1],
+                self.cfg.min_eta_m,
+                self.cfg.min_eta_m - c[1]
+            )));
+        }
+        let j = joint_from_cylinder(
+            &self.cfg.geometry,
+            &Kin3 {
+                pos: c,
+                ..Kin3::default()
+            },
+        )
+        .map_err(|e| unreachable(e.to_string()))?;
+        Ok((c, j.pos))
+    }
+
+    fn check_target(&self, t_now_s: f64, target: &HitTarget) -> Result<[f64; 3], PlanError> {
+        if !target.t_hit_s.is_finite() {
+            return Err(PlanError::invalid(
+                "t_hit_s",
+                target.t_hit_s,
+                "must be finite (s)",
+            ));
+        }
+        let left = target.t_hit_s - t_now_s;
+        if left < self.cfg.min_segment_s || left <= 0.0 {
+            return Err(PlanError::TooLate {
+                t_now_s,
+                t_hit_s: target.t_hit_s,
+                left_s: left,
+                min_segment_s: self.cfg.min_segment_s,
+            });
+        }
+        let (c, q) = self.check_point(&target.point_world_m)?;
+        self.check_limits(&q, target.t_hit_s)?;
+        Ok(c)
+    }
+
+    /// The worst joint-range violation of `q` as an error at time `t_s`.
+    fn check_limits(&self, q: &[f64; 3], t_s: f64) -> Result<(), PlanError> {
+        let mut worst: Option<PlanError> = None;
+        let mut worst_excess = 0.0;
+        self.track_limits(q, t_s, &mut worst, &mut worst_excess);
+        worst.map_or(Ok(()), Err)
+    }
+
+    fn track_limits(
+        &self,
+        q: &[f64; 3],
+        t_s: f64,
+        worst: &mut Option<PlanError>,
+        worst_excess: &mut f64,
+    ) {
+        let l = &self.cfg.limits;
+        for d in 0..3 {
+            let (lo, hi) = (l.min_rad[d], l.max_rad[d]);
+            let (excess, bound) = if q[d] < lo {
+                (lo - q[d], lo)
+            } else if q[d] > hi {
+                (q[d] - hi, hi)
+            } else {
+                continue;
+            };
+            if excess > *worst_excess {
+                *worst_excess = excess;
+                *worst = Some(PlanError::JointLimit {
+                    dof: d,
+                    t_s,
+                    value_rad: q[d],
+                    bound_rad: bound,
+                    excess_rad: excess,
+                    excess_deg: excess.to_degrees(),
+                });
+            }
+        }
+    }
+
+    /// Builds the segments from `start` (relative state) at `t0` towards an optional
+    /// interception, then back to rest at `t_rest`, then the hold until `t_end`.
+    fn build(
+        &self,
+        t0: f64,
+        start: [Kin1; 3],
+        hit: Option<(f64, [f64; 3])>,
+        t_rest: f64,
+        t_end: f64,
+    ) -> Result<CylinderPlan, PlanError> {
+        let a = &self.cfg.alpha;
+        let zero = [Kin1::default(); 3];
+        let solve3 = |alpha: &[f64; 3], t0: f64, t1: f64, s: &[Kin1; 3], e: &[Kin1; 3], kind| {
+            let d = t1 - t0;
+            Ok::<PlanSegment, PlanError>(PlanSegment {
+                kind,
+                t0_s: t0,
+                t1_s: t1,
+                coords: [
+                    Segment::solve(alpha[0], d, s[0], e[0])?,
+                    Segment::solve(alpha[1], d, s[1], e[1])?,
+                    Segment::solve(alpha[2], d, s[2], e[2])?,
+                ],
+            })
+        };
+        let mut out: [Option<PlanSegment>; 3] = [None; 3];
+        let mut n = 0;
+        let mut t = t0;
+        let mut s = start;
+        let mut hit_kept = None;
+        if let Some((th, hc)) = hit
+            && t0 < th
+        {
+            let sign = self.cfg.swing.sign(hc[0]);
+            let hit_state = [
+                Kin1 {
+                    pos: hc[0] - self.origin[0],
+                    vel: sign * self.cfg.v_hit_mps / hc[1],
+                    acc: 0.0,
+                },
+                Kin1::at_rest(hc[1] - self.origin[1]),
+                Kin1::at_rest(hc[2] - self.origin[2]),
+            ];
+            out[n] = Some(solve3(&a.go, t, th, &s, &hit_state, SegmentKind::Go)?);
+            n += 1;
+            t = th;
+            s = hit_state;
+            hit_kept = Some((th, hc));
+        }
+        if t < t_rest {
+            out[n] = Some(solve3(&a.back, t, t_rest, &s, &zero, SegmentKind::Back)?);
+            n += 1;
+            t = t_rest;
+            s = zero;
+        }
+        if t < t_end {
+            out[n] = Some(solve3(&a.hold, t, t_end, &s, &zero, SegmentKind::Hold)?);
+            n += 1;
+        }
+        let first = out[0].ok_or(PlanError::OutOfSpan {
+            t_s: t0,
+            t_start_s: t0,
+            t_end_s: t_end,
+        })?;
+        let segs = [first, out[1].unwrap_or(first), out[2].unwrap_or(first)];
+        Ok(CylinderPlan {
+            origin: self.origin,
+            segs,
+            n,
+            hit: hit_kept,
+        })
+    }
+
+    /// Solves the interception plan from rest at time 0 (the launch): rest -> `target`
+    /// at `target.t_hit_s` -> rest after `t_back_s` -> hold `t_hold_s`. Checks the
+    /// interception point (reach, `min_eta_m`, joint ranges) but not the path; use
+    /// [`Self::plan`] for the checked joint reference.
+    pub fn plan_cylinder(&self, target: &HitTarget) -> Result<CylinderPlan, PlanError> {
+        let hc = self.check_target(0.0, target)?;
+        let t_rest = target.t_hit_s + self.cfg.t_back_s;
+        self.build(
+            0.0,
+            [Kin1::default(); 3],
+            Some((target.t_hit_s, hc)),
+            t_rest,
+            t_rest + self.cfg.t_hold_s,
+        )
+    }
+
+    /// One full interception plan: [`Self::plan_cylinder`] plus the joint reference at
+    /// `dt_s` through the IK, checked against the workspace and the joint ranges.
+    pub fn plan(&self, target: &HitTarget) -> Result<Plan, PlanError> {
+        let cylinder = self.plan_cylinder(target)?;
+        let reference = self.reference(&cylinder)?;
+        Ok(Plan {
+            cylinder,
+            reference,
+        })
+    }
+
+    /// Re-plans from plan time `t_now_s` of `prev` (its state there, exactly).
+    ///
+    /// * `t_now_s` before `prev`'s interception: towards `target` (or `prev`'s own
+    ///   interception if `None`), back to rest `t_back_s` after it, then the hold.
+    /// * At or after `prev`'s interception (or `prev` return-only): only the return
+    ///   and hold at `prev`'s times; a `target` is then an error
+    ///   ([`PlanError::PastInterception`]).
+    pub fn replan_cylinder(
+        &self,
+        prev: &CylinderPlan,
+        t_now_s: f64,
+        target: Option<&HitTarget>,
+    ) -> Result<CylinderPlan, PlanError> {
+        if !(t_now_s >= prev.t_start_s() && t_now_s < prev.t_end_s()) {
+            return Err(PlanError::OutOfSpan {
+                t_s: t_now_s,
+                t_start_s: prev.t_start_s(),
+                t_end_s: prev.t_end_s(),
+            });
+        }
+        let start = prev.state_rel(t_now_s);
+        match prev.hit {
+            Some((th, hc)) if t_now_s < th => {
+                let (th, hc) = match target {
+                    Some(tg) => (tg.t_hit_s, self.check_target(t_now_s, tg)?),
+                    None => (th, hc),
+                };
+                let t_rest = th + self.cfg.t_back_s;
+                self.build(
+                    t_now_s,
+                    start,
+                    Some((th, hc)),
+                    t_rest,
+                    t_rest + self.cfg.t_hold_s,
+                )
+            }
+            _ => {
+                if target.is_some() {
+                    return Err(PlanError::PastInterception {
+                        t_now_s,
+                        t_hit_s: prev.t_hit_s().unwrap_or(prev.t_start_s()),
+                    });
+                }
+                self.build(t_now_s, start, None, prev.t_rest_s(), prev.t_end_s())
+            }
+        }
+    }
+
+    /// One re-plan: [`Self::replan_cylinder`] plus its checked joint reference (grid
+    /// points from `t_now_s` on).
+    pub fn replan(
+        &self,
+        prev: &CylinderPlan,
+        t_now_s: f64,
+        target: Option<&HitTarget>,
+    ) -> Result<Plan, PlanError> {
+        let cylinder = self.replan_cylinder(prev, t_now_s, target)?;
+        let reference = self.reference(&cylinder)?;
+        Ok(Plan {
+            cylinder,
+            reference,
+        })
+    }
+
+    /// Samples `plan` on the grid `t_k = k dt_s` inside its span, maps every sample to
+    /// joint space with `lbic_arm::cylinder::joint_from_cylinder` and checks DoF0-2
+    /// against the joint ranges (at the samples). The worst violation is reported.
+    pub fn reference(&self, plan: &CylinderPlan) -> Result<JointReference, PlanError> {
+        let dt = self.cfg.dt_s;
+        let k_of = |t: f64| (t / dt - GRID_EPS).ceil() as i64;
+        let k0 = k_of(plan.t_start_s());
+        let k_last = (plan.t_end_s() / dt + GRID_EPS).floor() as i64;
+        let n = (k_last - k0 + 1).max(0) as usize;
+        let mut buf = vec![Kin1::default(); 3 * n];
+        {
+            let (b0, rest) = buf.split_at_mut(n);
+            let (b1, b2) = rest.split_at_mut(n);
+            let bufs = [b0, b1, b2];
+            let segs = plan.segments();
+            for (i, s) in segs.iter().enumerate() {
+                let lo = k_of(s.t0_s).max(k0);
+                let hi = if i + 1 == segs.len() {
+                    k_last + 1
+                } else {
+                    k_of(s.t1_s).min(k_last + 1)
+                };
+                if hi <= lo {
+                    continue;
+                }
+                let (a, b) = ((lo - k0) as usize, (hi - k0) as usize);
+                let t_first = lo as f64 * dt - s.t0_s;
+                for c in 0..3 {
+                    s.coords[c].sample_into(t_first, dt, &mut bufs[c][a..b]);
+                }
+            }
+        }
+        let geom = &self.cfg.geometry;
+        let rest = self.cfg.rest_q_rad;
+        let mut samples = Vec::with_capacity(n);
+        let mut worst = None;
+        let mut worst_excess = 0.0;
+        for k in 0..n {
+            let t_s = (k0 + k as i64) as f64 * dt;
+            let (x0, x1, x2) = (buf[k], buf[n + k], buf[2 * n + k]);
+            let c = Kin3 {
+                pos: [
+                    x0.pos + self.origin[0],
+                    x1.pos + self.origin[1],
+                    x2.pos + self.origin[2],
+                ],
+                vel: [x0.vel, x1.vel, x2.vel],
+                acc: [x0.acc, x1.acc, x2.acc],
+            };
+            let j = joint_from_cylinder(geom, &c).map_err(|source| PlanError::PathUnreachable {
+                t_s,
+                cyl: c.pos,
+                source,
+            })?;
+            let finite = j
+                .pos
+                .iter()
+                .chain(&j.vel)
+                .chain(&j.acc)
+                .all(|v| v.is_finite());
+            if !finite {
+                return Err(PlanError::NonFinite { t_s });
+            }
+            self.track_limits(&j.pos, t_s, &mut worst, &mut worst_excess);
+            samples.push(RefSample {
+                t_s,
+                q_rad: j.pos,
+                q_rel_rad: [j.pos[0] - rest[0], j.pos[1] - rest[1], j.pos[2] - rest[2]],
+                dq_radps: j.vel,
+                ddq_radps2: j.acc,
+                cyl: c.pos,
+            });
+        }
+        if let Some(e) = worst {
+            return Err(e);
+        }
+        Ok(JointReference {
+            dt_s: dt,
+            rest_q_rad: rest,
+            t_hit_s: plan.t_hit_s(),
+            samples,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lbic_arm::cylinder::world_from_cylinder;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+    fn planner() -> Planner {
+        Planner::new(PlanConfig::default()).unwrap()
+    }
+
+    /// A target given in cylinder coordinates (theta rad, eta m, xi m).
+    fn target_cyl(p: &Planner, c: [f64; 3], t_hit_s: f64) -> HitTarget {
+        HitTarget {
+            point_world_m: world_from_cylinder(&p.config().geometry, &c),
+            t_hit_s,
+        }
+    }
+
+    fn close(a: f64, b: f64, tol: f64, what: &str) {
+        assert!(
+            (a - b).abs() <= tol * b.abs().max(1.0),
+            "{what}: {a} vs {b}"
+        );
+    }
+
+    #[test]
+    fn boundary_conditions_of_the_interception_plan() {
+        let p = planner();
+        for &c in &[[0.3, 0.65, -0.15], [-0.4, 0.7, -0.1], [0.0, 0.6, -0.12]] {
+            let tg = target_cyl(&p, c, 0.9);
+            let plan = p.plan_cylinder(&tg).unwrap();
+            let rest = p.rest_cylinder();
+            let s0 = plan.state(0.0);
+            for i in 0..3 {
+                close(s0.pos[i], rest[i], 1e-9, "start pos");
+                close(s0.vel[i], 0.0, 1e-9, "start vel");
+                close(s0.acc[i], 0.0, 1e-9, "start acc");
+            }
+            // Evaluate the go segment at its end (just before the knot) and the back segment
+            // at its start: both must give the interception state.
+            let go = plan.segments()[0];
+            let back = plan.segments()[1];
+            assert_eq!((go.kind, back.kind), (SegmentKind::Go, SegmentKind::Back));
+            let sign = if c[0] <= 0.0 { 1.0 } else { -1.0 };
+            for (seg, lt) in [(go, go.t1_s - go.t0_s), (back, 0.0)] {
+                let k: [Kin1; 3] = std::array::from_fn(|i| seg.coords[i].state(lt));
+                for i in 0..3 {
+                    close(k[i].pos + rest[i], c[i], 1e-9, "hit pos");
+                    close(k[i].acc, 0.0, 1e-9, "hit acc");
+                }
+                close(k[0].vel * c[1], sign * 5.0, 1e-9, "tangential speed");
+                close(k[1].vel, 0.0, 1e-9, "radial vel");
+                close(k[2].vel, 0.0, 1e-9, "vertical vel");
+            }
+            // The world point of the hit state is the target.
+            let w = world_from_cylinder(&p.config().geometry, &plan.state(0.9).pos);
+            for i in 0..3 {
+                close(w[i], tg.point_world_m[i], 1e-9, "hit world point");
+            }
+            for &t in &[0.9 + 1.5, 0.9 + 1.5 + 0.1, 0.9 + 1.7] {
+                let s = plan.state(t);
+                for i in 0..3 {
+                    close(s.pos[i], rest[i], 1e-9, "rest pos");
+                    close(s.vel[i], 0.0, 1e-9, "rest vel");
+                    close(s.acc[i], 0.0, 1e-9, "rest acc");
+                }
+            }
+            assert_eq!(plan.t_hit_s(), Some(0.9));
+            close(plan.t_end_s(), 2.6, 1e-12, "end");
+            close(plan.t_rest_s(), 2.4, 1e-12, "rest time");
+        }
+    }
+
+    #[test]
+    fn reference_grid_csv_and_cross_checks() {
+        let p = planner();
+        let tg = target_cyl(&p, [0.25, 0.66, -0.14], 0.93);
+        let plan = p.plan(&tg).unwrap();
+        let r = &plan.reference;
+        // 0..=263 samples: T_total = 2.63 s.
+        assert_eq!(r.len(), 264);
+        close(r.samples[0].t_s, 0.0, 0.0, "t0");
+        close(r.samples[263].t_s, 2.63, 1e-12, "t_end");
+        let g = &p.config().geometry;
+        for s in &r.samples {
+            for d in 0..3 {
+                close(
+                    s.q_rad[d] - p.config().rest_q_rad[d],
+                    s.q_rel_rad[d],
+                    1e-15,
+                    "rel",
+                );
+            }
+            let w1 = g.fk_world(&s.q_rad);
+            let w2 = world_from_cylinder(g, &s.cyl);
+            for i in 0..3 {
+                close(w1[i], w2[i], 1e-12, "fk vs cylinder");
+            }
+            // Same as direct evaluation of the closed form.
+            let c = plan.cylinder.state(s.t_s);
+            for i in 0..3 {
+                close(s.cyl[i], c.pos[i], 1e-10, "grid vs direct");
+            }
+        }
+        // Rates vs finite differences of the sampled positions (central, 10 ms).
+        for k in 1..r.len() - 1 {
+            for d in 0..3 {
+                let fd = (r.samples[k + 1].q_rad[d] - r.samples[k - 1].q_rad[d]) / 0.02;
+                let an = r.samples[k].dq_radps[d];
+                let acc = r.samples[k].ddq_radps2[d].abs() + 1.0;
+                // O(dt^2) error of central differences ~ dt^2/6 * |dddq|.
+                assert!(
+                    (fd - an).abs() < 0.05 * acc,
+                    "DoF{d} k {k}: fd {fd} an {an}"
+                );
+            }
+        }
+        let csv = r.to_csv();
+        let mut lines = csv.lines();
+        assert_eq!(lines.next(), Some(crate::reference::CSV_HEADER));
+        let rows: Vec<&str> = lines.collect();
+        assert_eq!(rows.len(), 264);
+        assert!(rows.iter().all(|l| l.split(',').count() == 13));
+        assert!(rows[0].starts_with("0.000000000,0.000000000,0.514884000,0.513349000,"));
+    }
+
+    #[test]
+    fn replanning_is_continuous_and_consistent() {
+        let p = planner();
+        let tg = target_cyl(&p, [0.2, 0.65, -0.15], 0.9);
+        let plan = p.plan(&tg).unwrap().cylinder;
+        let moved = target_cyl(&p, [0.1, 0.7, -0.11], 0.95);
+        for &t in &[0.0, 0.123_456, 0.3, 0.5, 0.85, 0.9, 1.2, 2.39, 2.45] {
+            let target = if t < 0.9 { Some(&moved) } else { None };
+            let re = p.replan(&plan, t, target).unwrap();
+            let (a, b) = (plan.state(t), re.cylinder.state(t));
+            for i in 0..3 {
+                close(b.pos[i], a.pos[i], 1e-9, "replan pos");
+                close(b.vel[i], a.vel[i], 1e-9, "replan vel");
+                close(b.acc[i], a.acc[i], 1e-9, "replan acc");
+            }
+            assert!(re.reference.samples[0].t_s >= t - 1e-12);
+            // Re-planning with the previous (unchanged) target reproduces the plan.
+            let same = p.replan_cylinder(&plan, t, None).unwrap();
+            for k in 0..=50 {
+                let tt = t + (plan.t_end_s() - t) * k as f64 / 50.0;
+                let (x, y) = (plan.state(tt), same.state(tt));
+                for i in 0..3 {
+                    close(y.pos[i], x.pos[i], 1e-9, "same-target pos");
+                    close(y.vel[i], x.vel[i], 1e-8, "same-target vel");
+                }
+            }
+            if t < 0.9 {
+                // The new plan meets the moved target at its time.
+                let hit = re.cylinder.state(0.95).pos;
+                let want = p.check_point(&moved.point_world_m).unwrap().0;
+                for i in 0..3 {
+                    close(hit[i], want[i], 1e-9, "moved target");
+                }
+                close(re.cylinder.t_end_s(), 0.95 + 1.7, 1e-12, "moved end");
+            } else {
+                close(re.cylinder.t_end_s(), plan.t_end_s(), 1e-12, "return end");
+            }
+        }
+        // A re-plan of a re-plan keeps working.
+        let r1 = p.replan_cylinder(&plan, 0.3, Some(&moved)).unwrap();
+        let r2 = p.replan_cylinder(&r1, 0.6, Some(&tg)).unwrap();
+        close(r2.state(0.6).acc[0], r1.state(0.6).acc[0], 1e-9, "chain");
+    }
+
+    #[test]
+    fn replanning_errors_are_named() {
+        let p = planner();
+        let tg = target_cyl(&p, [0.2, 0.65, -0.15], 0.9);
+        let plan = p.plan_cylinder(&tg).unwrap();
+        assert!(matches!(
+            p.replan_cylinder(&plan, 1.0, Some(&tg)),
+            Err(PlanError::PastInterception { .. })
+        ));
+        let late = HitTarget {
+            t_hit_s: 0.62,
+            ..tg
+        };
+        let e = p.replan_cylinder(&plan, 0.6, Some(&late)).unwrap_err();
+        assert!(matches!(e, PlanError::TooLate { .. }), "{e}");
+        assert!(e.to_string().contains("min_segment_s"));
+        assert!(matches!(
+            p.replan_cylinder(&plan, 2.6, None),
+            Err(PlanError::OutOfSpan { .. })
+        ));
+        assert!(matches!(
+            p.replan_cylinder(&plan, -0.1, None),
+            Err(PlanError::OutOfSpan { .. })
+        ));
+    }
+
+    #[test]
+    fn unreachable_and_limit_errors_say_by_how_much() {
+        let p = planner();
+        let far = HitTarget {
+            point_world_m: [0.0, 0.9, 1.0],
+            t_hit_s: 0.9,
+        };
+        let e = p.plan(&far).unwrap_err();
+        assert!(matches!(e, PlanError::Unreachable { .. }), "{e}");
+        assert!(e.to_string().contains("out of reach"), "{e}");
+        let axis = HitTarget {
+            point_world_m: [0.0, 0.05, 0.6],
+            t_hit_s: 0.9,
+        };
+        assert!(p.plan(&axis).unwrap_err().to_string().contains("min_eta_m"));
+        // A far-left target: the pre-swing of theta exceeds +85 deg.
+        let left = target_cyl(&p, [0.7, 0.6, -0.15], 0.9);
+        match p.plan(&left).unwrap_err() {
+            PlanError::JointLimit {
+                dof,
+                value_rad,
+                bound_rad,
+                excess_rad,
+                t_s,
+                ..
+            } => {
+                assert_eq!(dof, 0);
+                close(value_rad - bound_rad, excess_rad, 1e-12, "excess");
+                assert!(excess_rad > 0.0 && t_s > 0.0 && t_s < 2.6);
+            }
+            e => panic!("unexpected {e}"),
+        }
+        let nan = HitTarget {
+            point_world_m: [f64::NAN, 0.6, 1.0],
+            t_hit_s: 0.9,
+        };
+        assert!(matches!(p.plan(&nan), Err(PlanError::Unreachable { .. })));
+    }
+
+    #[test]
+    fn paper_variant_plans_too() {
+        let p = Planner::new(PlanConfig {
+            v_hit_mps: 2.0,
+            ..PlanConfig::paper()
+        })
+        .unwrap();
+        let tg = target_cyl(&p, [-0.1, 0.65, -0.15], 0.9);
+        let plan = p.plan(&tg).unwrap();
+        assert!(plan.cylinder.segments()[1].coords[1].uses_series());
+        assert_eq!(plan.reference.len(), 261);
+    }
+
+    #[test]
+    fn proptest_random_reachable_targets_never_fail_silently() {
+        let p = planner();
+        let lim = p.config().limits;
+        let cfg = Config {
+            cases: 300,
+            failure_persistence: None,
+            ..Config::default()
+        };
+        let mut runner =
+            TestRunner::new_with_rng(cfg, TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]));
+        let strat = (
+            -0.7f64..0.7,
+            0.35f64..0.775,
+            -0.45f64..0.2,
+            0.4f64..1.3,
+            0.05f64..0.95,
+            (-0.03f64..0.03, -0.03f64..0.03, -0.03f64..0.03),
+        );
+        let n_ok = std::cell::Cell::new(0usize);
+        runner
+            .run(&strat, |(th, d, xi, t_hit, frac, (dx, dy, dz))| {
+                prop_assume!(d > xi.abs());
+                let eta = (d * d - xi * xi).sqrt();
+                let tg = target_cyl(&p, [th, eta, xi], t_hit);
+                let check = |res: &Result<Plan, PlanError>| -> Result<(), TestCaseError> {
+                    match res {
+                        Ok(plan) => {
+                            for s in &plan.reference.samples {
+                                let all = s.q_rad.iter().chain(&s.dq_radps).chain(&s.ddq_radps2);
+                                prop_assert!(
+                                    all.clone().all(|v| v.is_finite()),
+                                    "NaN at {}",
+                                    s.t_s
+                                );
+                                for d in 0..3 {
+                                    prop_assert!(s.q_rad[d] >= lim.min_rad[d] - 1e-12);
+                                    prop_assert!(s.q_rad[d] <= lim.max_rad[d] + 1e-12);
+                                }
+                            }
+                        }
+                        Err(PlanError::JointLimit {
+                            value_rad,
+                            bound_rad,
+                            excess_rad,
+                            ..
+                        }) => {
+                            prop_assert!(*excess_rad > 0.0);
+                            prop_assert!(
+                                ((value_rad - bound_rad).abs() - excess_rad).abs() < 1e-12
+                            );
+                        }
+                        Err(PlanError::Unreachable { .. } | PlanError::PathUnreachable { .. }) => {}
+                        Err(e) => prop_assert!(false, "unexpected error {e}"),
+                    }
+                    Ok(())
+                };
+                let res = p.plan(&tg);
+                check(&res)?;
+                if let Ok(plan) = &res {
+                    n_ok.set(n_ok.get() + 1);
+                    // Re-plan at a random time towards a slightly moved target.
+                    let t_now = frac * plan.cylinder.t_end_s();
+                    let moved = HitTarget {
+                        point_world_m: [
+                            tg.point_world_m[0] + dx,
+                            tg.point_world_m[1] + dy,
+                            tg.point_world_m[2] + dz,
+                        ],
+                        t_hit_s: t_hit + dz,
+                    };
+                    let target = (t_now < t_hit).then_some(&moved);
+                    match p.replan(&plan.cylinder, t_now, target) {
+                        Err(PlanError::TooLate { .. }) => {}
+                        other => {
+                            if let Ok(re) = &other {
+                                let (a, b) = (plan.cylinder.state(t_now), re.cylinder.state(t_now));
+                                for i in 0..3 {
+                                    prop_assert!((a.pos[i] - b.pos[i]).abs() < 1e-9);
+                                    prop_assert!(
+                                        (a.vel[i] - b.vel[i]).abs()
+                                            < 1e-9 * a.vel[i].abs().max(1.0)
+                                    );
+                                    prop_assert!(
+                                        (a.acc[i] - b.acc[i]).abs()
+                                            < 1e-9 * a.acc[i].abs().max(1.0)
+                                    );
+                                }
+                            }
+                            check(&other)?;
+                        }
+                    }
+                }
+                Ok(())
+            })
+            .unwrap();
+        assert!(n_ok.get() > 50, "too few reachable cases: {}", n_ok.get());
+    }
+}

@@ -1,0 +1,526 @@
+//! The reference distribution `p_ydes` (paper Sect. 3.1, step 1): interception points
+//! from ball trajectories, the recorded interception samples of the authors, and a
+//! seeded sampler of references.
+//!
+//! * From a ball trajectory (samples `(t_s, [x, y, z])`, world frame): the first table
+//!   bounce is the first local minimum of `z` (vz turning from negative to positive)
+//!   within `tol_m` of the bounce height; the interception point is the apex after it
+//!   (vertex of a least-squares parabola `z(t)` fitted around the highest post-bounce
+//!   sample; `x, y` from straight-line fits at the vertex time); `T1` is the apex time
+//!   minus the first sample's time (the launch).
+//! * `pamy1_interceptions.csv`: see [`pamy1_world_from_vision`] for the frame.
+//! * [`ReferenceSampler`]: draws interceptions with replacement (optionally jittered),
+//!   plans each, returns the references; deterministic given the RNG.
+
+use std::path::Path;
+
+use lbic_arm::ArmGeometry;
+use rand::{Rng, RngExt};
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{BallTrajectoryError, LoadError, PlanError};
+use crate::plan::{HitTarget, Plan, Planner};
+
+/// An interception: the point (world frame, m) and the time from launch, s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Interception {
+    /// Interception point, world frame, m.
+    pub point_world_m: [f64; 3],
+    /// Time from the launch (first ball sample) to the interception, s.
+    pub t_hit_s: f64,
+}
+
+impl Interception {
+    /// The planner's request for this interception.
+    pub fn target(&self) -> HitTarget {
+        HitTarget {
+            point_world_m: self.point_world_m,
+            t_hit_s: self.t_hit_s,
+        }
+    }
+}
+
+/// Parameters of the bounce and apex detection.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BounceDetection {
+    /// Height of the ball centre at the bounce, m (world: table top 0.775 + radius 0.02).
+    pub bounce_z_m: f64,
+    /// Accepted distance of the sampled z minimum from `bounce_z_m`, m (a sampled minimum
+    /// lies up to one sample's travel above the contact).
+    pub tol_m: f64,
+    /// The apex is confirmed once z has fallen this far below the post-bounce maximum, m.
+    pub apex_drop_m: f64,
+    /// Half-width of the parabola fit window around the highest sample, s.
+    pub fit_half_window_s: f64,
+}
+
+impl Default for BounceDetection {
+    fn default() -> Self {
+        Self {
+            bounce_z_m: 0.795,
+            tol_m: 0.08,
+            apex_drop_m: 0.01,
+            fit_half_window_s: 0.06,
+        }
+    }
+}
+
+/// Least-squares fit `y = c0 + c1 s + c2 s^2` (`s = t - t_ref`), via the 3x3 normal
+/// equations solved by LU. Returns `None` if degenerate.
+fn fit_poly(ts: &[f64], ys: &[f64], t_ref: f64, degree: usize) -> Option<[f64; 3]> {
+    let m = degree + 1;
+    let mut a = [[0.0; 3]; 3];
+    let mut b = [0.0; 3];
+    for (&t, &y) in ts.iter().zip(ys) {
+        let s = t - t_ref;
+        let p = [1.0, s, s * s];
+        for i in 0..m {
+            for j in 0..m {
+                a[i][j] += p[i] * p[j];
+            }
+            b[i] += p[i] * y;
+        }
+    }
+    if m == 2 {
+        a[2][2] = 1.0;
+        b[2] = 0.0;
+    }
+    crate::lu::lu_solve(a, b).ok()
+}
+
+/// Extracts the interception (apex after the first bounce) from one ball trajectory.
+///
+/// Input: samples `(t_s, [x, y, z])` in the world frame, increasing time; the first
+/// sample is taken as the launch. Output: the apex point and its time from the launch.
+pub fn interception_from_ball(
+    samples: &[(f64, [f64; 3])],
+    det: &BounceDetection,
+) -> Result<Interception, BallTrajectoryError> {
+    if samples.len() < 5 {
+        return Err(BallTrajectoryError::Invalid(format!(
+            "{} samples, need at least 5",
+            samples.len()
+        )));
+    }
+    for w in samples.windows(2) {
+        let increasing = w[1].0 > w[0].0;
+        if !increasing || w[1].1.iter().chain(&w[0].1).any(|v| !v.is_finite()) {
+            return Err(BallTrajectoryError::Invalid(format!(
+                "time stamps must increase and positions be finite (at t = {} s)",
+                w[1].0
+            )));
+        }
+    }
+    let z = |i: usize| samples[i].1[2];
+    let n = samples.len();
+    let bounce = (1..n - 1).find(|&i| {
+        z(i) <= z(i - 1) && z(i) < z(i + 1) && (z(i) - det.bounce_z_m).abs() <= det.tol_m
+    });
+    let Some(b) = bounce else {
+        let min_z_m = samples.iter().map(|s| s.1[2]).fold(f64::INFINITY, f64::min);
+        return Err(BallTrajectoryError::NoBounce {
+            table_z_m: det.bounce_z_m,
+            min_z_m,
+        });
+    };
+    let t0 = samples[0].0;
+    let mut imax = b;
+    let mut confirmed = false;
+    for i in b + 1..n {
+        if z(i) > z(imax) {
+            imax = i;
+        } else if z(i) < z(imax) - det.apex_drop_m {
+            confirmed = true;
+            break;
+        }
+    }
+    if !confirmed || imax == b {
+        return Err(BallTrajectoryError::NoApex {
+            t_bounce_s: samples[b].0 - t0,
+        });
+    }
+    let tm = samples[imax].0;
+    let win: Vec<usize> = (b + 1..n)
+        .filter(|&i| (samples[i].0 - tm).abs() <= det.fit_half_window_s)
+        .collect();
+    let ts: Vec<f64> = win.iter().map(|&i| samples[i].0).collect();
+    let coord = |c: usize| -> Vec<f64> { win.iter().map(|&i| samples[i].1[c]).collect() };
+    let mut t_apex = tm;
+    let mut z_apex = z(imax);
+    if win.len() >= 3
+        && let Some(p) = fit_poly(&ts, &coord(2), tm, 2)
+        && p[2] < 0.0
+    {
+        let s = -p[1] / (2.0 * p[2]);
+        // Accept the vertex only inside the fit window.
+        if s.abs() <= det.fit_half_window_s {
+            t_apex = tm + s;
+            z_apex = p[0] + p[1] * s + p[2] * s * s;
+        }
+    }
+    let mut xy = [samples[imax].1[0], samples[imax].1[1]];
+    if win.len() >= 2 {
+        for c in 0..2 {
+            if let Some(p) = fit_poly(&ts, &coord(c), tm, 1) {
+                xy[c] = p[0] + p[1] * (t_apex - tm);
+            }
+        }
+    }
+    Ok(Interception {
+        point_world_m: [xy[0], xy[1], z_apex],
+        t_hit_s: t_apex - t0,
+    })
+}
+
+/// Interceptions extracted from a set of ball trajectories, with discard counts.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct InterceptionSet {
+    /// Interceptions whose plan succeeded (reachable, inside the joint ranges).
+    pub reachable: Vec<Interception>,
+    /// Index into the input of each reachable interception.
+    pub source_index: Vec<usize>,
+    /// Trajectories without a usable bounce or apex.
+    pub no_interception: usize,
+    /// Interception points out of reach (workspace, `min_eta_m`, or the target's joint angles).
+    pub unreachable: usize,
+    /// Reachable points whose plan leaves the joint ranges or the workspace, or is too late.
+    pub plan_failed: usize,
+}
+
+impl InterceptionSet {
+    /// Classifies candidate interceptions by planning each (discarded ones are counted).
+    pub fn from_interceptions(planner: &Planner, candidates: &[Interception]) -> Self {
+        let mut set = Self::default();
+        for (i, c) in candidates.iter().enumerate() {
+            set.push(planner, i, c);
+        }
+        set
+    }
+
+    /// Extracts the apex after the first bounce of each trajectory and classifies it.
+    pub fn from_ball_trajectories(
+        planner: &Planner,
+        trajectories: &[Vec<(f64, [f64; 3])>],
+        det: &BounceDetection,
+    ) -> Self {
+        let mut set = Self::default();
+        for (i, tr) in trajectories.iter().enumerate() {
+            match interception_from_ball(tr, det) {
+                Ok(c) => set.push(planner, i, &c),
+                Err(_) => set.no_interception += 1,
+            }
+        }
+        set
+    }
+
+    fn push(&mut self, planner: &Planner, i: usize, c: &Interception) {
+        match planner.plan(&c.target()) {
+            Ok(_) => {
+                self.reachable.push(*c);
+                self.source_index.push(i);
+            }
+            Err(PlanError::Unreachable { .. }) => self.unreachable += 1,
+            Err(PlanError::JointLimit { t_s, .. }) if t_s == c.t_hit_s => self.unreachable += 1,
+            Err(_) => self.plan_failed += 1,
+        }
+    }
+}
+
+/// The authors' split of a recorded interception.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Split {
+    /// One of the 30 training trajectories.
+    Train,
+    /// One of the 13 validation trajectories.
+    Validation,
+    /// Not used by the authors.
+    Unused,
+}
+
+/// One row of `pamy1_interceptions.csv`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordedInterception {
+    /// Row index in the file.
+    pub index: usize,
+    /// Time from launch to interception, s.
+    pub t_go_s: f64,
+    /// Interception point in the uncalibrated vision frame, m.
+    pub point_vision_m: [f64; 3],
+    /// Ball speed at the interception, m/s.
+    pub speed_mps: f64,
+    /// The authors' split.
+    pub split: Split,
+}
+
+/// The authors' translation of the vision frame (data README): `p_a = p_v + PAMY1_SHIFT_M`.
+pub const PAMY1_SHIFT_M: [f64; 3] = [-1.72413, -0.23625, -0.36014];
+
+/// Maps a `pamy1_interceptions.csv` point from the vision frame to our world frame.
+///
+/// The README says the authors shifted all points by one translation so that their mean
+/// lands on the FK of the hitting posture. That FK is in the authors' frame A: shoulder at
+/// the origin, z up, and (planning with negative q1, q2, so `r < 0`) the arm's forward
+/// direction q0 = 0 along `-x_A`. Indeed the shifted mean is (-0.702, 0.000, -0.142):
+/// 0.702 m straight ahead, 0.142 m below the shoulder. A frame with forward `-x_A` and
+/// z up maps into ours (forward `+y_W`) by the proper rotation `x_W = y_A`, `y_W = -x_A`,
+/// `z_W = z_A`, plus the shoulder position:
+///
+/// `p_W = shoulder + (p_A.y, -p_A.x, p_A.z)`, `p_A = p_v + PAMY1_SHIFT_M`.
+///
+/// Check: with this map the IK of the 43 train/validation points spans q0 -33.3..30.0 deg,
+/// q1 58.4..99.2 deg, q2 4.5..92.0 deg, exactly FACTS.md's ranges (the mirror image would
+/// give q0 -30.0..33.3).
+pub fn pamy1_world_from_vision(geom: &ArmGeometry, p_v: &[f64; 3]) -> [f64; 3] {
+    let a = [
+        p_v[0] + PAMY1_SHIFT_M[0],
+        p_v[1] + PAMY1_SHIFT_M[1],
+        p_v[2] + PAMY1_SHIFT_M[2],
+    ];
+    let o = geom.shoulder_in_world_m;
+    [o[0] + a[1], o[1] - a[0], o[2] + a[2]]
+}
+
+impl RecordedInterception {
+    /// The interception in our world frame ([`pamy1_world_from_vision`]), `T1 = t_go_s`.
+    pub fn interception(&self, geom: &ArmGeometry) -> Interception {
+        Interception {
+            point_world_m: pamy1_world_from_vision(geom, &self.point_vision_m),
+            t_hit_s: self.t_go_s,
+        }
+    }
+}
+
+/// Parses `pamy1_interceptions.csv` text (columns `index,t_go_s,x_m,y_m,z_m,speed_mps,split`,
+/// any order); `path` only labels errors.
+pub fn parse_pamy1_interceptions(
+    text: &str,
+    path: &str,
+) -> Result<Vec<RecordedInterception>, LoadError> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let header: Vec<&str> = match lines.next() {
+        Some((_, h)) => h.split(',').map(str::trim).collect(),
+        None => {
+            return Err(LoadError::MissingColumn {
+                path: path.into(),
+                column: "t_go_s (empty file)".into(),
+            });
+        }
+    };
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .ok_or_else(|| LoadError::MissingColumn {
+                path: path.into(),
+                column: name.into(),
+            })
+    };
+    let ci = [
+        col("t_go_s")?,
+        col("x_m")?,
+        col("y_m")?,
+        col("z_m")?,
+        col("speed_mps")?,
+    ];
+    let c_split = col("split")?;
+    let c_index = header.iter().position(|h| *h == "index");
+    let mut out = Vec::new();
+    for (row, (ln, line)) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let get = |c: usize, name: &str| -> Result<f64, LoadError> {
+            let text = f.get(c).copied().unwrap_or("");
+            text.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| LoadError::Parse {
+                    path: path.into(),
+                    line: ln + 1,
+                    field: name.into(),
+                    text: text.into(),
+                })
+        };
+        let v = [
+            get(ci[0], "t_go_s")?,
+            get(ci[1], "x_m")?,
+            get(ci[2], "y_m")?,
+            get(ci[3], "z_m")?,
+            get(ci[4], "speed_mps")?,
+        ];
+        let split_text = f.get(c_split).copied().unwrap_or("");
+        let split = match split_text {
+            "train" => Split::Train,
+            "validation" => Split::Validation,
+            "unused" => Split::Unused,
+            other => {
+                return Err(LoadError::Parse {
+                    path: path.into(),
+                    line: ln + 1,
+                    field: "split".into(),
+                    text: other.into(),
+                });
+            }
+        };
+        let index = match c_index {
+            Some(c) => get(c, "index")? as usize,
+            None => row,
+        };
+        out.push(RecordedInterception {
+            index,
+            t_go_s: v[0],
+            point_vision_m: [v[1], v[2], v[3]],
+            speed_mps: v[4],
+            split,
+        });
+    }
+    Ok(out)
+}
+
+/// Loads `pamy1_interceptions.csv` (explicit file I/O; see [`parse_pamy1_interceptions`]).
+pub fn load_pamy1_interceptions(path: &Path) -> Result<Vec<RecordedInterception>, LoadError> {
+    let label = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+        path: label.clone(),
+        source,
+    })?;
+    parse_pamy1_interceptions(&text, &label)
+}
+
+/// Parameters of [`ReferenceSampler`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SamplerConfig {
+    /// Standard deviation of an isotropic Gaussian jitter of the interception point, m
+    /// (0 = plain bootstrap of the recorded points).
+    pub jitter_pos_m: f64,
+    /// Standard deviation of a Gaussian jitter of the interception time, s.
+    pub jitter_t_s: f64,
+    /// Draws per requested reference before giving up (jittered draws may be unreachable).
+    pub max_attempts: usize,
+}
+
+impl Default for SamplerConfig {
+    fn default() -> Self {
+        Self {
+            jitter_pos_m: 0.0,
+            jitter_t_s: 0.0,
+            max_attempts: 100,
+        }
+    }
+}
+
+impl SamplerConfig {
+    /// Checks the fields.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        for (f, v) in [
+            ("jitter_pos_m", self.jitter_pos_m),
+            ("jitter_t_s", self.jitter_t_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PlanError::invalid(f, v, "must be finite and >= 0"));
+            }
+        }
+        if self.max_attempts == 0 {
+            return Err(PlanError::invalid("max_attempts", 0.0, "must be >= 1"));
+        }
+        Ok(())
+    }
+}
+
+/// One sampled reference.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampledReference {
+    /// Index into the sampler's pool of the interception it was drawn from.
+    pub pool_index: usize,
+    /// The (possibly jittered) interception that was planned.
+    pub interception: Interception,
+    /// The checked plan and its joint reference.
+    pub plan: Plan,
+}
+
+/// Seeded sampler of references from a pool of interceptions (`p_ydes`).
+#[derive(Debug, Clone)]
+pub struct ReferenceSampler {
+    planner: Planner,
+    pool: Vec<Interception>,
+    cfg: SamplerConfig,
+}
+
+impl ReferenceSampler {
+    /// A sampler over `pool` (should hold reachable interceptions, e.g.
+    /// [`InterceptionSet::reachable`]).
+    pub fn new(
+        planner: Planner,
+        pool: Vec<Interception>,
+        cfg: SamplerConfig,
+    ) -> Result<Self, PlanError> {
+        cfg.validate()?;
+        if pool.is_empty() {
+            return Err(PlanError::invalid(
+                "pool",
+                0.0,
+                "needs at least one interception",
+            ));
+        }
+        Ok(Self { planner, pool, cfg })
+    }
+
+    /// The pool of interceptions.
+    pub fn pool(&self) -> &[Interception] {
+        &self.pool
+    }
+
+    /// Draws `n` references: uniform draws with replacement from the pool, jittered as
+    /// configured, each planned; a draw whose plan fails is redrawn (up to
+    /// `max_attempts` per reference, then the last planning error is returned).
+    /// Deterministic for a given RNG state.
+    pub fn sample<R: Rng + ?Sized>(
+        &self,
+        rng: &mut R,
+        n: usize,
+    ) -> Result<Vec<SampledReference>, PlanError> {
+        let mut out = Vec::with_capacity(n);
+        for _ in 0..n {
+            let mut last_err = None;
+            let mut done = false;
+            for _ in 0..self.cfg.max_attempts {
+                let i = rng.random_range(0..self.pool.len());
+                let mut c = self.pool[i];
+                if self.cfg.jitter_pos_m > 0.0 {
+                    for v in c.point_world_m.iter_mut() {
+                        let g: f64 = rng.sample(StandardNormal);
+                        *v += self.cfg.jitter_pos_m * g;
+                    }
+                }
+                if self.cfg.jitter_t_s > 0.0 {
+                    let g: f64 = rng.sample(StandardNormal);
+                    c.t_hit_s += self.cfg.jitter_t_s * g;
+                }
+                match self.planner.plan(&c.target()) {
+                    Ok(plan) => {
+                        out.push(SampledReference {
+                            pool_index: i,
+                            interception: c,
+                            plan,
+                        });
+                        done = true;
+                        break;
+                    }
+                    Err(e) => last_err = Some(e),
+                }
+            }
+            if !done {
+                return Err(last_err.unwrap_or(PlanError::invalid(
+                    "max_attempts",
+                    self.cfg.max_attempts as f64,
+                    "no draw succeeded",
+                )));
+            }
+        }
+        Ok(out)
+    }
+}
