@@ -18,7 +18,7 @@
 //!
 //! The disturbance is not delayed: it acts on the output, so `Bd` is not `Bu`.
 //! `x0 = [y_0, ..., y_{1-na}, u_{-1}, ..., u_{-nd-nb}]` is the recursion state
-//! [`TfState`](crate::tf::TfState) at time 0; column `l` of `A0` is the free
+//! [`TfState`] at time 0; column `l` of `A0` is the free
 //! response `y_1..y_q` from `x0 = e_l`. With deviations from rest `x0 = 0`.
 
 use crate::error::ControlError;

@@ -114,7 +114,9 @@ pub fn frf_cost(model: &TransferFunction, f_hz: &[f64], g: &[C64], w: &[f64]) ->
     if den > 0.0 { num / den } else { f64::INFINITY }
 }
 
-/// Fits `z^{-(1+nd)} B/A` with `nb`, `na` by Levy plus `sk_iterations` Sanathanan-Koerner passes.
+/// Fits `z^{-(1+nd)} B/A` with `nb`, `na` by Levy plus `sk_iterations`
+/// Sanathanan-Koerner passes; returns the pass with the lowest [`frf_cost`].
+/// `w` are the per-bin weights (see [`fit_weights`]).
 pub fn fit_structure(
     f_hz: &[f64],
     g: &[C64],
@@ -155,7 +157,7 @@ pub fn fit_structure(
     }
     let gs: Vec<C64> = gp.iter().map(|v| v.scale(1.0 / rms)).collect();
     let mut a = vec![0.0; den_order];
-    let mut b = vec![0.0; num_order + 1];
+    let mut best: Option<(f64, TransferFunction)> = None;
     for _pass in 0..=sk_iterations {
         // SK weight 1/|A_prev|, with A_prev = 1 on the first (Levy) pass.
         let v: Vec<f64> = (0..nk)
@@ -194,6 +196,7 @@ pub fn fit_structure(
             }
         }
         let theta = linalg::lstsq(&mat, &rhs)?;
+        let mut b = vec![0.0; num_order + 1];
         for (j, th) in theta.iter().enumerate() {
             let t = if norms[j] > 0.0 { th / norms[j] } else { 0.0 };
             if j < den_order {
@@ -202,11 +205,19 @@ pub fn fit_structure(
                 b[j - den_order] = t;
             }
         }
+        let mut den = vec![1.0];
+        den.extend_from_slice(&a);
+        let num: Vec<f64> = b.iter().map(|v| v * rms).collect();
+        let model = TransferFunction::new(num, den, delay)?;
+        // SK need not decrease the output-error cost monotonically: keep the best pass.
+        let cost = frf_cost(&model, f_hz, g, w);
+        if best.as_ref().is_none_or(|(c, _)| cost < *c) {
+            best = Some((cost, model));
+        }
     }
-    let mut den = vec![1.0];
-    den.extend_from_slice(&a);
-    let num: Vec<f64> = b.iter().map(|v| v * rms).collect();
-    Ok(TransferFunction::new(num, den, delay)?)
+    best.map(|(_, m)| m).ok_or(SysidError::Fit {
+        detail: "no least-squares pass".into(),
+    })
 }
 
 /// Fits every structure `nd <= max_delay`, `nb <= max_num_order`, `na <= max_den_order`

@@ -116,7 +116,7 @@ pub struct FitConfig {
     pub sk_iterations: usize,
     /// Weighting of the FRF points (default inverse variance).
     pub weighting: FitWeighting,
-    /// Accept models whose cost is at most this factor times the best (default 1.5).
+    /// Accept models whose cost is at most this factor times the best (default 1.2).
     pub selection_factor: f64,
     /// Costs below this relative level count as exact fits (default 1e-14).
     pub exact_cost: f64,
@@ -130,7 +130,7 @@ impl Default for FitConfig {
             max_den_order: 3,
             sk_iterations: 10,
             weighting: FitWeighting::InverseVariance,
-            selection_factor: 1.5,
+            selection_factor: 1.2,
             exact_cost: 1e-14,
         }
     }
