@@ -16,7 +16,7 @@ pub use plan::{CylinderPlan, HitTarget, Plan, PlanSegment, Planner, SegmentKind}
 pub use reference::{CSV_HEADER, JointReference, RefSample};
 pub use segment::{Kin1, Segment};
 pub use ydes::{
-    BounceDetection, Interception, InterceptionSet, RecordedInterception, ReferenceSampler,
-    SampledReference, SamplerConfig, Split, interception_from_ball, load_pamy1_interceptions,
-    pamy1_world_from_vision,
+    BallSample, BounceDetection, Interception, InterceptionSet, RecordedInterception,
+    ReferenceSampler, SampledReference, SamplerConfig, Split, interception_from_ball,
+    load_pamy1_interceptions, pamy1_world_from_vision,
 };

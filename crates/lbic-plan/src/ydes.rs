@@ -22,6 +22,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{BallTrajectoryError, LoadError, PlanError};
 use crate::plan::{HitTarget, Plan, Planner};
 
+/// One ball sample: time stamp (s) and position `[x, y, z]` (world frame, m).
+pub type BallSample = (f64, [f64; 3]);
+
 /// An interception: the point (world frame, m) and the time from launch, s.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Interception {
@@ -95,7 +98,7 @@ fn fit_poly(ts: &[f64], ys: &[f64], t_ref: f64, degree: usize) -> Option<[f64; 3
 /// Input: samples `(t_s, [x, y, z])` in the world frame, increasing time; the first
 /// sample is taken as the launch. Output: the apex point and its time from the launch.
 pub fn interception_from_ball(
-    samples: &[(f64, [f64; 3])],
+    samples: &[BallSample],
     det: &BounceDetection,
 ) -> Result<Interception, BallTrajectoryError> {
     if samples.len() < 5 {
@@ -202,7 +205,7 @@ impl InterceptionSet {
     /// Extracts the apex after the first bounce of each trajectory and classifies it.
     pub fn from_ball_trajectories(
         planner: &Planner,
-        trajectories: &[Vec<(f64, [f64; 3])>],
+        trajectories: &[Vec<BallSample>],
         det: &BounceDetection,
     ) -> Self {
         let mut set = Self::default();
@@ -522,5 +525,185 @@ impl ReferenceSampler {
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::PlanConfig;
+    use rand::SeedableRng;
+    use rand::rngs::StdRng;
+
+    const G: f64 = 9.802;
+
+    /// Gravity-only flight from `p0` with `v0`, one bounce at `z = 0.795` (vz -> -0.9 vz,
+    /// vy -> 0.7 vy), sampled every `dt` from t = 0 for `dur` s. Returns the samples and
+    /// the exact apex (point, time).
+    fn ballistic(
+        p0: [f64; 3],
+        v0: [f64; 3],
+        dt: f64,
+        dur: f64,
+        noise: Option<&mut StdRng>,
+    ) -> (Vec<BallSample>, [f64; 3], f64) {
+        let zb = 0.795;
+        // z0 + vz t - g t^2 / 2 = zb
+        let tb = (v0[2] + (v0[2] * v0[2] + 2.0 * G * (p0[2] - zb)).sqrt()) / G;
+        let pb = [p0[0] + v0[0] * tb, p0[1] + v0[1] * tb, zb];
+        let vb = [v0[0], 0.7 * v0[1], -0.9 * (v0[2] - G * tb)];
+        let ta = vb[2] / G;
+        let apex = [
+            pb[0] + vb[0] * ta,
+            pb[1] + vb[1] * ta,
+            zb + vb[2] * vb[2] / (2.0 * G),
+        ];
+        let mut out = Vec::new();
+        let mut rng = noise;
+        let n = (dur / dt) as usize;
+        for k in 0..=n {
+            let t = k as f64 * dt;
+            let mut p = if t < tb {
+                [
+                    p0[0] + v0[0] * t,
+                    p0[1] + v0[1] * t,
+                    p0[2] + v0[2] * t - 0.5 * G * t * t,
+                ]
+            } else {
+                let s = t - tb;
+                [
+                    pb[0] + vb[0] * s,
+                    pb[1] + vb[1] * s,
+                    zb + vb[2] * s - 0.5 * G * s * s,
+                ]
+            };
+            if let Some(r) = rng.as_deref_mut() {
+                for v in p.iter_mut() {
+                    let g: f64 = r.sample(StandardNormal);
+                    *v += 0.0015 * g;
+                }
+            }
+            out.push((t, p));
+        }
+        (out, apex, tb + ta)
+    }
+
+    #[test]
+    fn apex_after_bounce_is_found() {
+        let (s, apex, ta) = ballistic([0.3, 3.2, 1.0], [-0.1, -5.0, 1.0], 1.0 / 180.0, 1.3, None);
+        let c = interception_from_ball(&s, &BounceDetection::default()).unwrap();
+        assert!((c.t_hit_s - ta).abs() < 1e-6, "{} vs {ta}", c.t_hit_s);
+        for i in 0..3 {
+            assert!((c.point_world_m[i] - apex[i]).abs() < 1e-6, "{i}");
+        }
+        // With 1.5 mm vision noise (seeded).
+        let mut rng = StdRng::seed_from_u64(3);
+        let (s, apex, ta) = ballistic(
+            [0.3, 3.2, 1.0],
+            [-0.1, -5.0, 1.0],
+            1.0 / 180.0,
+            1.3,
+            Some(&mut rng),
+        );
+        let c = interception_from_ball(&s, &BounceDetection::default()).unwrap();
+        assert!((c.t_hit_s - ta).abs() < 0.01, "{} vs {ta}", c.t_hit_s);
+        for i in 0..3 {
+            assert!((c.point_world_m[i] - apex[i]).abs() < 0.005, "{i}");
+        }
+    }
+
+    #[test]
+    fn missing_bounce_or_apex_is_reported() {
+        let det = BounceDetection::default();
+        // Ends before the bounce.
+        let (s, _, _) = ballistic([0.3, 3.2, 1.0], [-0.1, -5.0, 1.0], 0.01, 0.3, None);
+        assert!(matches!(
+            interception_from_ball(&s, &det),
+            Err(BallTrajectoryError::NoBounce { .. })
+        ));
+        // Ends while rising after the bounce.
+        let (s, _, ta) = ballistic([0.3, 3.2, 1.0], [-0.1, -5.0, 1.0], 0.01, 0.45, None);
+        assert!(ta > 0.45);
+        assert!(matches!(
+            interception_from_ball(&s, &det),
+            Err(BallTrajectoryError::NoApex { .. })
+        ));
+        assert!(matches!(
+            interception_from_ball(&s[..3], &det),
+            Err(BallTrajectoryError::Invalid(_))
+        ));
+    }
+
+    #[test]
+    fn interception_set_counts_discards() {
+        let planner = Planner::new(PlanConfig::default()).unwrap();
+        // Reachable: bounce near y = 1.43, apex at y = 0.63, 0.24 m below the shoulder.
+        let good = ballistic([0.15, 3.0, 1.0], [-0.1, -6.0, 0.5], 1.0 / 180.0, 0.8, None).0;
+        // Out of reach: far to the side.
+        let far = ballistic([2.0, 3.0, 1.0], [0.0, -6.0, 0.5], 1.0 / 180.0, 0.8, None).0;
+        let short = ballistic([0.15, 3.0, 1.0], [-0.1, -6.0, 0.5], 1.0 / 180.0, 0.2, None).0;
+        let set = InterceptionSet::from_ball_trajectories(
+            &planner,
+            &[good, far, short],
+            &BounceDetection::default(),
+        );
+        assert_eq!(set.reachable.len(), 1, "{set:?}");
+        assert_eq!(set.source_index, vec![0]);
+        assert_eq!((set.unreachable, set.no_interception), (1, 1));
+    }
+
+    #[test]
+    fn sampler_is_seeded_and_deterministic() {
+        let planner = Planner::new(PlanConfig::default()).unwrap();
+        let g = planner.config().geometry;
+        let pool: Vec<Interception> = [[-0.1, 0.65, 1.05], [0.15, 0.6, 1.08], [0.0, 0.7, 1.1]]
+            .iter()
+            .map(|p| Interception {
+                point_world_m: *p,
+                t_hit_s: 0.9,
+            })
+            .collect();
+        let _ = g;
+        let cfg = SamplerConfig {
+            jitter_pos_m: 0.01,
+            jitter_t_s: 0.01,
+            ..SamplerConfig::default()
+        };
+        let s = ReferenceSampler::new(planner, pool, cfg).unwrap();
+        let a = s.sample(&mut StdRng::seed_from_u64(5), 8).unwrap();
+        let b = s.sample(&mut StdRng::seed_from_u64(5), 8).unwrap();
+        let c = s.sample(&mut StdRng::seed_from_u64(6), 8).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert_eq!(a.len(), 8);
+        for r in &a {
+            assert_eq!(r.plan.cylinder.t_hit_s(), Some(r.interception.t_hit_s));
+        }
+        assert!(
+            ReferenceSampler::new(
+                Planner::new(PlanConfig::default()).unwrap(),
+                vec![],
+                SamplerConfig::default()
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn parser_names_bad_fields() {
+        let ok = "index,t_go_s,x_m,y_m,z_m,speed_mps,split\n0,0.9,1.0,0.2,0.2,4.0,train\n";
+        let rows = parse_pamy1_interceptions(ok, "mem").unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0].split, Split::Train);
+        let bad = "index,t_go_s,x_m,y_m,z_m,speed_mps,split\n0,abc,1.0,0.2,0.2,4.0,train\n";
+        let e = parse_pamy1_interceptions(bad, "mem")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("t_go_s") && e.contains("mem:2"), "{e}");
+        let missing = "index,t_go_s,x_m,y_m,speed_mps,split\n";
+        let e = parse_pamy1_interceptions(missing, "mem")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("z_m"), "{e}");
     }
 }
