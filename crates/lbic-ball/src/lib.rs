@@ -15,3 +15,12 @@ pub mod ekf;
 pub use ekf::{Ekf, EkfParams, EkfState, UpdateOutcome};
 pub mod predict;
 pub use predict::{ApexPrediction, PredictParams, predict_apex};
+pub mod data;
+pub use data::{Trajectory, load_dir, load_trajectory};
+pub mod impact_fit;
+pub mod segment;
+pub use impact_fit::{FitOptions, FitReport, Regularisation, fit_impact};
+pub mod offline;
+pub use offline::{
+    PredictOptions, TrajectoryPrediction, observed_apex, predict_apex as predict_apex_on_trajectory,
+};

@@ -1,0 +1,205 @@
+//! Offline use on recorded or simulated trajectories: run the EKF over a file up
+//! to a time, predict the apex after the bounce, and find the apex the data shows.
+//! These are the functions behind `lbic ball predict` and the real-data checks.
+//!
+//! Frames: every data set has its own frame, so the bounce plane (table top +
+//! radius, for the ball centre) is estimated from the data itself (the arcs'
+//! crossing at the bounce, [`crate::segment::find_bounce`]), and the default
+//! impact model is FACTS' Gamma rotated to the flight heading seen by the filter.
+
+use nalgebra::{Matrix6, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+use crate::data::Trajectory;
+use crate::ekf::{Ekf, EkfCounts, EkfParams, EkfState};
+use crate::error::BallError;
+use crate::model::BallModel;
+use crate::params::{ImpactModel, TableGeometry};
+use crate::predict::{ApexPrediction, PredictParams, predict_apex as predict_from_state};
+use crate::segment::{SegmentParams, find_bounce, fit_arc};
+
+/// Options of [`predict_apex`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PredictOptions {
+    /// Filter parameters (its model's table is replaced as below).
+    pub ekf: EkfParams,
+    /// Table top height of the frame, m (None: estimated from this trajectory's bounce).
+    pub table_top_z_m: Option<f64>,
+    /// Whether the table is the bounded world-frame table (true: use `ekf.model.table`
+    /// as is; false: an infinite plane at the table height, for recorded frames).
+    pub bounded_table: bool,
+    /// Impact Gamma in this frame, row-major (None: FACTS Gamma rotated to the heading).
+    pub gamma: Option<[[f64; 3]; 3]>,
+    /// Roll-out settings.
+    pub predict: PredictParams,
+    /// Segmentation settings (for the table estimate).
+    pub segment: SegmentParams,
+}
+
+/// A prediction on a trajectory file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryPrediction {
+    /// Apex after the first bounce, m (file frame).
+    pub apex_m: [f64; 3],
+    /// Apex time, s, on the file's clock (`t_offset_s` + relative).
+    pub t_apex_s: f64,
+    /// Apex time relative to the first sample, s.
+    pub t_apex_rel_s: f64,
+    /// The full prediction (relative clock).
+    pub detail: ApexPrediction,
+    /// Measurements the filter used, and what it rejected.
+    pub counts: EkfCounts,
+    /// Bounce-plane height used (ball centre), m.
+    pub bounce_plane_z_m: f64,
+    /// Time of the last measurement used, relative s.
+    pub t_last_s: f64,
+}
+
+/// Bounce-plane height (ball centre) of one trajectory, m, from its bounce.
+pub fn estimate_bounce_plane(tr: &Trajectory, sp: &SegmentParams) -> Result<f64, BallError> {
+    find_bounce(&tr.t_s, &tr.p_m, sp)
+        .map(|b| b.p_m.z)
+        .ok_or_else(|| BallError::NoBounce {
+            what: tr.source.clone(),
+        })
+}
+
+/// Runs the EKF over the samples of `tr` with relative time `<= until_s`;
+/// returns the final state.
+pub fn filter_until(tr: &Trajectory, until_s: f64, ekf: &Ekf) -> EkfState {
+    let mut st = EkfState::default();
+    for (t, p) in tr.t_s.iter().zip(&tr.p_m) {
+        if *t > until_s {
+            break;
+        }
+        ekf.update(&mut st, *t, *p);
+    }
+    st
+}
+
+/// Builds the model of a frame: table plane at `bounce_plane_z - radius`, Gamma.
+fn frame_model(opts: &PredictOptions, bounce_plane_z_m: f64, heading_rad: f64) -> BallModel {
+    let mut model = opts.ekf.model;
+    if !opts.bounded_table {
+        model.table = TableGeometry::plane(bounce_plane_z_m - model.flight.radius_m);
+    }
+    model.impact = match opts.gamma {
+        Some(g) => ImpactModel {
+            gamma: g,
+            ..ImpactModel::default()
+        },
+        None => ImpactModel::default().rotated_to_heading(heading_rad),
+    };
+    model
+}
+
+/// Filters `tr` up to `until_s` seconds after its first sample and predicts the
+/// apex after the first bounce (same frame and clock as the file).
+/// This is `lbic ball predict`. The nominal rate of the loss criterion is set
+/// from the trajectory's median sample interval.
+pub fn predict_apex(
+    tr: &Trajectory,
+    until_s: f64,
+    opts: &PredictOptions,
+) -> Result<TrajectoryPrediction, BallError> {
+    if tr.len() < 3 {
+        return Err(BallError::TooFewSamples {
+            what: tr.source.clone(),
+            got: tr.len(),
+            need: 3,
+        });
+    }
+    let zc = match opts.table_top_z_m {
+        Some(z) => z + opts.ekf.model.flight.radius_m,
+        None if opts.bounded_table => opts.ekf.model.bounce_plane_z_m(),
+        None => estimate_bounce_plane(tr, &opts.segment)?,
+    };
+    let mut dts: Vec<f64> = tr.t_s.windows(2).map(|w| w[1] - w[0]).collect();
+    dts.sort_by(f64::total_cmp);
+    let med_dt = dts[dts.len() / 2];
+    // First pass with a provisional model to learn the heading, then the real pass.
+    let mut ep = opts.ekf;
+    ep.nominal_rate_hz = 1.0 / med_dt;
+    ep.model = frame_model(opts, zc, -std::f64::consts::FRAC_PI_2);
+    let ekf0 = Ekf::new(ep)?;
+    let st0 = filter_until(tr, until_s, &ekf0);
+    if !st0.is_tracking() {
+        return Err(BallError::TooFewSamples {
+            what: format!("{} up to {until_s} s (no track)", tr.source),
+            got: st0.counts.accepted as usize,
+            need: 2,
+        });
+    }
+    let heading = st0.x[4].atan2(st0.x[3]);
+    ep.model = frame_model(opts, zc, heading);
+    let ekf = Ekf::new(ep)?;
+    let st = filter_until(tr, until_s, &ekf);
+    if !st.is_tracking() {
+        return Err(BallError::TooFewSamples {
+            what: format!("{} up to {until_s} s (no track)", tr.source),
+            got: st.counts.accepted as usize,
+            need: 2,
+        });
+    }
+    let detail = predict_from_state(
+        &ep.model,
+        &st.x,
+        &st.p,
+        st.t_s,
+        st.has_bounced(),
+        &opts.predict,
+    )
+    .map_err(|e| BallError::NoApex(e.to_string()))?;
+    Ok(TrajectoryPrediction {
+        apex_m: detail.apex_m,
+        t_apex_s: tr.t_offset_s + detail.t_apex_s,
+        t_apex_rel_s: detail.t_apex_s,
+        detail,
+        counts: st.counts,
+        bounce_plane_z_m: zc,
+        t_last_s: st.t_s,
+    })
+}
+
+/// The apex after the first bounce that the data itself shows: an arc fitted to
+/// the samples after the bounce (up to 0.1 s past the highest sample, within the
+/// first flight), evaluated where its vz = 0. `None` when the data does not show
+/// it (fewer than 3 samples after the highest one, or it is at the flight's end).
+pub fn observed_apex(tr: &Trajectory, sp: &SegmentParams) -> Option<(f64, Vector3<f64>, f64)> {
+    let b = find_bounce(&tr.t_s, &tr.p_m, sp)?;
+    let (s, e) = (b.first_after, b.flight_end);
+    let imax = (s..e).max_by(|&i, &j| tr.p_m[i][2].total_cmp(&tr.p_m[j][2]))?;
+    if imax + 3 > e - 1 || imax <= s + 1 {
+        return None;
+    }
+    let tmax = tr.t_s[imax];
+    let e2 = (imax..e)
+        .rev()
+        .find(|&j| tr.t_s[j] <= tmax + 0.1)
+        .unwrap_or(e - 1);
+    let s2 = (s..=imax).find(|&j| tr.t_s[j] >= tmax - 0.15).unwrap_or(s);
+    let arc = fit_arc(&tr.t_s[s2..=e2], &tr.p_m[s2..=e2], &sp.flight)?;
+    let vz = |t: f64| arc.state_at(t)[5];
+    let (lo, hi) = (tr.t_s[s2], tr.t_s[e2]);
+    let (a, c) = (vz(lo), vz(hi));
+    if !(a > 0.0 && c < 0.0) {
+        return None;
+    }
+    let t = crate::flight::locate_root(vz, lo, hi, a, c, 1e-7);
+    let x = arc.state_at(t);
+    Some((t, Vector3::new(x[0], x[1], x[2]), b.t_s))
+}
+
+/// Predicts from an explicit state (for callers with their own filter):
+/// thin wrapper over [`crate::predict::predict_apex`].
+pub fn predict_from(
+    model: &BallModel,
+    x: &Vector6<f64>,
+    p: &Matrix6<f64>,
+    t_s: f64,
+    bounced: bool,
+    pp: &PredictParams,
+) -> Result<ApexPrediction, BallError> {
+    predict_from_state(model, x, p, t_s, bounced, pp).map_err(|e| BallError::NoApex(e.to_string()))
+}
