@@ -74,7 +74,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let c = &d.candidates[d.chosen];
         println!(
-            "DoF{}: nd {} nb {} na {} cost {:.3e} |p|max {:.6}  model vs setA: {:.3} dB {:.3} deg  BLA vs setA: {:.3} dB {:.3} deg  clipped {}",
+            "DoF{}: nd {} nb {} na {} cost {:.3e} |p|max {:.6}  model vs setA: {:.2e} dB {:.2e} deg  BLA vs setA: {:.2e} dB {:.2e} deg  clipped {}",
             d.dof,
             c.delay,
             c.num_order,

@@ -128,6 +128,9 @@ fn noisy_set_a_recovered_within_1_db_and_5_deg_with_reduced_counts() {
     assert_eq!(report.steps, total);
     assert!((report.robot_time_s - total as f64 * 0.01).abs() < 1e-9);
     assert_eq!(plant.stats().steps, total);
+    // The report serialises (failed candidates, if any, have cost inf -> null).
+    let json = serde_json::to_string(&report).unwrap();
+    assert!(json.contains("\"frf\"") && json.contains("\"nonlinear_var\""));
     // model.json round trip.
     let text = report.model_set().to_json().unwrap();
     let back = lbic_control::ModelSet::from_json(&text).unwrap();

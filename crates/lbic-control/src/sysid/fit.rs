@@ -35,9 +35,9 @@ pub struct FitCandidate {
     pub den_order: usize,
     /// Number of free parameters `na + nb + 1`.
     pub n_params: usize,
-    /// Relative output-error cost on the FRF (infinite if the fit failed).
+    /// Relative output-error cost on the FRF (infinite if the fit failed; JSON `null`).
     pub cost: f64,
-    /// Largest pole modulus (NaN if the fit failed).
+    /// Largest pole modulus (NaN if the fit failed; JSON `null`).
     pub max_pole_modulus: f64,
     /// Whether every pole lies strictly inside the unit circle.
     pub stable: bool,
