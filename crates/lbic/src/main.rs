@@ -1,1 +1,41 @@
-fn main() {}
+//! `lbic`: learning-based iterative control of a PAM table-tennis arm.
+//!
+//! The command-line program: system identification, planning, ball filtering and
+//! speed figures. Every subcommand has `--help`.
+
+mod cmd;
+mod plot;
+mod progress;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// Learning-based iterative control (LBIC) for a fast, soft robot arm.
+///
+/// Implements Ma, Büchler, Schölkopf and Muehlebach (2023), "Reinforcement learning
+/// with model-based feedforward inputs for robotic table tennis", on a simulated
+/// pneumatic-muscle arm (or any plant behind the same seam).
+#[derive(Debug, Parser)]
+#[command(name = "lbic", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    Sysid(cmd::sysid::SysidArgs),
+    Plan(cmd::plan::PlanArgs),
+    Ball(cmd::ball::BallArgs),
+    Bench(cmd::bench::BenchArgs),
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Sysid(a) => cmd::sysid::run(&a),
+        Command::Plan(a) => cmd::plan::run(&a),
+        Command::Ball(a) => cmd::ball::run(&a),
+        Command::Bench(a) => cmd::bench::run(&a),
+    }
+}

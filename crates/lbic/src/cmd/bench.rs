@@ -1,0 +1,48 @@
+//! `lbic bench`: speed figures measured on this machine, printed as one JSON object.
+
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::Args;
+
+/// Measure the speed of the hot paths on this machine and print one JSON object
+/// (keys end in their unit: `_us` microseconds, `_ms` milliseconds, `_s` seconds).
+/// Build with `--release` for meaningful numbers.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Repetitions of each timed call (the median is reported).
+    #[arg(long, default_value_t = 200)]
+    pub reps: usize,
+}
+
+/// Median wall time of `f` over `reps` calls, in seconds.
+pub fn median_s(reps: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..reps.max(1))
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            t0.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+/// Runs `lbic bench`.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let mut out = serde_json::Map::new();
+    out.insert(
+        "build".into(),
+        if cfg!(debug_assertions) {
+            "debug"
+        } else {
+            "release"
+        }
+        .into(),
+    );
+    for (k, v) in crate::cmd::benches(args.reps)? {
+        out.insert(k, v.into());
+    }
+    println!("{}", serde_json::Value::Object(out));
+    Ok(())
+}
