@@ -22,6 +22,9 @@ pub struct BallModel {
     pub impact: ImpactModel,
     /// Longest internal integration step, s (default 0.005).
     pub max_step_s: f64,
+    /// A descending estimate found up to this far below the bounce plane bounces
+    /// at once (a filter update can push it slightly below), m (default 0.02).
+    pub max_penetration_m: f64,
 }
 
 impl Default for BallModel {
@@ -31,6 +34,7 @@ impl Default for BallModel {
             table: TableGeometry::default(),
             impact: ImpactModel::default(),
             max_step_s: 0.005,
+            max_penetration_m: 0.02,
         }
     }
 }
@@ -158,17 +162,27 @@ impl BallModel {
             let (next, fs) = self.free_substep(&cur, h);
             let g0 = cur[2] - zc;
             let g1 = next[2] - zc;
-            if g0 > -1e-9 && g1 < 0.0 && bounce_t_s.is_none() {
-                let s0 = to_state(&cur);
-                let tau = locate_root(
-                    |u| rk4_step(&s0, u, &self.flight).p.z - zc,
-                    0.0,
-                    h,
-                    g0.max(f64::MIN_POSITIVE),
-                    g1,
-                    1e-10,
-                );
-                let (before, f1) = self.free_substep(&cur, tau);
+            let crossing = g0 > -1e-9 && g1 < 0.0;
+            let penetrated = g0 <= -1e-9 && g0 > -self.max_penetration_m && cur[5] < 0.0;
+            if (crossing || penetrated) && bounce_t_s.is_none() {
+                let tau = if crossing {
+                    let s0 = to_state(&cur);
+                    locate_root(
+                        |u| rk4_step(&s0, u, &self.flight).p.z - zc,
+                        0.0,
+                        h,
+                        g0.max(f64::MIN_POSITIVE),
+                        g1,
+                        1e-10,
+                    )
+                } else {
+                    0.0
+                };
+                let (before, f1) = if tau > 0.0 {
+                    self.free_substep(&cur, tau)
+                } else {
+                    (cur, Matrix6::identity())
+                };
                 if self.table.over_table(before[0], before[1]) && before[5] < 0.0 {
                     let after = self.bounce(&before);
                     let sal = self.saltation(&before, &after);
