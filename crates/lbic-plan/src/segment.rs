@@ -98,8 +98,13 @@ impl Kin1 {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Basis {
-    /// `tau(t) = sum_k c[k] phi_k(t)`, `c[k] = tau^(k)(0)`.
-    Series { c: [f64; 6] },
+    /// `tau(t) = sum_k c[k] phi_k(t)`, `c[k] = tau^(k)(0)`; `d[j]` are the coefficients of
+    /// `tau^(j) = sum_r d[j][r] phi_r` (j = 0..3), `terms` the series length for this `alpha T`.
+    Series {
+        c: [f64; 6],
+        d: [[f64; 6]; 4],
+        terms: usize,
+    },
     /// `tau(t) = sum_i c[i] b_i(alpha t)` with the scaled exponential basis.
     Exp { c: [f64; 6] },
 }
@@ -144,15 +149,59 @@ fn exp_row(j: usize, g: f64, d: f64, e: (f64, f64), m: (f64, f64)) -> [f64; 6] {
     [g, sd, we.0, we.1, mm.0, mm.1]
 }
 
-/// `psi_k(s) = sum_n U6^n s^(6n+k) / (6n+k)!` (scaled series basis, `U6 = (alpha T)^6`).
+/// `psi_k(s) = sum_{n < terms} U6^n s^(6n+k) / (6n+k)!` (scaled series basis,
+/// `U6 = (alpha T)^6`; with `T = 1`, `U6 = alpha^6` it is `phi_k(t)`).
 #[inline]
-fn psi(k: usize, s: f64, u6: f64) -> f64 {
+fn psi(k: usize, s: f64, u6: f64, terms: usize) -> f64 {
     let x = u6 * s.powi(6);
     let mut acc = 0.0;
-    for n in (0..SERIES_TERMS).rev() {
+    for n in (0..terms).rev() {
         acc = acc * x + INV_FACT[6 * n + k];
     }
     acc * s.powi(k as i32)
+}
+
+/// All six `phi_r(t)`, `r = 0..5`, for `a6 = alpha^6` (independent short Horner chains).
+#[inline]
+fn phis(t: f64, a6: f64, terms: usize) -> [f64; 6] {
+    let t2 = t * t;
+    let t3 = t2 * t;
+    let x = a6 * t3 * t3;
+    let tk = [1.0, t, t2, t3, t2 * t2, t2 * t3];
+    std::array::from_fn(|k| {
+        let mut acc = 0.0;
+        for n in (0..terms).rev() {
+            acc = acc * x + INV_FACT[6 * n + k];
+        }
+        acc * tk[k]
+    })
+}
+
+/// Smallest series length whose first omitted term `U^(6N) / (6N)!` is below 1e-18.
+fn series_terms(uu: f64) -> usize {
+    let u6 = uu.powi(6);
+    let mut n = 1;
+    while n < SERIES_TERMS && u6.powi(n as i32) * INV_FACT[6 * n] >= 1e-18 {
+        n += 1;
+    }
+    n
+}
+
+/// The series basis from `c[k] = tau^(k)(0)`, with the derivative coefficient table.
+fn series_basis(c: [f64; 6], alpha: f64, duration_s: f64) -> Basis {
+    let a6 = alpha.powi(6);
+    let mut d = [[0.0; 6]; 4];
+    for (j, dj) in d.iter_mut().enumerate() {
+        for k in 0..6 {
+            let (r, f) = series_shift(k, j, a6);
+            dj[r] += c[k] * f;
+        }
+    }
+    Basis::Series {
+        c,
+        d,
+        terms: series_terms(alpha * duration_s),
+    }
 }
 
 /// `j`-th derivative of the series basis function `psi_k` in terms of `psi_r` values:
@@ -209,6 +258,7 @@ impl Segment {
         let basis = if uu < SERIES_SWITCH {
             let t = duration_s;
             let u6 = uu.powi(6);
+            let terms = series_terms(uu);
             // Scaled known coefficients c~_k = tau^(k)(0) T^k, k = 0..2.
             let known = [start.pos, start.vel * t, start.acc * t * t];
             let mut m = [[0.0; 3]; 3];
@@ -217,19 +267,19 @@ impl Segment {
             for j in 0..3 {
                 for k in 3..6 {
                     let (r, f) = series_shift(k, j, u6);
-                    m[j][k - 3] = f * psi(r, 1.0, u6);
+                    m[j][k - 3] = f * psi(r, 1.0, u6, terms);
                 }
                 let mut b = end.get(j) * tj;
                 for k in 0..3 {
                     let (r, f) = series_shift(k, j, u6);
-                    b -= known[k] * f * psi(r, 1.0, u6);
+                    b -= known[k] * f * psi(r, 1.0, u6, terms);
                 }
                 rhs[j] = b;
                 tj *= t;
             }
             let x = lu_solve(m, rhs).map_err(singular)?;
-            Basis::Series {
-                c: [
+            series_basis(
+                [
                     start.pos,
                     start.vel,
                     start.acc,
@@ -237,7 +287,9 @@ impl Segment {
                     x[1] / t.powi(4),
                     x[2] / t.powi(5),
                 ],
-            }
+                alpha,
+                duration_s,
+            )
         } else {
             let (g0, d0, e0, m0) = exp_basis(0.0, uu);
             let (g1, d1, e1, m1) = exp_basis(uu, uu);
@@ -279,14 +331,15 @@ impl Segment {
     /// The `j`-th time derivative `tau^(j)(t)` at local time `t` (s), any order `j`.
     pub fn derivative(&self, t: f64, j: usize) -> f64 {
         match self.basis {
-            Basis::Series { c } => {
+            Basis::Series { c, terms, .. } => {
                 // phi_k(t) = T^k psi_k(t/T) with U6 = (alpha T)^6; use T = 1 here:
                 // phi_k(t) = psi_k(t) with U6 = alpha^6.
                 let a6 = self.alpha.powi(6);
+                let phi = phis(t, a6, terms);
                 let mut s = 0.0;
                 for k in 0..6 {
                     let (r, f) = series_shift(k, j, a6);
-                    s += c[k] * f * psi(r, t, a6);
+                    s += c[k] * f * phi[r];
                 }
                 s
             }
@@ -312,20 +365,9 @@ impl Segment {
     /// `[tau, tau', tau'', tau''']` (position, velocity, acceleration, jerk) at local time `t` (s).
     pub fn kin(&self, t: f64) -> [f64; 4] {
         match self.basis {
-            Basis::Series { c } => {
-                let a6 = self.alpha.powi(6);
-                let mut phi = [0.0; 6];
-                for (k, p) in phi.iter_mut().enumerate() {
-                    *p = psi(k, t, a6);
-                }
-                let mut out = [0.0; 4];
-                for (j, o) in out.iter_mut().enumerate() {
-                    for k in 0..6 {
-                        let (r, f) = series_shift(k, j, a6);
-                        *o += c[k] * f * phi[r];
-                    }
-                }
-                out
+            Basis::Series { d, terms, .. } => {
+                let phi = phis(t, self.alpha.powi(6), terms);
+                std::array::from_fn(|j| (0..6).map(|r| d[j][r] * phi[r]).sum())
             }
             Basis::Exp { c } => {
                 let (g, d, e, m) = exp_basis(self.alpha * t, self.alpha * self.duration_s);
@@ -344,14 +386,42 @@ impl Segment {
     /// Fills `out[k]` with the state at local times `t_first + k * dt` (s).
     ///
     /// Same values as [`Self::state`] (to round-off, ~1e-13 relative over a few hundred
-    /// samples), but for the exponential basis the exponentials are advanced by constant
-    /// complex factors `e^(lambda dt)` instead of being re-evaluated: two exps and two
-    /// sin/cos per call instead of per sample.
+    /// samples), computed by exact one-step recurrences: for the exponential basis each
+    /// exponential is advanced by its constant factor `e^(lambda dt)` (two exps and two
+    /// sin/cos per call instead of per sample); for the series basis the 6-state
+    /// `(tau, ..., tau^(5))` is advanced by the exact transition matrix `Phi(dt)`.
     pub fn sample_into(&self, t_first: f64, dt: f64, out: &mut [Kin1]) {
         match self.basis {
-            Basis::Series { .. } => {
-                for (k, o) in out.iter_mut().enumerate() {
-                    *o = self.state(t_first + k as f64 * dt);
+            Basis::Series { terms, .. } => {
+                // Exact state transition of tau^(6) = alpha^6 tau over one step:
+                // x = (tau, ..., tau^(5)), x_{k+1} = Phi x_k, Phi[j][k] = phi_k^(j)(dt).
+                // Its eigenvalues are e^(alpha w dt), |.| <= e^(alpha dt), so over the
+                // segment (alpha T < 2) round-off grows by at most e^2.
+                let a6 = self.alpha.powi(6);
+                let ph = phis(dt, a6, terms);
+                let mut phi = [[0.0; 6]; 6];
+                for (j, row) in phi.iter_mut().enumerate() {
+                    for (k, v) in row.iter_mut().enumerate() {
+                        let (r, f) = series_shift(k, j, a6);
+                        *v = f * ph[r];
+                    }
+                }
+                let mut x: [f64; 6] = std::array::from_fn(|j| self.derivative(t_first, j));
+                for o in out.iter_mut() {
+                    *o = Kin1 {
+                        pos: x[0],
+                        vel: x[1],
+                        acc: x[2],
+                    };
+                    x = std::array::from_fn(|j| {
+                        let r = &phi[j];
+                        r[0] * x[0]
+                            + r[1] * x[1]
+                            + r[2] * x[2]
+                            + r[3] * x[3]
+                            + r[4] * x[4]
+                            + r[5] * x[5]
+                    });
                 }
             }
             Basis::Exp { c } => {
@@ -671,8 +741,8 @@ mod tests {
             Segment {
                 alpha,
                 duration_s: tt,
-                basis: Basis::Series {
-                    c: [
+                basis: series_basis(
+                    [
                         s.pos,
                         s.vel,
                         s.acc,
@@ -680,7 +750,9 @@ mod tests {
                         x[1] / tt.powi(4),
                         x[2] / tt.powi(5),
                     ],
-                },
+                    alpha,
+                    tt,
+                ),
             }
         } else {
             let (g0, d0, e0, m0) = exp_basis(0.0, uu);
