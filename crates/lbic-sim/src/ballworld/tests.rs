@@ -86,45 +86,141 @@ fn launcher_balls_reach_the_arm_at_the_papers_times() {
     assert!(q0min > -40.0 && q0max < 40.0);
 }
 
+/// Runs the EKF over the samples captured up to `until_s` and predicts the apex.
+fn predict_until(
+    ball: &SimulatedBall,
+    ekf: &lbic_ball::Ekf,
+    until_s: f64,
+) -> (lbic_ball::ApexPrediction, lbic_ball::EkfState) {
+    let mut st = lbic_ball::EkfState::default();
+    for m in ball.measurements.iter().filter(|m| m.t_s <= until_s) {
+        ekf.update(&mut st, m.t_s, m.p_m);
+    }
+    let pred = lbic_ball::predict_apex(
+        &ekf.params().model,
+        &st.x,
+        &st.p,
+        st.t_s,
+        st.has_bounced(),
+        &lbic_ball::PredictParams::default(),
+    )
+    .unwrap();
+    (pred, st)
+}
+
 #[test]
-#[ignore]
-fn tune_launcher() {
-    for z0 in [0.5, 0.6, 0.7] {
-        for vy in [-3.6, -4.0, -4.4] {
-            for vz in [2.6, 3.0, 3.4] {
-                for wx in [-60.0, -120.0] {
-                    let mut p = TruthParams::default();
-                    p.gamma_jitter_sd = 0.0;
-                    let l = BallState {
-                        p: nalgebra::Vector3::new(0.05, 3.3, z0),
-                        v: nalgebra::Vector3::new(-0.05, vy, vz),
-                        w: nalgebra::Vector3::new(wx, 0.0, 0.0),
-                    };
-                    let mut rng = lbic_core::rng_for(1, "x");
-                    let tr = simulate_truth(&l, &p, None, &mut rng).unwrap();
-                    let e = tr.events.first().unwrap();
-                    let ap = tr.apex_after_first_bounce();
-                    let maxz = tr
-                        .samples
-                        .iter()
-                        .filter(|s| s.0 < e.t_s)
-                        .map(|s| s.1.p.z)
-                        .fold(0.0, f64::max);
-                    if let Some((t, s)) = ap {
-                        let d = (s.p.x.powi(2) + s.p.y.powi(2) + (s.p.z - 1.21).powi(2)).sqrt();
-                        println!(
-                            "z0 {z0} vy {vy} vz {vz} wx {wx}: {:?} at t {:.3} y {:.2} | apex t {t:.3} p ({:.2},{:.2},{:.3}) v {:.2} d {d:.2} | peak {maxz:.2}",
-                            e.kind,
-                            e.t_s,
-                            e.before.p.y,
-                            s.p.x,
-                            s.p.y,
-                            s.p.z,
-                            s.v.norm()
-                        );
-                    }
-                }
+fn ekf_on_simulated_vision_predicts_the_true_apex() {
+    let params = BallWorldParams::default();
+    let ekf = lbic_ball::Ekf::new(lbic_ball::EkfParams::default()).unwrap();
+    let mut errs = [Vec::new(), Vec::new()];
+    let (mut outliers_made, mut outliers_rejected, mut bad_accepted) = (0, 0, 0);
+    for i in 0..12 {
+        let ball = simulate_ball(&params, 11, i, None).unwrap();
+        let tb = ball.truth.first_bounce().unwrap().t_s;
+        let (t_apex, apex) = ball.truth.apex_after_first_bounce().unwrap();
+        for (k, until) in [tb, tb - 0.2].into_iter().enumerate() {
+            let (pred, st) = predict_until(&ball, &ekf, until);
+            let d = ((pred.apex_m[0] - apex.p.x).powi(2)
+                + (pred.apex_m[1] - apex.p.y).powi(2)
+                + (pred.apex_m[2] - apex.p.z).powi(2))
+            .sqrt();
+            errs[k].push((
+                d,
+                (pred.t_apex_s - t_apex).abs(),
+                pred.apex_cov_m2[0][0] + pred.apex_cov_m2[1][1] + pred.apex_cov_m2[2][2],
+            ));
+            if k == 0 {
+                outliers_made += ball
+                    .measurements
+                    .iter()
+                    .filter(|m| m.is_outlier && m.t_s <= until)
+                    .count();
+                outliers_rejected += st.counts.rejected_outlier;
+                bad_accepted += st.counts.restarts_new_ball + st.counts.restarts_diverged;
             }
         }
     }
+    for (k, e) in errs.iter_mut().enumerate() {
+        e.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let med = e[e.len() / 2];
+        println!(
+            "from {}: apex error median {:.3} m (time {:.4} s), worst {:.3} m; predicted sd median {:.3} m",
+            ["bounce", "0.2 s before"][k],
+            med.0,
+            med.1,
+            e[e.len() - 1].0,
+            med.2.sqrt()
+        );
+        // The filter's model (kd 0.1062, no spin) is not the truth's (kd 0.129,
+        // Magnus with backspin): the error grows with the prediction horizon.
+        assert!(med.0 < [0.05, 0.1][k], "median apex error {}", med.0);
+        assert!(med.1 < 0.02, "median apex time error {}", med.1);
+    }
+    println!(
+        "outliers generated {outliers_made}, rejected {outliers_rejected}, restarts {bad_accepted}"
+    );
+    assert!(outliers_rejected as usize >= outliers_made.saturating_sub(1));
+}
+
+#[test]
+fn impact_fit_recovers_the_true_gamma_from_simulated_vision() {
+    let mut params = BallWorldParams::default();
+    params.truth.gamma_jitter_sd = 0.0;
+    params.launcher.spin_radps = [0.0; 3];
+    params.launcher.spin_sd_radps = [0.0; 3];
+    params.vision.outlier_prob = 0.0;
+    // Spread the launch directions so that the v- are not collinear.
+    params.launcher.velocity_sd_mps = [0.4, 0.5, 0.3];
+    let mut trs = Vec::new();
+    for i in 0..30 {
+        let b = simulate_ball(&params, 5, i, None).unwrap();
+        let t = b.measurements.iter().map(|m| m.t_s).collect();
+        let p = b.measurements.iter().map(|m| m.p_m).collect();
+        trs.push(lbic_ball::Trajectory::from_samples(
+            &format!("sim{i}"),
+            lbic_ball::data::Layout::Aimy2023,
+            t,
+            p,
+        ));
+    }
+    let opts = lbic_ball::FitOptions {
+        segment: lbic_ball::segment::SegmentParams {
+            flight: params.truth.flight,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let rep = lbic_ball::fit_impact(&trs, &opts).unwrap();
+    let truth = lbic_ball::params::rows_to_mat(&lbic_ball::params::FACTS_GAMMA);
+    let err = (lbic_ball::params::rows_to_mat(&rep.gamma) - truth)
+        .abs()
+        .max();
+    println!(
+        "fit on simulated vision: used {} of 30, cond {:.1}, max entry error {err:.4}, Gamma {:.3?}",
+        rep.used, rep.condition_number, rep.gamma
+    );
+    // Skipped balls are the ones the wide spread sends into the net or off the table.
+    println!("skipped: {:?}", rep.skipped);
+    assert!(rep.used >= 20);
+    assert!(err < 0.05, "max entry error {err}");
+}
+
+#[test]
+fn simulation_is_deterministic_per_seed() {
+    let p = BallWorldParams::default();
+    let a = simulate_ball(&p, 3, 0, None).unwrap();
+    let b = simulate_ball(&p, 3, 0, None).unwrap();
+    let c = simulate_ball(&p, 4, 0, None).unwrap();
+    assert_eq!(a.measurements, b.measurements);
+    assert_ne!(a.measurements, c.measurements);
+    // Vision stamps increase and follow the rate; latency is applied.
+    assert!(a.measurements.windows(2).all(|w| w[1].t_s > w[0].t_s));
+    assert!(
+        a.measurements
+            .iter()
+            .all(|m| (m.available_s - m.t_s - p.vision.latency_s).abs() < 1e-12)
+    );
+    let n_expected =
+        ((a.truth.samples.last().unwrap().0 - p.vision.first_frame_s) * p.vision.rate_hz) as usize;
+    assert!(a.measurements.len() < n_expected && a.measurements.len() > n_expected * 8 / 10);
 }
