@@ -70,6 +70,30 @@ impl Default for BounceDetection {
     }
 }
 
+impl BounceDetection {
+    /// Checks the fields: finite bounce height, positive tolerances and window.
+    pub fn validate(&self) -> Result<(), BallTrajectoryError> {
+        if !self.bounce_z_m.is_finite() {
+            return Err(BallTrajectoryError::Invalid(format!(
+                "bounce_z_m = {} must be finite (m)",
+                self.bounce_z_m
+            )));
+        }
+        for (f, v) in [
+            ("tol_m", self.tol_m),
+            ("apex_drop_m", self.apex_drop_m),
+            ("fit_half_window_s", self.fit_half_window_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(BallTrajectoryError::Invalid(format!(
+                    "{f} = {v} must be finite and > 0"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Least-squares fit `y = c0 + c1 s + c2 s^2` (`s = t - t_ref`), via the 3x3 normal
 /// equations solved by LU. Returns `None` if degenerate.
 fn fit_poly(ts: &[f64], ys: &[f64], t_ref: f64, degree: usize) -> Option<[f64; 3]> {
@@ -101,6 +125,7 @@ pub fn interception_from_ball(
     samples: &[BallSample],
     det: &BounceDetection,
 ) -> Result<Interception, BallTrajectoryError> {
+    det.validate()?;
     if samples.len() < 5 {
         return Err(BallTrajectoryError::Invalid(format!(
             "{} samples, need at least 5",
@@ -632,6 +657,9 @@ mod tests {
             interception_from_ball(&s[..3], &det),
             Err(BallTrajectoryError::Invalid(_))
         ));
+        let bad = BounceDetection { tol_m: -1.0, ..det };
+        let e = interception_from_ball(&s, &bad).unwrap_err().to_string();
+        assert!(e.contains("tol_m"), "{e}");
     }
 
     #[test]
