@@ -57,11 +57,39 @@ pub fn cylinder_from_joint(geom: &ArmGeometry, j: &Kin3) -> Kin3 {
 
 /// Cylinder state to joint state on the elbow branch `q2 >= 0`.
 ///
-/// Fails if `(eta, xi)` is out of reach or the Jacobian is singular (arm stretched).
+/// Position by the planar IK (`cos q2 = (d^2 - l1^2 - l2^2) / (2 l1 l2)`, q2 = acos), with
+/// `q1 = atan2(eta k1 - xi k2, xi k1 + eta k2)` where `k1 = l1 + l2 cos q2`, `k2 = l2 sin q2`
+/// (one atan2 instead of two, since `k1^2 + k2^2 = d^2`). The Jacobian and its derivative are
+/// written in `(eta, xi)` and the forearm direction, so no further trigonometry is needed:
+/// `J = [[xi, l2 c12], [-eta, -l2 s12]]`, `dJ = [[dxi, -l2 s12 w], [-deta, -l2 c12 w]]`,
+/// `w = dq1 + dq2`. Rates `dq = J^-1 dc`, accelerations `ddq = J^-1 (ddc - dJ dq)`.
+///
+/// Fails if `(eta, xi)` is out of reach or the Jacobian is singular (arm stretched or folded).
 pub fn joint_from_cylinder(geom: &ArmGeometry, c: &Kin3) -> Result<Kin3, ArmError> {
-    let [q1, q2] = geom.planar_ik(c.pos[1], c.pos[2])?;
+    let (l1, l2) = (geom.l1_m, geom.l2_m);
+    let [theta, eta, xi] = c.pos;
+    let d2 = eta * eta + xi * xi;
+    let d = d2.sqrt();
+    let (min_m, max_m) = ((l1 - l2).abs(), l1 + l2);
+    if !d.is_finite() || d > max_m || d < min_m {
+        let excess_m = if d > max_m { d - max_m } else { min_m - d };
+        return Err(ArmError::Unreachable {
+            distance_m: d,
+            min_m,
+            max_m,
+            excess_m,
+        });
+    }
+    let c2 = ((d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
+    let s2 = (1.0 - c2 * c2).sqrt();
+    let q2 = s2.atan2(c2);
     geom.check_regular(q2)?;
-    let jac = geom.jacobian_planar(q1, q2);
+    let (k1, k2) = (l1 + l2 * c2, l2 * s2);
+    let (sy, cx) = (eta * k1 - xi * k2, xi * k1 + eta * k2);
+    let q1 = sy.atan2(cx);
+    let (s1, c1) = (sy / d2, cx / d2);
+    let (s12, c12) = ((eta - l1 * s1) / l2, (xi - l1 * c1) / l2);
+    let jac = [[xi, l2 * c12], [-eta, -l2 * s12]];
     let det = jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0];
     let solve = |b: [f64; 2]| {
         [
@@ -70,14 +98,14 @@ pub fn joint_from_cylinder(geom: &ArmGeometry, c: &Kin3) -> Result<Kin3, ArmErro
         ]
     };
     let dq = solve([c.vel[1], c.vel[2]]);
-    let jd = geom.jacobian_planar_dot(q1, q2, dq[0], dq[1]);
-    let rhs = [
+    let w = dq[0] + dq[1];
+    let jd = [[c.vel[2], -l2 * s12 * w], [-c.vel[1], -l2 * c12 * w]];
+    let ddq = solve([
         c.acc[1] - (jd[0][0] * dq[0] + jd[0][1] * dq[1]),
         c.acc[2] - (jd[1][0] * dq[0] + jd[1][1] * dq[1]),
-    ];
-    let ddq = solve(rhs);
+    ]);
     Ok(Kin3 {
-        pos: [c.pos[0], q1, q2],
+        pos: [theta, q1, q2],
         vel: [c.vel[0], dq[0], dq[1]],
         acc: [c.acc[0], ddq[0], ddq[1]],
     })
@@ -179,6 +207,31 @@ mod tests {
                 Ok(())
             })
             .unwrap();
+    }
+
+    #[test]
+    fn fast_inverse_agrees_with_planar_ik_and_jacobian() {
+        let g = ArmGeometry::default();
+        for &(eta, xi, v, a) in &[
+            (0.52, 0.54, [0.3, -1.0, 2.0], [4.0, 10.0, -7.0]),
+            (0.70, -0.14, [-6.0, 0.0, 0.5], [50.0, -20.0, 3.0]),
+            (0.20, 0.10, [1.0, 0.2, -0.2], [0.0, 1.0, 1.0]),
+        ] {
+            let c = Kin3 {
+                pos: [0.2, eta, xi],
+                vel: v,
+                acc: a,
+            };
+            let j = joint_from_cylinder(&g, &c).unwrap();
+            let [q1, q2] = g.planar_ik(eta, xi).unwrap();
+            assert!((j.pos[1] - q1).abs() < 1e-12 && (j.pos[2] - q2).abs() < 1e-12);
+            // velocities satisfy dc = J(q) dq with the trigonometric Jacobian
+            let jac = g.jacobian_planar(q1, q2);
+            for r in 0..2 {
+                let dc = jac[r][0] * j.vel[1] + jac[r][1] * j.vel[2];
+                assert!((dc - v[r + 1]).abs() < 1e-10);
+            }
+        }
     }
 
     #[test]
