@@ -215,13 +215,16 @@ pub fn parse_trajectory(
     })
 }
 
+/// Trajectories loaded from a folder and the files skipped, `(path, reason)`.
+pub type LoadedDir = (Vec<Trajectory>, Vec<(String, String)>);
+
 /// Loads every trajectory CSV under `dir` (recursively, sorted by path), skipping
 /// files that are not trajectories. Returns the trajectories and the skipped
 /// files with their reasons.
 pub fn load_dir(
     dir: &Path,
     rate_hz: Option<f64>,
-) -> Result<(Vec<Trajectory>, Vec<(String, String)>), BallError> {
+) -> Result<LoadedDir, BallError> {
     let mut files = Vec::new();
     collect_csv(dir, &mut files).map_err(|source| BallError::Io {
         path: dir.display().to_string(),

@@ -353,7 +353,7 @@ impl Ekf {
     /// with the bounce time if one lies in between.
     pub fn predict_to(&self, st: &EkfState, t_s: f64) -> (Vector6<f64>, Matrix6<f64>, Option<f64>) {
         let dt = t_s - st.t_s;
-        if !(dt > 0.0) {
+        if dt.is_nan() || dt <= 0.0 {
             return (st.x, st.p, None);
         }
         let step = self.params.model.propagate(&st.x, st.t_s, dt);
@@ -445,7 +445,7 @@ impl Ekf {
                     return UpdateOutcome::Restarted(ReinitReason::Diverged);
                 };
                 let nis = (y.transpose() * s_inv * y)[(0, 0)];
-                if !(nis <= pr.gate_chi2) {
+                if nis.is_nan() || nis > pr.gate_chi2 {
                     st.consecutive_outliers += 1;
                     if st.consecutive_outliers > pr.max_consecutive_outliers {
                         st.counts.restarts_diverged += 1;

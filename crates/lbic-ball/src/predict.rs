@@ -7,9 +7,10 @@
 //! covariance and the time variance are their sample moments with weights 1/(2n).
 //! Points that find no apex (they miss the table) are counted, not used.
 //!
-//! Cost: 13 roll-outs of about 0.3-0.6 s at `dt_s` = 2 ms (RK4, ~250 steps each),
-//! well under a millisecond in an optimised build: one call of [`predict_apex`] is
-//! "one 60 Hz prediction".
+//! Cost: 13 roll-outs of about 0.3-0.6 s at `dt_s` = 2 ms (RK4, ~250 steps each,
+//! no Jacobians): about 0.22 ms per call in a release build on this machine
+//! (1.3 % of a 60 Hz period; 17 us without the uncertainty), see
+//! `examples/bench_predict.rs`. One call of [`predict_apex`] is "one 60 Hz prediction".
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
@@ -123,40 +124,66 @@ pub fn rollout_to_apex(
     if bounced && x[5] <= 0.0 {
         return Err(PredictError::PastApex);
     }
-    let mut cur = *x;
+    // Lean roll-out (no Jacobians): RK4 steps of the spin-free model, the bounce
+    // located inside its step as in `BallModel::propagate`.
+    let fl = model.flight;
+    let zc = model.bounce_plane_z_m();
+    let gamma = model.impact.gamma_matrix();
+    let mut cur = to_state(x);
     let mut t = t_s;
     let mut bounce: Option<(f64, Vector3<f64>)> = None;
     let mut after = bounced;
     let n = (pp.horizon_s / pp.dt_s).ceil() as usize;
     for _ in 0..n {
-        let step = model.propagate(&cur, t, pp.dt_s);
-        if let Some(tb) = step.bounce_t_s {
-            if !after {
-                let before = model.propagate(&cur, t, tb - t).x;
-                bounce = Some((tb, Vector3::new(before[0], before[1], before[2])));
-                after = true;
+        let mut next = rk4_step(&cur, pp.dt_s, &fl);
+        if !after {
+            let (g0, g1) = (cur.p.z - zc, next.p.z - zc);
+            let crossing = g0 > -1e-9 && g1 < 0.0;
+            let penetrated = g0 <= -1e-9 && g0 > -model.max_penetration_m && cur.v.z < 0.0;
+            if crossing || penetrated {
+                let tau = if crossing {
+                    locate_root(
+                        |u| rk4_step(&cur, u, &fl).p.z - zc,
+                        0.0,
+                        pp.dt_s,
+                        g0.max(f64::MIN_POSITIVE),
+                        g1,
+                        1e-10,
+                    )
+                } else {
+                    0.0
+                };
+                let mut before = rk4_step(&cur, tau, &fl);
+                if model.table.over_table(before.p.x, before.p.y) && before.v.z < 0.0 {
+                    bounce = Some((t + tau, before.p));
+                    after = true;
+                    before.v = gamma * before.v;
+                    next = rk4_step(&before, pp.dt_s - tau, &fl);
+                    // The apex cannot lie inside the bounce step (vz jumps up).
+                    cur = next;
+                    t += pp.dt_s;
+                    continue;
+                }
             }
         }
-        if after && step.bounce_t_s.is_none() && cur[5] > 0.0 && step.x[5] <= 0.0 {
-            let s0 = to_state(&cur);
-            let fl = model.flight;
+        if after && cur.v.z > 0.0 && next.v.z <= 0.0 {
             let tau = locate_root(
-                |u| rk4_step(&s0, u, &fl).v.z,
+                |u| rk4_step(&cur, u, &fl).v.z,
                 0.0,
                 pp.dt_s,
-                cur[5],
-                step.x[5],
+                cur.v.z,
+                next.v.z,
                 1e-9,
             );
-            let apex = from_state(&rk4_step(&s0, tau, &fl));
+            let apex = from_state(&rk4_step(&cur, tau, &fl));
             return Ok((t + tau, apex, bounce));
         }
-        cur = step.x;
+        cur = next;
         t += pp.dt_s;
-        if !cur.iter().all(|v| v.is_finite()) {
+        if !cur.is_finite() {
             return Err(PredictError::NonFiniteState);
         }
-        if !after && cur[2] < model.bounce_plane_z_m() - 0.5 {
+        if !after && cur.p.z < zc - 0.5 {
             break;
         }
     }

@@ -118,7 +118,7 @@ pub fn fit_arc(ts: &[f64], zs: &[[f64; 3]], flight: &FlightParams) -> Option<Arc
     let zv: Vec<Vector3<f64>> = zs.iter().map(|z| Vector3::new(z[0], z[1], z[2])).collect();
     let n = ts.len() - 1;
     let dt = ts[n] - t0;
-    if !(dt > 0.0) {
+    if dt.is_nan() || dt <= 0.0 {
         return None;
     }
     // Start: chord velocity with the gravity correction.

@@ -1,6 +1,8 @@
 //! EKF consistency against a simulated truth that follows the filter's own
 //! assumptions, and rejection of bad measurements.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use lbic_ball::ekf::{EkfCounts, ReinitReason, RejectReason};
 use lbic_ball::{BallModel, Ekf, EkfParams, EkfState, UpdateOutcome};
 use nalgebra::{Matrix6, Vector3, Vector6};

@@ -1,5 +1,7 @@
 //! The impact fit recovers a known Gamma from simulated bounces.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use lbic_ball::contact::{ContactParams, World};
 use lbic_ball::data::{Layout, Trajectory};
 use lbic_ball::impact_fit::{FitOptions, Regularisation, fit_impact};

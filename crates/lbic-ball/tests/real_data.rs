@@ -4,6 +4,8 @@
 //! close to the apex the data shows. The full measurement run (all trajectories,
 //! leave-one-out Gamma, medians and 90th percentiles) is `examples/real_data.rs`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 

@@ -7,13 +7,15 @@
 //! towards -y) chosen so that with the lab's ball model the bounce lands on the
 //! robot's half and the apex after it comes 0.85-0.96 s after launch, 0.09-0.19 m
 //! below the shoulder (0, 0, 1.21) and 0.5-0.9 m from it (checked by the tests of
-//! this module). The spreads are those of the recorded launchers (see the
-//! `launcher_spread` example of lbic-ball, which fits a ballistic arc to the first
-//! 0.1 s of every recorded trajectory): within-set standard deviations of the
-//! fitted launch velocity in /work/shared/data were about
-//! robot_ball_2022: (0.068, 0.17, 0.27) m/s; launcher_2019 sets: vx 0.04-0.10,
-//! vy 0.14-0.27, vz 0.10-0.20 m/s; aimy_2023 per setting: 0.05-0.2 m/s;
-//! launch positions vary by about 0.01 m. Spin is not observed in the data;
+//! this module). The spreads are those of the recorded launchers, from the
+//! `launcher_spread` example of lbic-ball (a drag-model arc fitted to the first
+//! 0.1 s of every trajectory in /work/shared/data; within-set standard deviations
+//! of the fitted initial velocity, m/s): launcher_2019 ball_gun_pos_1..3
+//! (0.07-0.08, 0.10-0.17, 0.13-0.16), new_ball_gun (0.04, 0.25, 0.41),
+//! robot_ball_2022 (0.06, 0.20, 0.32), aimy_2023 per setting (0.05-0.10 lateral
+//! and along-flight, 0.13-0.22 vertical); first-detection positions vary by
+//! 0.01-0.02 m (lateral and vertical). Defaults: the launcher_2019 sets, velocity
+//! sd (0.07, 0.15, 0.13) m/s, position sd 0.01 m. Spin is not observed in the data;
 //! a moderate backspin with 20 % spread is assumed.
 
 use lbic_ball::{BallState, ParamError};
@@ -38,6 +40,10 @@ pub struct LauncherParams {
     pub spin_radps: [f64; 3],
     /// Per-axis standard deviation of the spin, rad/s.
     pub spin_sd_radps: [f64; 3],
+    /// Standard deviation of a random re-aim of the launcher about the vertical,
+    /// rad (0: one setting, the recorded spread; see [`LauncherParams::paper_spread`]).
+    /// The drawn yaw rotates the launch velocity and spin about z.
+    pub aim_yaw_sd_rad: f64,
 }
 
 impl Default for LauncherParams {
@@ -46,14 +52,25 @@ impl Default for LauncherParams {
             position_m: [0.0, 3.3, 0.70],
             position_sd_m: [0.01, 0.01, 0.01],
             velocity_mps: [0.0, -4.2, 3.1],
-            velocity_sd_mps: [0.07, 0.17, 0.12],
+            velocity_sd_mps: [0.07, 0.15, 0.13],
             spin_radps: [-80.0, 0.0, 0.0],
             spin_sd_radps: [16.0, 5.0, 5.0],
+            aim_yaw_sd_rad: 0.0,
         }
     }
 }
 
 impl LauncherParams {
+    /// A launcher re-aimed between shots (yaw sd 0.07 rad) so that the apex points
+    /// spread over q0 of about -30..+30 deg as the paper's 43 interception points;
+    /// the other spreads are the recorded ones.
+    pub fn paper_spread() -> Self {
+        Self {
+            aim_yaw_sd_rad: 0.07,
+            ..Self::default()
+        }
+    }
+
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ParamError> {
         let fields: [(&'static str, &[f64; 3], bool); 6] = [
@@ -80,6 +97,13 @@ impl LauncherParams {
                 }
             }
         }
+        if !(self.aim_yaw_sd_rad.is_finite() && (0.0..0.5).contains(&self.aim_yaw_sd_rad)) {
+            return Err(ParamError {
+                field: "launcher.aim_yaw_sd_rad",
+                value: self.aim_yaw_sd_rad,
+                bound: "in [0, 0.5)",
+            });
+        }
         Ok(())
     }
 
@@ -97,6 +121,15 @@ impl LauncherParams {
         let p = draw(&self.position_m, &self.position_sd_m, rng);
         let v = draw(&self.velocity_mps, &self.velocity_sd_mps, rng);
         let w = draw(&self.spin_radps, &self.spin_sd_radps, rng);
-        BallState { p, v, w }
+        let yaw = match Normal::new(0.0, self.aim_yaw_sd_rad) {
+            Ok(n) if self.aim_yaw_sd_rad > 0.0 => n.sample(rng),
+            _ => 0.0,
+        };
+        let r = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
+        BallState {
+            p,
+            v: r * v,
+            w: r * w,
+        }
     }
 }

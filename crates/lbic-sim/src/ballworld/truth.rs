@@ -81,23 +81,22 @@ impl TruthParams {
     /// Contact parameters with this ball's seeded Gamma variation.
     pub fn jittered_contacts<R: Rng + ?Sized>(&self, rng: &mut R) -> ContactParams {
         let mut c = self.contacts;
-        if let TableBounce::Linear(m) = &mut c.table {
-            if self.gamma_jitter_sd > 0.0 {
-                if let Ok(n) = Normal::new(0.0, self.gamma_jitter_sd) {
-                    for i in 0..3 {
-                        for j in 0..3 {
-                            let e: f64 = n.sample(rng);
-                            if i == j {
-                                m.gamma[i][j] *= 1.0 + e
-                            } else {
-                                m.gamma[i][j] += 0.5 * e
-                            }
-                        }
+        if let (TableBounce::Linear(m), Ok(n)) =
+            (&mut c.table, Normal::new(0.0, self.gamma_jitter_sd))
+            && self.gamma_jitter_sd > 0.0
+        {
+            for i in 0..3 {
+                for j in 0..3 {
+                    let e: f64 = n.sample(rng);
+                    if i == j {
+                        m.gamma[i][j] *= 1.0 + e
+                    } else {
+                        m.gamma[i][j] += 0.5 * e
                     }
-                    // Keep the bounce physical.
-                    m.gamma[2][2] = m.gamma[2][2].clamp(-1.0, -0.3);
                 }
             }
+            // Keep the bounce physical.
+            m.gamma[2][2] = m.gamma[2][2].clamp(-1.0, -0.3);
         }
         c
     }
