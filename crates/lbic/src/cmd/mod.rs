@@ -18,5 +18,6 @@ pub fn sim_plant(seed: u64) -> Result<Box<dyn Plant>> {
 pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
     let mut v = Vec::new();
     v.extend(sysid::benches(reps)?);
+    v.extend(plan::benches(reps)?);
     Ok(v)
 }
