@@ -63,6 +63,38 @@ fn main() {
     for t in trajs {
         sets.entry(set_name(&t)).or_default().push(t);
     }
+    // Pooled per frame (FACTS: pool the sets of one frame for conditioning).
+    for frame in ["aimy_2023", "launcher_2019"] {
+        let pooled: Vec<Trajectory> = sets
+            .iter()
+            .filter(|(n, _)| n.starts_with(frame))
+            .flat_map(|(_, v)| v.iter().cloned())
+            .collect();
+        if let (Ok(f), Ok(r)) = (
+            fit_impact(&pooled, &FitOptions::default()),
+            fit_impact(
+                &pooled,
+                &FitOptions {
+                    regularisation: Some(Regularisation::default()),
+                    ..FitOptions::default()
+                },
+            ),
+        ) {
+            println!(
+                "\n== pooled {frame}: used {} skipped {}, cond {:.1}, residual rms {:.3?} m/s",
+                f.used,
+                f.skipped.len(),
+                f.condition_number,
+                f.residual_rms_mps
+            );
+            for (a, b) in f.gamma.iter().zip(&r.gamma) {
+                println!(
+                    "    plain [{:8.4} {:8.4} {:8.4}]   regularised [{:8.4} {:8.4} {:8.4}]",
+                    a[0], a[1], a[2], b[0], b[1], b[2]
+                );
+            }
+        }
+    }
     let mut all_err = [Vec::new(), Vec::new()];
     for (name, ts) in &sets {
         println!("\n== {name}: {} trajectories", ts.len());

@@ -35,6 +35,30 @@ pub enum Layout {
     RobotBall2022,
 }
 
+impl Layout {
+    /// Median bounce-plane height (ball centre at table contact) of this layout's
+    /// frame, m, measured by `examples/real_data.rs` (arc crossings at the bounce):
+    /// aimy_2023 0.760, launcher_2019 -0.441, robot_ball_2022 0.777 (the README
+    /// gives the table surface near 0.78 there). A fallback for trajectories
+    /// without a visible bounce.
+    pub fn default_bounce_plane_z_m(self) -> f64 {
+        match self {
+            Layout::Aimy2023 => 0.760,
+            Layout::Launcher2019 => -0.441,
+            Layout::RobotBall2022 => 0.777,
+        }
+    }
+
+    /// Name of the recording frame of this layout (trajectories of one frame may be pooled).
+    pub fn frame_name(self) -> &'static str {
+        match self {
+            Layout::Aimy2023 => "aimy_2023",
+            Layout::Launcher2019 => "launcher_2019",
+            Layout::RobotBall2022 => "robot_ball_2022",
+        }
+    }
+}
+
 /// A recorded ball trajectory: time-stamped positions.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Trajectory {
@@ -215,16 +239,47 @@ pub fn parse_trajectory(
     })
 }
 
+/// Name of the data set of a trajectory: `launcher_2019/<set>`, `aimy_2023/<setting>`
+/// (file name without the trailing `_NNN`), or `robot_ball_2022`; other files: the frame name.
+pub fn set_name(t: &Trajectory) -> String {
+    let p = Path::new(&t.source);
+    let parent = p
+        .parent()
+        .and_then(|x| x.file_name())
+        .map(|x| x.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let stem = p
+        .file_stem()
+        .map(|x| x.to_string_lossy().to_string())
+        .unwrap_or_default();
+    match t.layout {
+        Layout::Launcher2019 => format!("launcher_2019/{parent}"),
+        Layout::Aimy2023 => format!(
+            "aimy_2023/{}",
+            stem.rsplit_once('_').map_or(stem.as_str(), |x| x.0)
+        ),
+        Layout::RobotBall2022 => "robot_ball_2022".to_string(),
+    }
+}
+
+/// Groups trajectories by [`set_name`] (sorted). Fit Gamma per group or per
+/// frame ([`Layout::frame_name`]): trajectories of different frames must not be pooled.
+pub fn group_by_set(ts: Vec<Trajectory>) -> std::collections::BTreeMap<String, Vec<Trajectory>> {
+    let mut m: std::collections::BTreeMap<String, Vec<Trajectory>> =
+        std::collections::BTreeMap::new();
+    for t in ts {
+        m.entry(set_name(&t)).or_default().push(t);
+    }
+    m
+}
+
 /// Trajectories loaded from a folder and the files skipped, `(path, reason)`.
 pub type LoadedDir = (Vec<Trajectory>, Vec<(String, String)>);
 
 /// Loads every trajectory CSV under `dir` (recursively, sorted by path), skipping
 /// files that are not trajectories. Returns the trajectories and the skipped
 /// files with their reasons.
-pub fn load_dir(
-    dir: &Path,
-    rate_hz: Option<f64>,
-) -> Result<LoadedDir, BallError> {
+pub fn load_dir(dir: &Path, rate_hz: Option<f64>) -> Result<LoadedDir, BallError> {
     let mut files = Vec::new();
     collect_csv(dir, &mut files).map_err(|source| BallError::Io {
         path: dir.display().to_string(),

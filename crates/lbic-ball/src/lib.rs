@@ -1,26 +1,43 @@
 //! Ball flight and contact models, the ball EKF, the impact-model fit and
 //! interception-point prediction (the paper's Sect. 3.1 and 3.4).
+//!
+//! Modules, bottom up:
+//! - [`params`], [`flight`]: `dv/dt = -kd |v| v + km (w x v) - g e_z` with FACTS'
+//!   numbers, RK4, the vacuum parabola;
+//! - [`contact`]: table (linear Gamma or friction law), net, floor and racket
+//!   contacts located in time inside each step (no tunnelling);
+//! - [`model`]: the filter's spin-free model on `x = (p, v)` with the bounce and the
+//!   saltation Jacobian;
+//! - [`ekf`]: the EKF (180 Hz), with gating, track restarts and rejection reasons;
+//! - [`predict`]: the apex after the first bounce with cubature uncertainty (60 Hz);
+//! - [`data`], [`segment`], [`impact_fit`], [`offline`]: recorded data, bounce
+//!   segmentation with arc fits, the least-squares Gamma, and predictions on files.
+//!
+//! Entry points for the CLI (`lbic ball ...`):
+//! - [`load_trajectory`]`(path, rate_hz) -> Trajectory`, [`load_dir`], [`data::group_by_set`];
+//! - [`fit_impact`]`(&[Trajectory], &FitOptions) -> FitReport` (fit per data set or frame);
+//! - [`offline::predict_apex`]`(&Trajectory, until_s, &PredictOptions) -> TrajectoryPrediction`
+//!   (`apex_m`, `t_apex_s` on the file's clock);
+//! - "one 60 Hz prediction" = [`predict_apex`] (see `examples/bench_predict.rs`).
 
 pub mod contact;
+pub mod data;
+pub mod ekf;
 pub mod error;
 pub mod flight;
+pub mod impact_fit;
+pub mod model;
+pub mod offline;
 pub mod params;
+pub mod predict;
+pub mod segment;
 
+pub use data::{Trajectory, load_dir, load_trajectory};
+pub use ekf::{Ekf, EkfParams, EkfState, UpdateOutcome};
 pub use error::{BallError, ParamError};
 pub use flight::BallState;
-pub use params::{FlightParams, ImpactModel, TableGeometry};
-pub mod model;
-pub use model::BallModel;
-pub mod ekf;
-pub use ekf::{Ekf, EkfParams, EkfState, UpdateOutcome};
-pub mod predict;
-pub use predict::{ApexPrediction, PredictParams, predict_apex};
-pub mod data;
-pub use data::{Trajectory, load_dir, load_trajectory};
-pub mod impact_fit;
-pub mod segment;
 pub use impact_fit::{FitOptions, FitReport, Regularisation, fit_impact};
-pub mod offline;
-pub use offline::{
-    PredictOptions, TrajectoryPrediction, observed_apex, predict_apex as predict_apex_on_trajectory,
-};
+pub use model::BallModel;
+pub use offline::{PredictOptions, TrajectoryPrediction, observed_apex};
+pub use params::{FlightParams, ImpactModel, TableGeometry};
+pub use predict::{ApexPrediction, PredictParams, predict_apex};

@@ -24,7 +24,8 @@ use crate::segment::{SegmentParams, find_bounce, fit_arc};
 pub struct PredictOptions {
     /// Filter parameters (its model's table is replaced as below).
     pub ekf: EkfParams,
-    /// Table top height of the frame, m (None: estimated from this trajectory's bounce).
+    /// Table top height of the frame, m (None: estimated from this trajectory's
+    /// bounce, or the layout's measured default when it shows none).
     pub table_top_z_m: Option<f64>,
     /// Whether the table is the bounded world-frame table (true: use `ekf.model.table`
     /// as is; false: an infinite plane at the table height, for recorded frames).
@@ -113,7 +114,8 @@ pub fn predict_apex(
     let zc = match opts.table_top_z_m {
         Some(z) => z + opts.ekf.model.flight.radius_m,
         None if opts.bounded_table => opts.ekf.model.bounce_plane_z_m(),
-        None => estimate_bounce_plane(tr, &opts.segment)?,
+        None => estimate_bounce_plane(tr, &opts.segment)
+            .unwrap_or_else(|_| tr.layout.default_bounce_plane_z_m()),
     };
     let mut dts: Vec<f64> = tr.t_s.windows(2).map(|w| w[1] - w[0]).collect();
     dts.sort_by(f64::total_cmp);
