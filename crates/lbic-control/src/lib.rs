@@ -6,6 +6,7 @@
 //! - [`lifted`]: the lifted matrices `A0`, `Bu`, `Bd` of the paper's Appendix B.
 //! - [`plant`]: [`TfPlant`], a [`lbic_core::Plant`] made of four transfer functions.
 //! - [`sysid`]: multisine excitation, best linear approximation, parametric fit.
+//! - [`ilc`]: iterative learning control with a Kalman filter on the repeatable disturbance.
 //! - [`pid`]: the discrete PID law and the FACTS gains.
 //! - [`linalg`]: the only module that touches the dense linear-algebra backend.
 
@@ -13,6 +14,7 @@
 
 pub mod complex;
 pub mod error;
+pub mod ilc;
 pub mod lifted;
 pub mod linalg;
 pub mod model_set;
@@ -24,6 +26,7 @@ pub mod tf;
 
 pub use complex::C64;
 pub use error::ControlError;
+pub use ilc::{Dof3Hold, Ilc, IlcConfig, IlcError, IlcOutcome, IlcRun};
 pub use lifted::LiftedModel;
 pub use model_set::ModelSet;
 pub use pid::{Pid, PidConfig, PidGains, PidState};

@@ -1,0 +1,245 @@
+//! Closed-loop tests of the ILC on linear plants.
+
+use super::*;
+use crate::plant::{TfPlant, TfPlantConfig};
+use crate::presets::{set_a, set_b};
+use lbic_core::{Observation, PlantError, PlantStats};
+
+/// A linear plant (nominal transfer functions) with a fixed, repeatable input
+/// disturbance `w_k` added to every command.
+struct InputDisturbed {
+    inner: TfPlant,
+    w: Vec<[f64; NUM_DOFS]>,
+    k: usize,
+}
+
+impl Plant for InputDisturbed {
+    fn reset(&mut self) -> Result<Observation, PlantError> {
+        self.k = 0;
+        self.inner.reset()
+    }
+    fn step(&mut self, u: &[f64; NUM_DOFS]) -> Result<Observation, PlantError> {
+        let w = self.w.get(self.k).copied().unwrap_or([0.0; NUM_DOFS]);
+        self.k += 1;
+        let v: [f64; NUM_DOFS] = std::array::from_fn(|i| u[i] + w[i]);
+        self.inner.step(&v)
+    }
+    fn rest_q_rad(&self) -> [f64; NUM_DOFS] {
+        self.inner.rest_q_rad()
+    }
+    fn stats(&self) -> PlantStats {
+        self.inner.stats()
+    }
+    fn name(&self) -> String {
+        "input-disturbed".into()
+    }
+}
+
+fn wide_plant_config(noise: f64) -> TfPlantConfig {
+    TfPlantConfig {
+        noise_std_rad: [noise; NUM_DOFS],
+        u_min: [-1e7; NUM_DOFS],
+        u_max: [1e7; NUM_DOFS],
+        ..TfPlantConfig::default()
+    }
+}
+
+/// Smooth bump references (rest at both ends, exactly at rest for the first five
+/// samples, which a delayed model cannot influence), lifted (index i at time i+1).
+fn bump_reference(q: usize, amp: [f64; 3]) -> Vec<Vec<f64>> {
+    let lead = 5;
+    (0..3)
+        .map(|d| {
+            (0..q)
+                .map(|i| {
+                    let s = (i + 1).saturating_sub(lead) as f64 / (q - lead) as f64;
+                    amp[d] * (0.5 - 0.5 * (std::f64::consts::TAU * s).cos()).powi(2)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn disturbance(q: usize) -> Vec<[f64; NUM_DOFS]> {
+    (0..q + 1)
+        .map(|k| {
+            let t = k as f64 * 0.01;
+            [
+                200.0 + 150.0 * (3.0 * t).sin(),
+                -120.0 + 80.0 * (5.0 * t).cos(),
+                90.0 * (2.0 * t).sin(),
+                50.0,
+            ]
+        })
+        .collect()
+}
+
+/// A filter that trusts the (noise-free) measurement: K -> Bd^{-1}.
+fn exact_config() -> IlcConfig {
+    IlcConfig {
+        iterations: 8,
+        sigma_d2: [1e-4; 3],
+        sigma_w2: [0.0; 3],
+        sigma_y2: [1e-16; 3],
+        sigma_02: [1e-4; 3],
+        u_min: [-1e6; NUM_DOFS],
+        u_max: [1e6; NUM_DOFS],
+        dof3: Dof3Hold::Zero,
+        converged_rad: 1e-12,
+        ..IlcConfig::default()
+    }
+}
+
+#[test]
+fn converges_to_machine_precision_on_nominal_plus_input_disturbance() {
+    let q = 150;
+    let y_des = bump_reference(q, [0.3, 0.25, -0.2]);
+    for models in [set_a(), set_b()] {
+        let inner = TfPlant::new(models.clone(), wide_plant_config(0.0)).unwrap();
+        let mut plant = InputDisturbed {
+            inner,
+            w: disturbance(q),
+            k: 0,
+        };
+        // Set B has delays (2, 2, 3): its first nd outputs cannot follow the reference;
+        // the bump reference is exactly zero there.
+        let ilc = Ilc::new(&exact_config(), &models, &y_des).unwrap();
+        let run = ilc.run(&mut plant, &mut |_| {}).unwrap();
+        let e = run.error_history_rad();
+        assert!(e[0] > 1e-3, "first trial should be off: {e:?}");
+        assert!(
+            matches!(run.outcome, IlcOutcome::Converged { iteration } if iteration <= 4),
+            "{:?} {e:?}",
+            run.outcome
+        );
+        assert!(*e.last().unwrap() < 1e-12, "{e:?}");
+        assert_eq!(run.star, run.iterations.len() - 1);
+        assert_eq!(run.plant_steps, (run.iterations.len() * q) as u64);
+    }
+}
+
+#[test]
+fn table_1_defaults_learn_on_a_noisy_linear_plant_inside_the_limits() {
+    let q = 200;
+    // DoF1 admits only +1800 units upwards; keep its bump small enough to stay unclipped.
+    let y_des = bump_reference(q, [0.4, 0.1, -0.3]);
+    let models = set_a();
+    let (lo, hi) = (IlcConfig::default().u_min, IlcConfig::default().u_max);
+    let cfg = TfPlantConfig {
+        noise_std_rad: [1e-4; NUM_DOFS],
+        u_min: lo,
+        u_max: hi,
+        seed: 4,
+        ..TfPlantConfig::default()
+    };
+    let mut plant = InputDisturbed {
+        inner: TfPlant::new(models.clone(), cfg).unwrap(),
+        w: disturbance(q),
+        k: 0,
+    };
+    let ilc_cfg = IlcConfig {
+        iterations: 12,
+        ..IlcConfig::default()
+    };
+    let ilc = Ilc::new(&ilc_cfg, &models, &y_des).unwrap();
+    let mut seen = 0;
+    let run = ilc
+        .run(&mut plant, &mut |p| {
+            assert_eq!(p.iteration, seen);
+            seen += 1;
+        })
+        .unwrap();
+    assert_eq!(run.outcome, IlcOutcome::IterationLimit);
+    let e = run.error_history_rad();
+    let per: Vec<[f64; 3]> = run.iterations.iter().map(|r| r.rms_rad).collect();
+    assert!(e[11] < 0.1 * e[0], "{e:?} {per:?}");
+    // Every command the ILC sent was inside the limits: the plant never had to clip.
+    assert_eq!(plant.stats().clipped, [0; NUM_DOFS]);
+    for r in &run.iterations {
+        for i in 0..3 {
+            assert!(r.u[i].iter().all(|&v| v >= lo[i] && v <= hi[i]));
+        }
+    }
+    let expect_time = 12.0 * (q as f64 * 0.01 + 1.5);
+    assert!((run.robot_time_s - expect_time).abs() < 1e-9);
+}
+
+#[test]
+fn unreachable_reference_is_clipped_not_sent_out_of_limits() {
+    let q = 100;
+    let y_des = bump_reference(q, [3.0, -3.0, 3.0]);
+    let models = set_a();
+    let c = IlcConfig {
+        iterations: 4,
+        ..IlcConfig::default()
+    };
+    let plant_cfg = TfPlantConfig {
+        u_min: c.u_min,
+        u_max: c.u_max,
+        ..TfPlantConfig::default()
+    };
+    let mut plant = TfPlant::new(models.clone(), plant_cfg).unwrap();
+    let ilc = Ilc::new(&c, &models, &y_des).unwrap();
+    let run = ilc.run(&mut plant, &mut |_| {}).unwrap();
+    assert!(run.iterations.iter().any(|r| r.clipped > 0));
+    assert_eq!(plant.stats().clipped, [0; NUM_DOFS]);
+}
+
+#[test]
+fn gain_mismatch_diverges_and_keeps_the_best_iterate() {
+    let q = 100;
+    let y_des = bump_reference(q, [0.05, 0.05, 0.05]);
+    let nominal = set_a();
+    // True plant has three times the nominal gain: u_{k+1} - u* = -2 (u_k - u*).
+    let tripled: [TransferFunction; 4] = std::array::from_fn(|i| {
+        let m = &nominal[i];
+        TransferFunction::new(
+            m.num().iter().map(|b| 3.0 * b).collect(),
+            m.den().to_vec(),
+            m.delay(),
+        )
+        .unwrap()
+    });
+    let mut plant = TfPlant::new(tripled, wide_plant_config(0.0)).unwrap();
+    let cfg = IlcConfig {
+        iterations: 20,
+        ..exact_config()
+    };
+    let ilc = Ilc::new(&cfg, &nominal, &y_des).unwrap();
+    let run = ilc.run(&mut plant, &mut |_| {}).unwrap();
+    match run.outcome {
+        IlcOutcome::Diverged {
+            at_iteration,
+            best_iteration,
+        } => {
+            assert_eq!(at_iteration, 5);
+            assert_eq!(best_iteration, 0);
+        }
+        o => panic!("expected divergence, got {o:?}"),
+    }
+    assert_eq!(run.star, 0);
+    assert_eq!(run.iterations.len(), 6);
+}
+
+#[test]
+fn rejects_bad_inputs_by_name() {
+    let models = set_a();
+    let e = Ilc::new(
+        &IlcConfig::default(),
+        &models,
+        &[vec![0.0; 5], vec![0.0; 4], vec![0.0; 5]],
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("DoF1"), "{e}");
+    let e = Ilc::new(
+        &IlcConfig::default(),
+        &models[..2],
+        &bump_reference(20, [0.1; 3]),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("models"), "{e}");
+    let zero_b0 = TransferFunction::new(vec![0.0, 1e-6], vec![1.0, -0.9], 0).unwrap();
+    let ms = [models[0].clone(), zero_b0, models[2].clone()];
+    let e = Ilc::new(&IlcConfig::default(), &ms, &bump_reference(20, [0.1; 3])).unwrap_err();
+    assert!(matches!(e, IlcError::SingularModel { dof: 1, .. }), "{e}");
+}
