@@ -1,0 +1,608 @@
+//! The arm simulator: muscles, friction, chain dynamics and sensors, stepped at 100 Hz
+//! with a fixed-step RK4 integration inside (default 1 kHz).
+//!
+//! Per control step (10 ms) with the command `u` (pressure units, per DoF):
+//! 1. refuse non-finite `u` ([`PlantError::NonFiniteCommand`]; nothing changes);
+//! 2. clip `u` to both muscles' limits and the ILC limits (`PressureLimits::clip`, counted);
+//! 3. commanded pressures `p_ago = anchor_ago + u`, `p_ant = anchor_ant - u`, held for the period;
+//! 4. a process-noise torque per DoF, `N(0, sigma^2)`, held for the period;
+//! 5. per substep `h = 0.01 / substeps`: valve delay `d` substeps, exact first-order lag
+//!    `p <- p_cmd + (p - p_cmd) exp(-h / tau_p)`, play-operator hysteresis `p_eff`, then one
+//!    RK4 step of `M(q) q'' + C q' + g = tau_muscle + tau_friction + tau_creep + tau_stop + tau_noise`
+//!    with `p_eff` interpolated linearly over the substep;
+//! 6. measure: `q_meas = res * round((q + n_q) / res)`, `qd + n_qd`, pressures `+ n_p`.
+//!
+//! Joint torques of DoF i (`s` the agonist sign, `r` the pulley radius, `L0` the muscle length):
+//! - contractions `eps_ago = eps_ago0 + s r (q - q_rest) / L0`, `eps_ant = eps_ant0 - s r (q - q_rest) / L0`;
+//! - muscles `tau_m = s r (F(p_eff_ago, eps_ago) - F(p_eff_ant, eps_ant))` (McKibben law, [`super::muscle`]);
+//! - friction `-(c0 + mu r (F_ago + F_ant)) sgn_s(qd / v_s) - d qd`, `sgn_s(x) = x / sqrt(1 + x^2)`; creep `-k (q - q_c)`, `q_c' = rate (q - q_c)`;
+//! - end stops `-k_s (q - q_max) - c_s qd` beyond a limit (never pulling back into the stop).
+//!
+//! The rest contractions `eps_ago0 = e + delta`, `eps_ant0 = e - delta` are solved at
+//! construction so that `tau_m(q_rest, anchors) = g(q_rest)`: the rest posture is an exact
+//! equilibrium (friction, creep and hysteresis vanish there once settled).
+
+use lbic_core::plant::check_finite;
+use lbic_core::{CONTROL_PERIOD_NS, NUM_DOFS, Observation, Plant, PlantError, PlantStats, TimeNs};
+
+use super::config::{ArmSimConfig, MAX_DELAY_PERIODS};
+use super::dynamics::{Chain, GRAVITY_MPS2};
+use super::error::SimError;
+use super::muscle::{McKibben, NUM_PLAYS, gauge_pa};
+use super::noise::NoiseStream;
+
+/// Length of the commanded-pressure ring (covers the largest valve delay).
+const RING: usize = MAX_DELAY_PERIODS as usize + 1;
+
+/// Pressures per DoF, `[agonist, antagonist]`, pressure units.
+pub type MusclePressures = [[f64; 2]; NUM_DOFS];
+
+/// The immutable, validated model: configuration plus derived constants.
+#[derive(Debug, Clone)]
+pub struct ArmModel {
+    cfg: ArmSimConfig,
+    chain: Chain,
+    laws: [McKibben; NUM_DOFS],
+    rest_contraction: [[f64; 2]; NUM_DOFS],
+    lag_decay: [f64; NUM_DOFS],
+    dt_s: f64,
+}
+
+/// The mutable state of one simulated arm.
+#[derive(Debug, Clone)]
+pub struct ArmState {
+    /// Time since the last reset, ns.
+    pub t_ns: TimeNs,
+    /// Joint angles, rad.
+    pub q_rad: [f64; NUM_DOFS],
+    /// Joint rates, rad/s.
+    pub dq_radps: [f64; NUM_DOFS],
+    /// Creep-element positions `q_c`, rad.
+    pub creep_q_rad: [f64; NUM_DOFS],
+    /// Actual (lagged) muscle pressures, pressure units.
+    pub pressure: MusclePressures,
+    /// Effective (hysteretic) pressures the force law sees, pressure units.
+    pub pressure_eff: MusclePressures,
+    /// Last valid clipped command, pressure units.
+    pub last_u: [f64; NUM_DOFS],
+    plays: [[[f64; NUM_PLAYS]; 2]; NUM_DOFS],
+    cmd_ring: [MusclePressures; RING],
+    steps_since_reset: u64,
+    tau_noise: [f64; NUM_DOFS],
+    rng_process: NoiseStream,
+    rng_sensor: NoiseStream,
+    stats: PlantStats,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Ode {
+    q: [f64; NUM_DOFS],
+    dq: [f64; NUM_DOFS],
+    c: [f64; NUM_DOFS],
+}
+
+impl Ode {
+    fn axpy(&self, h: f64, k: &Ode) -> Ode {
+        Ode {
+            q: std::array::from_fn(|i| self.q[i] + h * k.q[i]),
+            dq: std::array::from_fn(|i| self.dq[i] + h * k.dq[i]),
+            c: std::array::from_fn(|i| self.c[i] + h * k.c[i]),
+        }
+    }
+}
+
+impl ArmModel {
+    /// Validates `cfg` and derives the model (rest contractions solved for equilibrium).
+    pub fn new(cfg: ArmSimConfig) -> Result<Self, SimError> {
+        cfg.validate()?;
+        let g = if cfg.enable.gravity {
+            GRAVITY_MPS2
+        } else {
+            0.0
+        };
+        let chain = Chain::new(&cfg.chain, g);
+        let laws = cfg.dofs.map(|d| McKibben::new(&d.muscle));
+        let dt_s = cfg.dt_s();
+        let lag_decay = cfg.dofs.map(|d| (-dt_s / d.pressure_lag_s).exp());
+        let g_rest = chain.gravity_torques(&cfg.rest_q_rad);
+        let mut rest_contraction = [[0.0; 2]; NUM_DOFS];
+        for i in 0..NUM_DOFS {
+            let d = &cfg.dofs[i];
+            let pa = [
+                gauge_pa(cfg.pressures.anchor_ago[i]),
+                gauge_pa(cfg.pressures.anchor_ant[i]),
+            ];
+            let need = if cfg.enable.muscles { g_rest[i] } else { 0.0 };
+            let delta = solve_rest_offset(
+                &laws[i],
+                d.muscle.rest_mean_contraction,
+                d.pulley_radius_m,
+                d.agonist_sign,
+                pa,
+                need,
+            )
+            .map_err(|reason| SimError::RestNotHoldable {
+                dof: i,
+                torque_nm: need,
+                reason,
+            })?;
+            let e = d.muscle.rest_mean_contraction;
+            rest_contraction[i] = [e + delta, e - delta];
+        }
+        Ok(Self {
+            cfg,
+            chain,
+            laws,
+            rest_contraction,
+            lag_decay,
+            dt_s,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ArmSimConfig {
+        &self.cfg
+    }
+
+    /// The rigid-body chain.
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    /// Muscle contractions `[agonist, antagonist]` per DoF at the rest posture (solved).
+    pub fn rest_contractions(&self) -> [[f64; 2]; NUM_DOFS] {
+        self.rest_contraction
+    }
+
+    /// Integration step, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// The state at rest with the anchor pressures, settled (hysteresis and creep relaxed).
+    /// The noise streams are seeded from `cfg.seed`.
+    pub fn rest_state(&self) -> ArmState {
+        let anchors = self.anchor_pressures();
+        let plays = anchors.map(|pp| pp.map(|p| self.cfg.hysteresis.relaxed(p)));
+        ArmState {
+            t_ns: 0,
+            q_rad: self.cfg.rest_q_rad,
+            dq_radps: [0.0; NUM_DOFS],
+            creep_q_rad: self.cfg.rest_q_rad,
+            pressure: anchors,
+            pressure_eff: anchors,
+            last_u: [0.0; NUM_DOFS],
+            plays,
+            cmd_ring: [anchors; RING],
+            steps_since_reset: 0,
+            tau_noise: [0.0; NUM_DOFS],
+            rng_process: NoiseStream::new(self.cfg.seed, "arm-process-noise"),
+            rng_sensor: NoiseStream::new(self.cfg.seed, "arm-sensor-noise"),
+            stats: PlantStats::default(),
+        }
+    }
+
+    /// Puts `state` back to rest at the anchor pressures (settled), keeping its noise streams
+    /// running (noise is not repeatable across resets) and its counters.
+    pub fn reset(&self, state: &mut ArmState) {
+        let mut fresh = self.rest_state();
+        std::mem::swap(&mut fresh.rng_process, &mut state.rng_process);
+        std::mem::swap(&mut fresh.rng_sensor, &mut state.rng_sensor);
+        fresh.stats = state.stats;
+        *state = fresh;
+    }
+
+    fn anchor_pressures(&self) -> MusclePressures {
+        let p = &self.cfg.pressures;
+        std::array::from_fn(|i| [p.anchor_ago[i], p.anchor_ant[i]])
+    }
+
+    /// Muscle torques `tau_m = s r (F_ago - F_ant)` per DoF, N m, at the angles `q` for the
+    /// effective pressures `p_eff` (pressure units). Also returns the rope-tension torques
+    /// `r (F_ago + F_ant)`.
+    pub fn muscle_torques(
+        &self,
+        q: &[f64; NUM_DOFS],
+        p_eff: &MusclePressures,
+    ) -> ([f64; NUM_DOFS], [f64; NUM_DOFS]) {
+        let mut tau = [0.0; NUM_DOFS];
+        let mut tension = [0.0; NUM_DOFS];
+        if !self.cfg.enable.muscles {
+            return (tau, tension);
+        }
+        for i in 0..NUM_DOFS {
+            let d = &self.cfg.dofs[i];
+            let s = d.agonist_sign;
+            let r = d.pulley_radius_m;
+            let de = s * r * (q[i] - self.cfg.rest_q_rad[i]) / d.muscle.rest_length_m;
+            let [e_ago, e_ant] = self.rest_contraction[i];
+            let f_ago = self.laws[i].force(gauge_pa(p_eff[i][0]), e_ago + de);
+            let f_ant = self.laws[i].force(gauge_pa(p_eff[i][1]), e_ant - de);
+            tau[i] = s * r * (f_ago - f_ant);
+            tension[i] = r * (f_ago + f_ant);
+        }
+        (tau, tension)
+    }
+
+    /// Sum of all joint torques except the chain's own (muscles, friction, creep, stops,
+    /// `tau_ext`), and the creep rates.
+    fn applied_torques(
+        &self,
+        x: &Ode,
+        p_eff: &MusclePressures,
+        tau_ext: &[f64; NUM_DOFS],
+    ) -> ([f64; NUM_DOFS], [f64; NUM_DOFS], [f64; NUM_DOFS]) {
+        let (tau_m, tension) = self.muscle_torques(&x.q, p_eff);
+        let mut tau = [0.0; NUM_DOFS];
+        let mut creep_rate = [0.0; NUM_DOFS];
+        let mut damping = [0.0; NUM_DOFS];
+        let en = &self.cfg.enable;
+        let lim = &self.cfg.joint_limits;
+        for i in 0..NUM_DOFS {
+            let d = &self.cfg.dofs[i];
+            let (q, dq) = (x.q[i], x.dq[i]);
+            let mut t = tau_m[i] + tau_ext[i];
+            if en.friction {
+                let f = &d.friction;
+                let c = f.coulomb_nm + f.coulomb_per_tension * tension[i];
+                let v = dq / f.smoothing_radps;
+                t -= c * v / (1.0 + v * v).sqrt() + f.viscous_nms * dq;
+                damping[i] += c / f.smoothing_radps + f.viscous_nms;
+                let spring = d.creep.stiffness_nm_per_rad * (q - x.c[i]);
+                t -= spring;
+                creep_rate[i] = d.creep.rate_per_s * (q - x.c[i]);
+            }
+            if en.end_stops {
+                if q > lim.max_rad[i] {
+                    damping[i] += d.stop_damping_nms;
+                    t += (-d.stop_stiffness_nm_per_rad * (q - lim.max_rad[i])
+                        - d.stop_damping_nms * dq)
+                        .min(0.0);
+                } else if q < lim.min_rad[i] {
+                    damping[i] += d.stop_damping_nms;
+                    t += (d.stop_stiffness_nm_per_rad * (lim.min_rad[i] - q)
+                        - d.stop_damping_nms * dq)
+                        .max(0.0);
+                }
+            }
+            tau[i] = t;
+        }
+        (tau, creep_rate, damping)
+    }
+
+    /// State derivative. Velocity-dependent torques are treated linearly implicitly (as in
+    /// MuJoCo's implicit damping): `qdd = (M + h/2 D)^-1 (tau - C qd - g)`, `D` the diagonal
+    /// of their slopes `d + c / v_s (+ c_s in a stop)`, which keeps the explicit step stable
+    /// when a large damping meets a small inertia (DoF0 with the arm upright, DoF3). It adds
+    /// `h/2 D` of inertia (about 2e-3 kg m^2 for DoF2), zero when friction is off.
+    fn deriv(
+        &self,
+        x: &Ode,
+        p_eff: &MusclePressures,
+        tau_ext: &[f64; NUM_DOFS],
+    ) -> Result<Ode, SimError> {
+        let (tau, creep_rate, damping) = self.applied_torques(x, p_eff, tau_ext);
+        let k = self.chain.kinematics(&x.q);
+        let half_h = 0.5 * self.dt_s;
+        let extra = damping.map(|d| half_h * d);
+        let qdd = self
+            .chain
+            .forward_dynamics_with_armature(&k, &x.dq, &tau, &extra)?;
+        Ok(Ode {
+            q: x.dq,
+            dq: qdd,
+            c: creep_rate,
+        })
+    }
+
+    /// One RK4 step of length `h` with the effective pressures going linearly from `p0` to `p1`.
+    fn rk4(
+        &self,
+        x: &Ode,
+        h: f64,
+        p0: &MusclePressures,
+        p1: &MusclePressures,
+        tau_ext: &[f64; NUM_DOFS],
+    ) -> Result<Ode, SimError> {
+        let pm: MusclePressures =
+            std::array::from_fn(|i| [0.5 * (p0[i][0] + p1[i][0]), 0.5 * (p0[i][1] + p1[i][1])]);
+        let k1 = self.deriv(x, p0, tau_ext)?;
+        let k2 = self.deriv(&x.axpy(0.5 * h, &k1), &pm, tau_ext)?;
+        let k3 = self.deriv(&x.axpy(0.5 * h, &k2), &pm, tau_ext)?;
+        let k4 = self.deriv(&x.axpy(h, &k3), p1, tau_ext)?;
+        let w = h / 6.0;
+        Ok(Ode {
+            q: std::array::from_fn(|i| {
+                x.q[i] + w * (k1.q[i] + 2.0 * k2.q[i] + 2.0 * k3.q[i] + k4.q[i])
+            }),
+            dq: std::array::from_fn(|i| {
+                x.dq[i] + w * (k1.dq[i] + 2.0 * k2.dq[i] + 2.0 * k3.dq[i] + k4.dq[i])
+            }),
+            c: std::array::from_fn(|i| {
+                x.c[i] + w * (k1.c[i] + 2.0 * k2.c[i] + 2.0 * k3.c[i] + k4.c[i])
+            }),
+        })
+    }
+
+    /// Advances `state` by one control period under the command `u` (pressure units) and
+    /// returns the measurement at the end of the period.
+    ///
+    /// Errors: [`PlantError::NonFiniteCommand`] (state unchanged, counted as refused);
+    /// [`PlantError::InvalidState`] if the integration produced a non-finite state.
+    pub fn step(
+        &self,
+        state: &mut ArmState,
+        u: &[f64; NUM_DOFS],
+    ) -> Result<Observation, PlantError> {
+        if let Err(e) = check_finite(u) {
+            state.stats.refused += 1;
+            return Err(e);
+        }
+        let (u_c, clipped) = self.cfg.pressures.clip(u);
+        for i in 0..NUM_DOFS {
+            if clipped[i] {
+                state.stats.clipped[i] += 1;
+            }
+        }
+        state.last_u = u_c;
+        let k = state.steps_since_reset;
+        state.cmd_ring[(k % RING as u64) as usize] = self.cfg.pressures.muscle_pressures(&u_c);
+        if self.cfg.enable.noise {
+            for i in 0..NUM_DOFS {
+                let n = state.rng_process.normal();
+                state.tau_noise[i] = self.cfg.dofs[i].process_noise_nm * n;
+            }
+        } else {
+            state.tau_noise = [0.0; NUM_DOFS];
+        }
+        let n_sub = i64::from(self.cfg.substeps);
+        let mut x = Ode {
+            q: state.q_rad,
+            dq: state.dq_radps,
+            c: state.creep_q_rad,
+        };
+        for j in 0..n_sub {
+            let n = k as i64 * n_sub + j;
+            let p_eff0 = state.pressure_eff;
+            for i in 0..NUM_DOFS {
+                let m = (n - i64::from(self.cfg.dofs[i].valve_delay_substeps)).div_euclid(n_sub);
+                let cmd = state.cmd_ring[m.rem_euclid(RING as i64) as usize][i];
+                for side in 0..2 {
+                    let p = cmd[side] + (state.pressure[i][side] - cmd[side]) * self.lag_decay[i];
+                    state.pressure[i][side] = p;
+                    state.pressure_eff[i][side] = if self.cfg.enable.hysteresis {
+                        self.cfg.hysteresis.update(&mut state.plays[i][side], p)
+                    } else {
+                        p
+                    };
+                }
+            }
+            x = self
+                .rk4(
+                    &x,
+                    self.dt_s,
+                    &p_eff0,
+                    &state.pressure_eff,
+                    &state.tau_noise,
+                )
+                .map_err(|e| PlantError::InvalidState(e.to_string()))?;
+        }
+        let finite =
+            x.q.iter()
+                .chain(x.dq.iter())
+                .chain(x.c.iter())
+                .all(|v| v.is_finite());
+        if !finite {
+            return Err(PlantError::InvalidState(
+                SimError::NonFiniteState {
+                    step: state.stats.steps,
+                }
+                .to_string(),
+            ));
+        }
+        state.q_rad = x.q;
+        state.dq_radps = x.dq;
+        state.creep_q_rad = x.c;
+        state.steps_since_reset += 1;
+        state.stats.steps += 1;
+        state.t_ns += CONTROL_PERIOD_NS;
+        Ok(self.measure(state))
+    }
+
+    /// The sensor reading of `state` (draws sensor noise from the state's stream).
+    pub fn measure(&self, state: &mut ArmState) -> Observation {
+        let mut q = state.q_rad;
+        let mut dq = state.dq_radps;
+        let mut p = state.pressure;
+        if self.cfg.enable.noise {
+            let rng = &mut state.rng_sensor;
+            for i in 0..NUM_DOFS {
+                let d = &self.cfg.dofs[i];
+                let nq = rng.normal();
+                let v = q[i] + d.angle_noise_rad * nq;
+                let res = d.encoder_resolution_rad;
+                q[i] = if res > 0.0 {
+                    (v / res).round() * res
+                } else {
+                    v
+                };
+                let nd = rng.normal();
+                dq[i] += self.cfg.rate_noise_radps * nd;
+                for side in 0..2 {
+                    let np = rng.normal();
+                    p[i][side] = (p[i][side] + self.cfg.pressure_noise * np).round();
+                }
+            }
+        }
+        Observation {
+            t_ns: state.t_ns,
+            q_rad: q,
+            dq_radps: Some(dq),
+            pressures: Some(p),
+        }
+    }
+
+    /// Counters of `state`.
+    pub fn stats(&self, state: &ArmState) -> PlantStats {
+        state.stats
+    }
+}
+
+/// Solves `s r (F(p_ago, e + delta) - F(p_ant, e - delta)) = need` for the rest offset
+/// `delta` by bisection over the admissible contractions `[-0.05, eps_max - 0.01]`.
+fn solve_rest_offset(
+    law: &McKibben,
+    e: f64,
+    r: f64,
+    s: f64,
+    pa: [f64; 2],
+    need: f64,
+) -> Result<f64, String> {
+    let eps_hi = law.max_contraction() - 0.01;
+    let eps_lo = -0.05;
+    let mut lo = (eps_lo - e).max(e - eps_hi);
+    let mut hi = (eps_hi - e).min(e - eps_lo);
+    if lo >= hi {
+        return Err(format!("no admissible contraction around the mean {e}"));
+    }
+    let f = |d: f64| s * r * (law.force(pa[0], e + d) - law.force(pa[1], e - d)) - need;
+    let (flo, fhi) = (f(lo), f(hi));
+    if flo.signum() == fhi.signum() {
+        return Err(format!(
+            "torque range {:.3}..{:.3} N m over the admissible contractions does not contain it",
+            flo + need,
+            fhi + need
+        ));
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid).signum() == flo.signum() {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo < 1e-15 {
+            break;
+        }
+    }
+    Ok(0.5 * (lo + hi))
+}
+
+/// The PAM arm simulator behind the [`Plant`] seam: an [`ArmModel`] with its [`ArmState`].
+#[derive(Debug, Clone)]
+pub struct ArmSim {
+    model: ArmModel,
+    state: ArmState,
+}
+
+impl ArmSim {
+    /// Builds the simulator from `cfg` (validated), at rest.
+    pub fn new(cfg: ArmSimConfig) -> Result<Self, SimError> {
+        let model = ArmModel::new(cfg)?;
+        let state = model.rest_state();
+        Ok(Self { model, state })
+    }
+
+    /// The simulator with the calibrated default configuration and the given seed.
+    pub fn with_seed(seed: u64) -> Result<Self, SimError> {
+        Self::new(ArmSimConfig {
+            seed,
+            ..ArmSimConfig::default()
+        })
+    }
+
+    /// The model (parameters and derived constants).
+    pub fn model(&self) -> &ArmModel {
+        &self.model
+    }
+
+    /// The current state.
+    pub fn state(&self) -> &ArmState {
+        &self.state
+    }
+
+    /// Sets the joint angles and rates (tests, initial conditions), keeping pressures.
+    pub fn set_joint_state(&mut self, q_rad: [f64; NUM_DOFS], dq_radps: [f64; NUM_DOFS]) {
+        self.state.q_rad = q_rad;
+        self.state.dq_radps = dq_radps;
+        self.state.creep_q_rad = q_rad;
+    }
+
+    /// Mechanical energy of the chain in the current state, J.
+    pub fn energy_j(&self) -> f64 {
+        self.model
+            .chain
+            .energy(&self.state.q_rad, &self.state.dq_radps)
+    }
+}
+
+impl Plant for ArmSim {
+    fn reset(&mut self) -> Result<Observation, PlantError> {
+        self.model.reset(&mut self.state);
+        Ok(self.model.measure(&mut self.state))
+    }
+
+    fn step(&mut self, u: &[f64; NUM_DOFS]) -> Result<Observation, PlantError> {
+        self.model.step(&mut self.state, u)
+    }
+
+    fn rest_q_rad(&self) -> [f64; NUM_DOFS] {
+        self.model.cfg.rest_q_rad
+    }
+
+    fn stats(&self) -> PlantStats {
+        self.state.stats
+    }
+
+    fn name(&self) -> String {
+        "pam-arm-sim".into()
+    }
+}
+
+/// A fixed benchmark workload: `seconds` of simulated time (rounded to control steps) of the
+/// default arm driven by a deterministic sum of sines on DoF0-3 (about 2000 units).
+/// Returns a checksum of the final angles so the work cannot be optimised away. Time it
+/// from the caller; `sim_realtime_factor = seconds / wall seconds`.
+pub fn bench_workload(cfg: &ArmSimConfig, seconds: f64) -> Result<f64, SimError> {
+    let model = ArmModel::new(cfg.clone())?;
+    let mut st = model.rest_state();
+    let steps = (seconds / lbic_core::CONTROL_DT_S).round().max(0.0) as u64;
+    let mut sum = 0.0;
+    for k in 0..steps {
+        let t = k as f64 * lbic_core::CONTROL_DT_S;
+        let u: [f64; NUM_DOFS] = std::array::from_fn(|i| {
+            let f = 0.3 + 0.7 * i as f64;
+            1500.0 * (std::f64::consts::TAU * f * t).sin()
+                + 500.0 * (std::f64::consts::TAU * 2.3 * f * t).sin()
+        });
+        let obs = model
+            .step(&mut st, &u)
+            .map_err(|_| SimError::NonFiniteState { step: k })?;
+        sum += obs.q_rad.iter().sum::<f64>();
+    }
+    Ok(sum)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rest_is_an_equilibrium() {
+        let mut cfg = ArmSimConfig::default();
+        cfg.enable.noise = false;
+        let mut sim = ArmSim::new(cfg).unwrap();
+        sim.reset().unwrap();
+        for _ in 0..200 {
+            sim.step(&[0.0; 4]).unwrap();
+        }
+        let q = sim.state().q_rad;
+        for i in 0..4 {
+            assert!(
+                (q[i] - lbic_arm::REST_Q_RAD[i]).abs() < 1e-9,
+                "DoF{i} drifted to {}",
+                q[i]
+            );
+        }
+    }
+}
