@@ -74,6 +74,9 @@ pub struct Trajectory {
     pub t_offset_s: f64,
     /// True when the times were synthesised from a rate (no stamps in the file).
     pub times_from_rate: bool,
+    /// Rows dropped while loading: non-finite values or a time not after the
+    /// previous sample (repeated ball samples of `robot_ball_2022` are not counted).
+    pub dropped_rows: usize,
 }
 
 impl Trajectory {
@@ -96,6 +99,7 @@ impl Trajectory {
             p_m,
             t_offset_s: 0.0,
             times_from_rate: false,
+            dropped_rows: 0,
         }
     }
 }
@@ -185,6 +189,7 @@ pub fn parse_trajectory(
     let mut t_abs: Vec<f64> = Vec::new();
     let mut p_m = Vec::new();
     let mut last_id: Option<i64> = None;
+    let mut dropped_rows = 0usize;
     let mut seen_ids = std::collections::HashSet::new();
     for (lno, line) in lines {
         let cells: Vec<&str> = line.split(',').collect();
@@ -215,6 +220,7 @@ pub fn parse_trajectory(
             || !t.is_finite()
             || !p.iter().all(|v| v.is_finite())
         {
+            dropped_rows += 1;
             continue;
         }
         t_abs.push(t);
@@ -227,7 +233,7 @@ pub fn parse_trajectory(
             need: 1,
         });
     };
-    // Relative times; for ns stamps subtract in integer-exact f64 first.
+    // Relative times (s since the first sample).
     let t_s = t_abs.iter().map(|t| t - t0).collect();
     Ok(Trajectory {
         source: source.to_string(),
@@ -236,6 +242,7 @@ pub fn parse_trajectory(
         p_m,
         t_offset_s: t0,
         times_from_rate: tcol.is_none(),
+        dropped_rows,
     })
 }
 

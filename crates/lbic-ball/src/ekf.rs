@@ -488,3 +488,45 @@ impl Ekf {
 }
 
 use std::ops::SubAssign;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn process_noise_is_inflated_on_the_bounce_step_and_the_next() {
+        let params = EkfParams::default();
+        let ekf = Ekf::new(params).unwrap();
+        let dt = 1.0 / 180.0;
+        let q = params.process_noise(dt, false);
+        assert!((q[(0, 0)] - 1e-4).abs() < 1e-15 && (q[(3, 3)] - 1e-2).abs() < 1e-15);
+        // A ball 5 mm above the bounce plane falling at 3 m/s bounces in the next step.
+        let zc = params.model.bounce_plane_z_m();
+        let mut st = EkfState::default();
+        let mut t = 0.0;
+        let mut z = zc + 0.05;
+        let mut outcomes = Vec::new();
+        for _ in 0..8 {
+            outcomes.push(ekf.update(&mut st, t, [0.2, 1.0, z]));
+            let before = st;
+            t += dt;
+            z -= 3.0 * dt;
+            if z < zc {
+                z = 2.0 * zc - z;
+            }
+            if st.is_tracking() {
+                let (_, p_pred, bounce) = ekf.predict_to(&before, t);
+                let step = params.model.propagate(&before.x, before.t_s, dt);
+                let plain = step.f * before.p * step.f.transpose();
+                let added = (p_pred - plain)[(3, 3)];
+                let inflated = bounce.is_some() || before.inflate_left > 0;
+                let expect = if inflated { 50.0 * 1e-2 } else { 1e-2 };
+                assert!(
+                    (added - expect).abs() < 1e-9,
+                    "added {added}, expected {expect}"
+                );
+            }
+        }
+        assert!(st.counts.bounces == 1 && st.has_bounced(), "{outcomes:?}");
+    }
+}

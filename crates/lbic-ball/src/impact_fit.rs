@@ -222,6 +222,19 @@ pub fn fit_bounces(
     })
 }
 
+/// Fits Gamma separately for every data set ([`crate::data::group_by_set`]):
+/// recorded sets have different frames and must not be pooled across frames.
+/// This is `lbic ball fit-impact --data DIR` over a folder of several sets.
+pub fn fit_impact_per_set(
+    trajectories: Vec<Trajectory>,
+    opts: &FitOptions,
+) -> std::collections::BTreeMap<String, Result<FitReport, FitError>> {
+    crate::data::group_by_set(trajectories)
+        .into_iter()
+        .map(|(name, ts)| (name, fit_impact(&ts, opts)))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,7 +15,8 @@
 //!
 //! Entry points for the CLI (`lbic ball ...`):
 //! - [`load_trajectory`]`(path, rate_hz) -> Trajectory`, [`load_dir`], [`data::group_by_set`];
-//! - [`fit_impact`]`(&[Trajectory], &FitOptions) -> FitReport` (fit per data set or frame);
+//! - [`fit_impact`]`(&[Trajectory], &FitOptions) -> FitReport` (one data set or frame), or
+//!   [`impact_fit::fit_impact_per_set`] for a folder holding several sets;
 //! - [`offline::predict_apex`]`(&Trajectory, until_s, &PredictOptions) -> TrajectoryPrediction`
 //!   (`apex_m`, `t_apex_s` on the file's clock);
 //! - "one 60 Hz prediction" = [`predict_apex`] (see `examples/bench_predict.rs`).

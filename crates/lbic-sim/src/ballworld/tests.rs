@@ -255,3 +255,37 @@ fn simulation_is_deterministic_per_seed() {
         ((a.truth.samples.last().unwrap().0 - p.vision.first_frame_s) * p.vision.rate_hz) as usize;
     assert!(a.measurements.len() < n_expected && a.measurements.len() > n_expected * 8 / 10);
 }
+
+#[test]
+fn default_filter_is_conservative_on_the_simulated_world() {
+    // The true world (kd 0.129, Magnus, Gamma jitter, 1.5 mm noise) is not the
+    // filter's model; FACTS' Q and R (1 cm) are loose, so the normalised errors
+    // must come out below their expected values (6 and 3), never far above.
+    let params = BallWorldParams::default();
+    let ekf = lbic_ball::Ekf::new(lbic_ball::EkfParams::default()).unwrap();
+    let (mut nees_sum, mut nis_sum, mut n) = (0.0, 0.0, 0usize);
+    for i in 0..8 {
+        let ball = simulate_ball(&params, 21, i, None).unwrap();
+        let tb = ball.truth.first_bounce().unwrap().t_s;
+        let mut st = lbic_ball::EkfState::default();
+        for m in &ball.measurements {
+            if let lbic_ball::UpdateOutcome::Accepted { nis } = ekf.update(&mut st, m.t_s, m.p_m) {
+                if (m.t_s - tb).abs() < 0.02 || st.counts.accepted < 10 {
+                    continue;
+                }
+                let truth = ball.truth.state_at(m.t_s).unwrap();
+                let e = nalgebra::Vector6::new(
+                    truth.p.x, truth.p.y, truth.p.z, truth.v.x, truth.v.y, truth.v.z,
+                ) - st.x;
+                nees_sum += (e.transpose() * st.p.try_inverse().unwrap() * e)[(0, 0)];
+                nis_sum += nis;
+                n += 1;
+            }
+        }
+    }
+    let (nees, nis) = (nees_sum / n as f64, nis_sum / n as f64);
+    println!(
+        "default filter on the simulated world: mean NEES {nees:.2} (6 if matched), mean NIS {nis:.3} (3 if matched), {n} samples"
+    );
+    assert!(nees < 6.0 && nis < 3.0);
+}
