@@ -95,7 +95,8 @@ fn main() {
             }
         }
     }
-    let mut all_err = [Vec::new(), Vec::new()];
+    // Pooled errors over all sets: [variant][horizon] = (position m, time s).
+    let mut all_err: Vec<[Vec<(f64, f64)>; 2]> = (0..4).map(|_| [Vec::new(), Vec::new()]).collect();
     for (name, ts) in &sets {
         println!("\n== {name}: {} trajectories", ts.len());
         let fit = fit_impact(ts, &FitOptions::default());
@@ -142,7 +143,26 @@ fn main() {
                     .map(|b| (i, b))
             })
             .collect();
-        for gi in 0..3 {
+        // Effective vertical acceleration of every pre-bounce flight (lift from spin).
+        let g_eff: Vec<Option<f64>> = ts
+            .iter()
+            .map(|tr| {
+                let b = lbic_ball::segment::find_bounce(&tr.t_s, &tr.p_m, &seg)?;
+                let s = 2.min(b.last_before);
+                lbic_ball::segment::fit_effective_g(
+                    &tr.t_s[s..=b.last_before],
+                    &tr.p_m[s..=b.last_before],
+                    &seg.flight,
+                )
+            })
+            .collect();
+        let mut gs: Vec<f64> = g_eff.iter().flatten().copied().collect();
+        println!(
+            "  effective g before the bounce: median {:.2} m/s^2 (n {})",
+            pct(&mut gs, 0.5),
+            gs.len()
+        );
+        for gi in 0..4 {
             let mut errs = [Vec::new(), Vec::new()];
             let mut terrs = [Vec::new(), Vec::new()];
             let mut no_apex = 0;
@@ -166,6 +186,18 @@ fn main() {
                     gamma,
                     ..PredictOptions::default()
                 };
+                if gi == 3 {
+                    // Leave-one-out median effective g of the set in the filter's model.
+                    let mut others: Vec<f64> = g_eff
+                        .iter()
+                        .enumerate()
+                        .filter(|(i, _)| *i != ti)
+                        .filter_map(|(_, g)| *g)
+                        .collect();
+                    if !others.is_empty() {
+                        opts.ekf.model.flight.g_mps2 = pct(&mut others, 0.5);
+                    }
+                }
                 if gi == 2 {
                     // A tighter filter: the model is trusted more than FACTS' Q does.
                     opts.ekf.q_pos_m2 = 1e-6;
@@ -184,9 +216,7 @@ fn main() {
                             .sqrt();
                             errs[k].push(d);
                             terrs[k].push((p.t_apex_rel_s - t_apex).abs());
-                            if gi == 2 {
-                                all_err[k].push(d);
-                            }
+                            all_err[gi][k].push((d, (p.t_apex_rel_s - t_apex).abs()));
                         }
                         Err(_) => failed[k] += 1,
                     }
@@ -196,6 +226,7 @@ fn main() {
                 "FACTS Gamma (rotated to heading), FACTS Q",
                 "set's regularised Gamma (leave-one-out), FACTS Q",
                 "leave-one-out Gamma, tight Q (1e-6, 1e-4)",
+                "leave-one-out Gamma and effective g, FACTS Q",
             ][gi];
             println!("  apex prediction with {label}: {no_apex} without visible apex");
             for (k, what) in ["up to bounce", "0.2 s before bounce"].iter().enumerate() {
@@ -211,13 +242,25 @@ fn main() {
             }
         }
     }
-    println!(
-        "\n== all sets, leave-one-out Gamma, tight Q: up to bounce n {} median {:.3} p90 {:.3}; 0.2 s before n {} median {:.3} p90 {:.3}",
-        all_err[0].len(),
-        pct(&mut all_err[0].clone(), 0.5),
-        pct(&mut all_err[0].clone(), 0.9),
-        all_err[1].len(),
-        pct(&mut all_err[1].clone(), 0.5),
-        pct(&mut all_err[1].clone(), 0.9)
-    );
+    let names = [
+        "FACTS Gamma",
+        "LOO Gamma",
+        "LOO Gamma + tight Q",
+        "LOO Gamma + effective g",
+    ];
+    for (gi, e) in all_err.iter().enumerate() {
+        for (k, what) in ["up to bounce", "0.2 s before"].iter().enumerate() {
+            let mut d: Vec<f64> = e[k].iter().map(|x| x.0).collect();
+            let mut t: Vec<f64> = e[k].iter().map(|x| x.1).collect();
+            println!(
+                "== all sets, {:24} {what:13}: n {:3} position median {:.3} p90 {:.3} m; time median {:.4} p90 {:.4} s",
+                names[gi],
+                d.len(),
+                pct(&mut d, 0.5),
+                pct(&mut d, 0.9),
+                pct(&mut t, 0.5),
+                pct(&mut t, 0.9)
+            );
+        }
+    }
 }

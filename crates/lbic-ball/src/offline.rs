@@ -19,6 +19,12 @@ use crate::predict::{ApexPrediction, PredictParams, predict_apex as predict_from
 use crate::segment::{SegmentParams, find_bounce, fit_arc};
 
 /// Options of [`predict_apex`].
+///
+/// Spin is not in the filter's model; a data set's lift (backspin) or dip
+/// (topspin) can be absorbed by an effective vertical acceleration in
+/// `ekf.model.flight.g_mps2`, fitted from the flights before the bounce with
+/// [`crate::segment::fit_effective_g`] (on the recorded sets it cut the apex-time
+/// error from about 25 ms to 4 ms, `examples/real_data.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PredictOptions {

@@ -158,6 +158,46 @@ pub fn fit_arc(ts: &[f64], zs: &[[f64; 3]], flight: &FlightParams) -> Option<Arc
     })
 }
 
+/// Effective vertical acceleration of a flight, m/s^2: the `g` that minimises the
+/// RMS residual of one arc fitted to the samples (golden-section search on
+/// [6, 12] m/s^2, drag as in `flight`). Below 9.802 the ball has lift (backspin
+/// Magnus, which the spin-free filter model omits), above it top spin. Use a long
+/// window (the whole flight before the bounce).
+pub fn fit_effective_g(ts: &[f64], ps: &[[f64; 3]], flight: &FlightParams) -> Option<f64> {
+    let cost = |g: f64| {
+        fit_arc(
+            ts,
+            ps,
+            &FlightParams {
+                g_mps2: g,
+                ..*flight
+            },
+        )
+        .map_or(f64::INFINITY, |a| a.rms_m)
+    };
+    let (mut a, mut b) = (6.0f64, 12.0f64);
+    let r = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
+    let (mut fc, mut fd) = (cost(c), cost(d));
+    for _ in 0..30 {
+        if fc < fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - r * (b - a);
+            fc = cost(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + r * (b - a);
+            fd = cost(d);
+        }
+    }
+    let g = 0.5 * (a + b);
+    cost(g).is_finite().then_some(g)
+}
+
 /// Segmentation settings.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
