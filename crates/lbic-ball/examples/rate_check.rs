@@ -77,10 +77,11 @@ fn main() {
                 }
             }
             rms.sort_by(f64::total_cmp);
-            if let Some(&med) = rms.get(rms.len() / 2) {
-                if med < best_g.0 {
-                    best_g = (med, g);
-                }
+            if let Some(&med) = rms.get(rms.len() / 2)
+                && med < best_g.0
+            {
+                best_g = (med, g);
+            }
             }
         }
         println!(
