@@ -82,7 +82,6 @@ fn main() {
             {
                 best_g = (med, g);
             }
-            }
         }
         println!(
             "{:32} at dt 0.0109 s: best effective g {:.1} m/s^2 (median rms {:.2} mm)",
