@@ -3,11 +3,13 @@
 //! Everything here is plain data and small pure functions; no crate below
 //! `lbic` or `lbic-runtime` reads the wall clock or spawns threads.
 
+pub mod feedforward;
 pub mod fsio;
 pub mod plant;
 pub mod seed;
 pub mod time;
 
+pub use feedforward::{Feedforward, FeedforwardError, ZeroFeedforward};
 pub use plant::{Observation, Plant, PlantError, PlantStats};
 pub use seed::{derive_seed, rng_for};
 pub use time::{CONTROL_DT_S, CONTROL_PERIOD_NS, TimeNs};
