@@ -23,6 +23,7 @@ pub mod plant;
 pub mod presets;
 pub mod sysid;
 pub mod tf;
+pub mod tracking;
 
 pub use complex::C64;
 pub use error::ControlError;
