@@ -111,7 +111,10 @@ fn nelder_mead(f: &mut dyn FnMut(&[f64]) -> f64, x0: Vec<f64>, evals: usize) -> 
     let mut pts: Vec<Vec<f64>> = vec![x0.clone()];
     for i in 0..n {
         let mut p = x0.clone();
-        p[i] += std::env::var("CAL_STEP").ok().and_then(|s| s.parse().ok()).unwrap_or(0.3);
+        p[i] += std::env::var("CAL_STEP")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0.3);
         pts.push(p);
     }
     let mut vals: Vec<f64> = pts.iter().map(|p| f(p)).collect();
@@ -176,7 +179,10 @@ fn nelder_mead(f: &mut dyn FnMut(&[f64]) -> f64, x0: Vec<f64>, evals: usize) -> 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().collect();
     let mode = args.get(1).map(String::as_str).unwrap_or("check");
-    let cfg = ArmSimConfig::default();
+    let mut cfg = ArmSimConfig::default();
+    if let Some(seed) = std::env::var("SIM_SEED").ok().and_then(|s| s.parse().ok()) {
+        cfg.seed = seed;
+    }
     match mode {
         "opt" => {
             let dof: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0);
@@ -188,6 +194,42 @@ fn main() -> Result<(), String> {
             println!("DoF{dof} cost {v:.4}: {:#?}", c.dofs[dof]);
             let d = deviation(&c, dof, false)?;
             println!("  BLA max {:.2} dB {:.1} deg", d.bla_db, d.bla_deg);
+        }
+        "eval" => {
+            // eval <dof> r0 L0 viscous coulomb creep_k creep_rate delay
+            let dof: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(2);
+            let v: Vec<f64> = args[3..].iter().filter_map(|s| s.parse().ok()).collect();
+            let mut c = cfg.clone();
+            if v.len() >= 6 {
+                let x: Vec<f64> = v[..6].iter().map(|a| a.max(1e-9).ln()).collect();
+                apply(&mut c, dof, &x);
+            }
+            if v.len() >= 7 {
+                c.dofs[dof].valve_delay_substeps = v[6] as u32;
+            }
+            let d = deviation(&c, dof, true)?;
+            println!(
+                "BLA {:.2} dB {:.1} deg model {:.2} dB {:.1} deg",
+                d.bla_db, d.bla_deg, d.model_db, d.model_deg
+            );
+            for r in d.rows.iter().step_by(5) {
+                println!("   f {:.1} Hz  BLA {:+.2} dB {:+.1} deg", r.0, r.1, r.2);
+            }
+        }
+        "grid" => {
+            let dof: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(2);
+            for delay in [0u32, 3, 10] {
+                for lag in [cfg.dofs[dof].pressure_lag_s, 0.03] {
+                    let mut c = cfg.clone();
+                    c.dofs[dof].valve_delay_substeps = delay;
+                    c.dofs[dof].pressure_lag_s = lag;
+                    let d = deviation(&c, dof, true)?;
+                    println!(
+                        "delay {delay} lag {lag}: BLA {:.2} dB {:.1} deg model {:.2} dB {:.1} deg",
+                        d.bla_db, d.bla_deg, d.model_db, d.model_deg
+                    );
+                }
+            }
         }
         _ => {
             let full = args.get(2).map(|s| s == "full").unwrap_or(false);
@@ -202,7 +244,7 @@ fn main() -> Result<(), String> {
                     "DoF{dof}: BLA vs set A max {:.2} dB {:.1} deg; identified model vs set A max {:.2} dB {:.1} deg",
                     d.bla_db, d.bla_deg, d.model_db, d.model_deg
                 );
-                for r in d.rows.iter().step_by(4) {
+                for r in d.rows.iter().step_by(if full { 2 } else { 4 }) {
                     println!(
                         "   f {:.1} Hz  BLA {:+.2} dB {:+.1} deg  model {:+.2} dB {:+.1} deg",
                         r.0, r.1, r.2, r.3, r.4

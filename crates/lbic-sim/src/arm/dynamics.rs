@@ -202,11 +202,14 @@ enum Axis {
 /// One rigid body of the chain with the joint that moves it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Body {
-    origin_in_parent: Vector3<f64>,
+    /// Joint origin in the parent frame, along the parent's z axis, m.
+    origin_z: f64,
     axis: Axis,
     mass: f64,
-    com: Vector3<f64>,
-    inertia: Matrix3<f64>,
+    /// Centre of mass along the body's z axis, m.
+    com_z: f64,
+    /// Principal inertia about the centre of mass, body axes, kg m^2.
+    inertia_diag: Vector3<f64>,
 }
 
 /// The chain model ready for evaluation (built from [`ChainParams`]).
@@ -231,56 +234,40 @@ pub struct ChainKinematics {
     pub inertia_world: [Matrix3<f64>; 4],
 }
 
-fn rot(axis: Axis, q: f64) -> Matrix3<f64> {
-    let (s, c) = q.sin_cos();
-    match axis {
-        Axis::Y => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
-        Axis::Z => Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
-    }
-}
-
-fn unit(axis: Axis) -> Vector3<f64> {
-    match axis {
-        Axis::Y => Vector3::y(),
-        Axis::Z => Vector3::z(),
-    }
-}
-
 impl Chain {
     /// Builds the chain from validated parameters; `gravity_mps2` may be 0 (tests).
     pub fn new(p: &ChainParams, gravity_mps2: f64) -> Self {
-        let diag = |a: f64, b: f64, c: f64| Matrix3::from_diagonal(&Vector3::new(a, b, c));
         let [ut, ua] = p.upper_arm_inertia_kgm2;
         let [ft, fa] = p.forearm_inertia_kgm2;
         let [rx, ry, rz] = p.racket_inertia_kgm2;
         let bodies = [
             Body {
-                origin_in_parent: Vector3::zeros(),
+                origin_z: 0.0,
                 axis: Axis::Z,
                 mass: 0.0,
-                com: Vector3::zeros(),
-                inertia: diag(0.0, 0.0, p.yaw_carriage_izz_kgm2),
+                com_z: 0.0,
+                inertia_diag: Vector3::new(0.0, 0.0, p.yaw_carriage_izz_kgm2),
             },
             Body {
-                origin_in_parent: Vector3::zeros(),
+                origin_z: 0.0,
                 axis: Axis::Y,
                 mass: p.upper_arm_mass_kg,
-                com: Vector3::new(0.0, 0.0, p.upper_arm_com_m),
-                inertia: diag(ut, ut, ua),
+                com_z: p.upper_arm_com_m,
+                inertia_diag: Vector3::new(ut, ut, ua),
             },
             Body {
-                origin_in_parent: Vector3::new(0.0, 0.0, p.l1_m),
+                origin_z: p.l1_m,
                 axis: Axis::Y,
                 mass: p.forearm_mass_kg,
-                com: Vector3::new(0.0, 0.0, p.forearm_com_m),
-                inertia: diag(ft, ft, fa),
+                com_z: p.forearm_com_m,
+                inertia_diag: Vector3::new(ft, ft, fa),
             },
             Body {
-                origin_in_parent: Vector3::zeros(),
+                origin_z: 0.0,
                 axis: Axis::Z,
                 mass: p.racket_mass_kg,
-                com: Vector3::new(0.0, 0.0, p.racket_com_m),
-                inertia: diag(rx, ry, rz),
+                com_z: p.racket_com_m,
+                inertia_diag: Vector3::new(rx, ry, rz),
             },
         ];
         Self {
@@ -302,16 +289,49 @@ impl Chain {
             inertia_world: [Matrix3::zeros(); 4],
         };
         for (i, b) in self.bodies.iter().enumerate() {
-            o += r * b.origin_in_parent;
+            o += r.column(2) * b.origin_z;
             // M, C and g do not depend on q0 (gravity is along the yaw axis): the body-0
             // rotation is skipped and every vector is expressed in the yawed frame.
             if i > 0 {
-                r *= rot(b.axis, q[i]);
+                // r <- r Rot(axis, q): only two columns change.
+                let (sn, cs) = q[i].sin_cos();
+                let (a, c) = match b.axis {
+                    Axis::Y => (2, 0),
+                    Axis::Z => (0, 1),
+                };
+                // Ry: x' = c x - s z, z' = s x + c z; Rz: x' = c x + s y, y' = -s x + c y.
+                let ca = r.column(a).into_owned();
+                let cc = r.column(c).into_owned();
+                let (new_c, new_a) = match b.axis {
+                    Axis::Y => (cc * cs - ca * sn, cc * sn + ca * cs),
+                    Axis::Z => (cc * cs - ca * sn, ca * cs + cc * sn),
+                };
+                r.set_column(c, &new_c);
+                r.set_column(a, &new_a);
             }
             k.origin[i] = o;
-            k.axis[i] = r * unit(b.axis);
-            k.com[i] = o + r * b.com;
-            k.inertia_world[i] = r * b.inertia * r.transpose();
+            k.axis[i] = match b.axis {
+                Axis::Y => r.column(1).into_owned(),
+                Axis::Z => r.column(2).into_owned(),
+            };
+            k.com[i] = o + r.column(2) * b.com_z;
+            // R diag(d) R^T = sum_k d_k r_k r_k^T (r_k the columns of R), symmetric.
+            let d = &b.inertia_diag;
+            let mut iw = Matrix3::zeros();
+            for c in 0..3 {
+                if d[c] != 0.0 {
+                    let col = r.column(c);
+                    for a in 0..3 {
+                        for bb in a..3 {
+                            iw[(a, bb)] += d[c] * col[a] * col[bb];
+                        }
+                    }
+                }
+            }
+            iw[(1, 0)] = iw[(0, 1)];
+            iw[(2, 0)] = iw[(0, 2)];
+            iw[(2, 1)] = iw[(1, 2)];
+            k.inertia_world[i] = iw;
         }
         k
     }
