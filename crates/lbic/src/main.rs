@@ -49,3 +49,13 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) => cmd::bench::run(&a),
     }
 }
+
+/// Prints `text` and a newline to standard output; a closed pipe (`lbic ... | head`) is not an error.
+pub fn emit(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|_| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
+}

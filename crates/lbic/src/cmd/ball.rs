@@ -1,10 +1,251 @@
-//! `lbic ball` (wired once lbic-ball's API is final).
-use anyhow::Result;
-use clap::Args;
-/// Ball tools.
+//! `lbic ball`: the table-impact fit and the EKF apex prediction on recorded or
+//! simulated ball trajectories (any CSV layout of `../shared/data`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use lbic_ball::impact_fit::{FitOptions, FitReport, Regularisation, fit_impact_per_set};
+use lbic_ball::offline::{PredictOptions, predict_apex};
+use lbic_ball::{Trajectory, load_dir, load_trajectory};
+
+/// Ball tools: fit the table-impact model, predict the interception point.
 #[derive(Debug, Args)]
-pub struct BallArgs {}
+pub struct BallArgs {
+    #[command(subcommand)]
+    pub command: BallCommand,
+}
+
+/// The `lbic ball` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum BallCommand {
+    FitImpact(FitImpactArgs),
+    Predict(PredictArgs),
+}
+
+/// Fit the linear table-impact model v+ = Gamma v- by least squares. Each trajectory is
+/// segmented at its bounce, the velocities just before and after are estimated from
+/// ballistic arcs fitted on each side, and Gamma is solved per data set (recorded sets
+/// have their own frames and launcher spins, so they are never pooled). By default the
+/// fit is regularised towards a physical diagonal prior (one launcher setting gives
+/// nearly collinear velocities, so plain least squares is ill-conditioned); the plain
+/// fit's conditioning is reported beside it. Prints a summary on stderr and the full
+/// fits (Gamma, residuals, singular values, every bounce) as JSON on stdout or --out.
+#[derive(Debug, Args)]
+pub struct FitImpactArgs {
+    /// Folders (searched recursively for CSV files) or CSV files.
+    #[arg(long, required = true, num_args = 1..)]
+    pub data: Vec<PathBuf>,
+    /// Sample rate for files without time stamps (launcher_2019), Hz (default: 1/0.0109 s).
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
+    /// Plain least squares, without the regularisation towards the diagonal prior.
+    #[arg(long)]
+    pub plain: bool,
+    /// Write the JSON here (atomically) instead of standard output.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Run the ball EKF on a recorded trajectory up to --until-s seconds after its first
+/// sample and predict the apex after the first table bounce (the paper's interception
+/// point) by rolling the motion and impact models forward. Prints
+/// {"apex_m": [x, y, z], "t_apex_s": t, ...} as JSON, in the file's frame and clock.
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// Trajectory CSV (aimy_2023, launcher_2019, robot_ball_2022 layouts).
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Use measurements up to this many seconds after the first sample (default: all).
+    #[arg(long)]
+    pub until_s: Option<f64>,
+    /// Sample rate for files without time stamps, Hz.
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
+    /// Gamma to use: a JSON file from `lbic ball fit-impact` (the fit of the set this file
+    /// belongs to, or the only fit in it) or a 3x3 row-major JSON array. Default: FACTS'
+    /// Gamma rotated to the flight direction.
+    #[arg(long)]
+    pub gamma: Option<PathBuf>,
+}
+
 /// Runs `lbic ball`.
-pub fn run(_a: &BallArgs) -> Result<()> {
+pub fn run(args: &BallArgs) -> Result<()> {
+    match &args.command {
+        BallCommand::FitImpact(a) => fit(a),
+        BallCommand::Predict(a) => predict(a),
+    }
+}
+
+fn load_all(paths: &[PathBuf], rate_hz: Option<f64>) -> Result<Vec<Trajectory>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let (ts, skipped) =
+                load_dir(p, rate_hz).with_context(|| format!("reading {}", p.display()))?;
+            for (f, why) in skipped {
+                eprintln!("skipped {f}: {why}");
+            }
+            out.extend(ts);
+        } else {
+            out.push(
+                load_trajectory(p, rate_hz).with_context(|| format!("reading {}", p.display()))?,
+            );
+        }
+    }
+    if out.is_empty() {
+        bail!("no ball trajectories found in {paths:?}");
+    }
+    Ok(out)
+}
+
+fn fit(a: &FitImpactArgs) -> Result<()> {
+    let trajectories = load_all(&a.data, a.rate_hz)?;
+    let n = trajectories.len();
+    let opts = FitOptions {
+        regularisation: if a.plain {
+            None
+        } else {
+            Some(Regularisation::default())
+        },
+        ..FitOptions::default()
+    };
+    let plain_opts = FitOptions {
+        regularisation: None,
+        ..opts
+    };
+    let fits = fit_impact_per_set(trajectories.clone(), &opts);
+    let plain = fit_impact_per_set(trajectories, &plain_opts);
+    let mut json = serde_json::Map::new();
+    eprintln!("{n} trajectories, {} data sets", fits.len());
+    for (set, r) in &fits {
+        match r {
+            Ok(f) => {
+                let plain_cond = plain
+                    .get(set)
+                    .and_then(|p| p.as_ref().ok())
+                    .map(|p| p.condition_number);
+                eprintln!(
+                    "{set}: {} bounces used, {} skipped; residual rms {:.3} m/s; plain LS condition number {}",
+                    f.used,
+                    f.skipped.len(),
+                    f.residual_rms_norm_mps,
+                    plain_cond.map_or("n/a".into(), |c| format!("{c:.0}"))
+                );
+                for row in &f.gamma {
+                    eprintln!("    [{:8.4} {:8.4} {:8.4}]", row[0], row[1], row[2]);
+                }
+                let mut v = serde_json::to_value(f)?;
+                if let (Some(obj), Some(c)) = (v.as_object_mut(), plain_cond) {
+                    obj.insert("plain_condition_number".into(), c.into());
+                }
+                json.insert(set.clone(), v);
+            }
+            Err(e) => {
+                eprintln!("{set}: no fit: {e}");
+                json.insert(set.clone(), serde_json::json!({ "error": e.to_string() }));
+            }
+        }
+    }
+    let text = serde_json::to_string_pretty(&serde_json::Value::Object(json))?;
+    match &a.out {
+        Some(p) => lbic_core::fsio::write_atomic(p, text.as_bytes())
+            .with_context(|| format!("writing {}", p.display()))?,
+        None => crate::emit(&text)?,
+    }
     Ok(())
+}
+
+/// Reads a Gamma from a fit-impact JSON (choosing the fit of `set`, or the only one) or a 3x3 array.
+fn load_gamma(path: &Path, set: &str) -> Result<[[f64; 3]; 3]> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    if let Ok(g) = serde_json::from_value::<[[f64; 3]; 3]>(v.clone()) {
+        return Ok(g);
+    }
+    let fits: BTreeMap<String, serde_json::Value> =
+        serde_json::from_value(v).with_context(|| {
+            format!(
+                "{}: neither a 3x3 array nor a fit-impact result",
+                path.display()
+            )
+        })?;
+    let chosen = match fits.get(set) {
+        Some(f) => f,
+        None if fits.len() == 1 => fits.values().next().context("empty fit file")?,
+        None => bail!(
+            "{} holds fits of {:?} but none of this file's set `{set}`",
+            path.display(),
+            fits.keys().collect::<Vec<_>>()
+        ),
+    };
+    let report: FitReport = serde_json::from_value(chosen.clone()).with_context(|| {
+        format!(
+            "{}: the fit of `{set}` is not a valid fit report",
+            path.display()
+        )
+    })?;
+    Ok(report.gamma)
+}
+
+fn predict(a: &PredictArgs) -> Result<()> {
+    let tr = load_trajectory(&a.input, a.rate_hz)
+        .with_context(|| format!("reading {}", a.input.display()))?;
+    let mut opts = PredictOptions::default();
+    if let Some(g) = &a.gamma {
+        let set = lbic_ball::data::set_name(&tr);
+        opts.gamma = Some(load_gamma(g, &set)?);
+    }
+    let until = a.until_s.unwrap_or(f64::INFINITY);
+    if until.is_nan() {
+        bail!("--until-s must be a number");
+    }
+    let p = predict_apex(&tr, until, &opts)
+        .with_context(|| format!("predicting the apex of {}", a.input.display()))?;
+    let json = serde_json::json!({
+        "apex_m": p.apex_m,
+        "t_apex_s": p.t_apex_s,
+        "t_apex_from_first_sample_s": p.t_apex_rel_s,
+        "t_last_measurement_s": p.t_last_s,
+        "bounce_plane_z_m": p.bounce_plane_z_m,
+        "measurements": p.counts,
+        "prediction": p.detail,
+    });
+    crate::emit(&serde_json::to_string_pretty(&json)?)?;
+    Ok(())
+}
+
+/// `ball_predict_us`: one 60 Hz interception prediction (the apex after the bounce with
+/// its uncertainty) from a filter state on a simulated flight; `ekf_update_us`: one
+/// EKF measurement update.
+pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
+    use lbic_ball::{BallModel, Ekf, EkfParams, EkfState, PredictParams};
+    use nalgebra::{Matrix6, Vector6};
+    let model = BallModel::default();
+    // A ball 0.2 s before its bounce, flying towards the robot.
+    let x = Vector6::new(0.0, 2.3, 1.15, 0.0, -3.6, 0.2);
+    let p = Matrix6::from_diagonal(&Vector6::new(1e-5, 1e-5, 1e-5, 1e-2, 1e-2, 1e-2));
+    let pp = PredictParams::default();
+    lbic_ball::predict_apex(&model, &x, &p, 0.0, false, &pp)
+        .context("benchmark prediction failed")?;
+    let predict_s = crate::cmd::bench::median_s(reps, || {
+        let _ = std::hint::black_box(lbic_ball::predict_apex(&model, &x, &p, 0.0, false, &pp));
+    });
+    let ekf = Ekf::new(EkfParams::default())?;
+    let mut st = EkfState::default();
+    let n = 2000;
+    let update_s = crate::cmd::bench::median_s(reps.clamp(1, 50), || {
+        st = EkfState::default();
+        for k in 0..n {
+            let t = k as f64 / 180.0;
+            let _ = ekf.update(&mut st, t, [0.0, 3.0 - 4.0 * t, 1.2 + t * (1.0 - 4.9 * t)]);
+        }
+    }) / n as f64;
+    Ok(vec![
+        ("ball_predict_us".into(), predict_s * 1e6),
+        ("ekf_update_us".into(), update_s * 1e6),
+    ])
 }

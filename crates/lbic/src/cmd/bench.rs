@@ -43,6 +43,6 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     for (k, v) in crate::cmd::benches(args.reps)? {
         out.insert(k, v.into());
     }
-    println!("{}", serde_json::Value::Object(out));
+    crate::emit(&serde_json::Value::Object(out).to_string())?;
     Ok(())
 }

@@ -19,5 +19,18 @@ pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
     let mut v = Vec::new();
     v.extend(sysid::benches(reps)?);
     v.extend(plan::benches(reps)?);
+    v.extend(ball::benches(reps)?);
+    v.extend(sim_benches()?);
     Ok(v)
+}
+
+/// `sim_realtime_factor`: simulated seconds per wall second of the PAM arm simulator
+/// (its default, calibrated configuration) on one core, over 60 s of simulated time.
+pub fn sim_benches() -> Result<Vec<(String, f64)>> {
+    let cfg = lbic_sim::arm::ArmSimConfig::default();
+    let sim_s = 60.0;
+    let t0 = std::time::Instant::now();
+    std::hint::black_box(lbic_sim::arm::bench_workload(&cfg, sim_s)?);
+    let wall = t0.elapsed().as_secs_f64();
+    Ok(vec![("sim_realtime_factor".into(), sim_s / wall)])
 }

@@ -91,7 +91,7 @@ pub fn run(args: &PlanArgs) -> Result<()> {
                 p.display()
             );
         }
-        None => print!("{csv}"),
+        None => crate::emit(csv.trim_end())?,
     }
     if let Some(p) = &args.plot {
         let r = &plan.reference;

@@ -1,0 +1,395 @@
+//! Label generation (paper Sect. 3.2.2): draw references from `p_ydes`, learn each
+//! one's feedforward input `u*` with the ILC on the plant, and store the data set
+//! (`y_des`, `u*`, error history, measured outputs, robot time).
+//!
+//! References run in parallel (scoped worker threads pulling the next index; each
+//! reference builds its own plant seeded from `(master seed, reference index)`, so the
+//! result does not depend on the number of workers or the order). Each finished
+//! reference is written at once ([`store`]); a rerun with the same configuration hash
+//! skips finished references (resume), a different hash is refused.
+
+pub mod metric;
+pub mod references;
+pub mod store;
+
+use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use anyhow::{Context, Result, anyhow};
+use lbic_arm::ArmGeometry;
+use lbic_control::{Ilc, IlcConfig, IlcOutcome, TransferFunction};
+use lbic_core::Plant;
+use lbic_plan::{PlanConfig, SamplerConfig};
+use serde::{Deserialize, Serialize};
+
+use references::LabelReference;
+use store::{HistoryRow, ReferenceSummary, Series};
+
+/// Configuration of a labelled data set (serde; `Default` = the paper's setting).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LabelConfig {
+    /// References in the data set (default 43).
+    pub references: usize,
+    /// Fraction of them in the training split (default 30/43: 30 train, 13 validation).
+    pub train_fraction: f64,
+    /// Master seed (references, plants).
+    pub seed: u64,
+    /// The ILC (default Table 1, 30 iterations).
+    pub ilc: IlcConfig,
+    /// The planner of the references.
+    pub plan: PlanConfig,
+    /// The sampler of interceptions (default jitter 0.02 m and 0.02 s around the recorded
+    /// interceptions, so that no two references coincide).
+    pub sampler: SamplerConfig,
+}
+
+impl Default for LabelConfig {
+    fn default() -> Self {
+        Self {
+            references: 43,
+            train_fraction: 30.0 / 43.0,
+            seed: 0,
+            ilc: IlcConfig::default(),
+            plan: PlanConfig::default(),
+            sampler: SamplerConfig {
+                jitter_pos_m: 0.02,
+                jitter_t_s: 0.02,
+                ..SamplerConfig::default()
+            },
+        }
+    }
+}
+
+impl LabelConfig {
+    /// Checks the fields (and the nested configs); errors name the field.
+    pub fn validate(&self) -> Result<()> {
+        if self.references == 0 {
+            return Err(anyhow!(
+                "label config `references` = 0: need at least one reference"
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.train_fraction) {
+            return Err(anyhow!(
+                "label config `train_fraction` = {} must be within 0..=1",
+                self.train_fraction
+            ));
+        }
+        self.ilc.validate().context("label config `ilc`")?;
+        self.plan
+            .validate()
+            .map_err(|e| anyhow!("label config `plan`: {e}"))?;
+        self.sampler
+            .validate()
+            .map_err(|e| anyhow!("label config `sampler`: {e}"))?;
+        Ok(())
+    }
+
+    /// Training references: `round(references x train_fraction)`.
+    pub fn n_train(&self) -> usize {
+        ((self.references as f64 * self.train_fraction).round() as usize).min(self.references)
+    }
+}
+
+/// Seed of reference `index`'s plant under `master`.
+pub fn plant_seed(master: u64, index: usize) -> u64 {
+    lbic_core::derive_seed(master, &format!("ilc-plant-{index}"))
+}
+
+/// What the workers report.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LabelEvent {
+    /// Reference `index` was already finished (resume).
+    Skipped {
+        /// Reference index.
+        index: usize,
+    },
+    /// Reference `index` started.
+    Started {
+        /// Reference index.
+        index: usize,
+    },
+    /// A trial of reference `index` finished.
+    Iteration {
+        /// Reference index.
+        index: usize,
+        /// Trial index.
+        iteration: usize,
+        /// Trials configured.
+        iterations: usize,
+        /// Joint error of the trial, rad.
+        error_rad: f64,
+    },
+    /// Reference `index` was learned and written.
+    Finished {
+        /// Reference index.
+        index: usize,
+        /// Eq. (8) error of the first trial, m.
+        first_m: f64,
+        /// Eq. (8) error of u*, m.
+        final_m: f64,
+    },
+}
+
+/// Learns one reference on `plant` and writes its files. Returns its summary.
+pub fn run_reference(
+    out: &Path,
+    cfg: &LabelConfig,
+    hash: &str,
+    nominal: &[TransferFunction],
+    r: &LabelReference,
+    plant: &mut dyn Plant,
+    events: &(dyn Fn(LabelEvent) + Sync),
+) -> Result<ReferenceSummary> {
+    let ilc = Ilc::new(&cfg.ilc, nominal, &r.y_des)
+        .with_context(|| format!("setting up the ILC of reference {}", r.index))?;
+    let run = ilc
+        .run(plant, &mut |p| {
+            events(LabelEvent::Iteration {
+                index: r.index,
+                iteration: p.iteration,
+                iterations: p.iterations,
+                error_rad: p.error_rad,
+            })
+        })
+        .with_context(|| format!("running the ILC on reference {}", r.index))?;
+    let geom = cfg.plan.geometry;
+    let ee: Vec<f64> = run
+        .iterations
+        .iter()
+        .map(|it| ee_error(&geom, r, &it.y))
+        .collect();
+    let n = run.iterations.len();
+    let star = &run.iterations[run.star];
+    let first = &run.iterations[0];
+    let last = &run.iterations[n - 1];
+    let penult = &run.iterations[n.saturating_sub(2)];
+    let series = store::series_csv(&Series {
+        t_s: &r.t_s,
+        y_des: &r.y_des,
+        u_star: &star.u,
+        y_star: &star.y,
+        y_first: &first.y,
+        y_penult: &penult.y,
+        y_last: &last.y,
+    });
+    let rows: Vec<HistoryRow> = run
+        .iterations
+        .iter()
+        .zip(&ee)
+        .map(|(it, &e)| HistoryRow {
+            ee_error_m: e,
+            joint_error_rad: it.error_rad,
+            rms_rad: it.rms_rad,
+            max_abs_rad: it.max_abs_rad,
+            clipped: it.clipped,
+            max_abs_q3_rad: it.y3.iter().fold(0.0, |m: f64, v| m.max(v.abs())),
+        })
+        .collect();
+    let summary = ReferenceSummary {
+        index: r.index,
+        split: r.split.as_str().into(),
+        interception_m: r.interception.point_world_m,
+        t_hit_s: r.interception.t_hit_s,
+        pool_index: r.pool_index,
+        q: ilc.horizon(),
+        plant_seed: plant_seed(cfg.seed, r.index),
+        outcome: run.outcome,
+        iterations_run: n,
+        star_iteration: run.star,
+        best_iteration: run.best,
+        robot_time_s: run.robot_time_s,
+        ee_error_first_m: ee[0],
+        ee_error_final_m: ee[run.star],
+        ee_error_per_iteration_m: ee,
+        joint_rms_final_rad: star.rms_rad,
+        clipped_final_samples: star.clipped,
+        plant_clipped: plant.stats().clipped,
+        config_hash: hash.into(),
+    };
+    store::write_reference(out, &summary, &series, &store::history_csv(&rows))?;
+    Ok(summary)
+}
+
+/// Eq. (8) error of measured deviations `y` against reference `r`, m.
+pub fn ee_error(geom: &ArmGeometry, r: &LabelReference, y: &[Vec<f64>]) -> f64 {
+    metric::mean_ee_error_m(geom, &r.q_des_rad, &metric::absolute_q(&r.rest_q_rad, y))
+}
+
+/// Learns every unfinished reference of `refs` with up to `jobs` workers (module doc)
+/// and returns the summaries of all finished references in index order. `plant_for(i)`
+/// builds reference `i`'s plant; `stop_after` caps the references started in this call
+/// (a stand-in for a killed run in tests).
+#[allow(clippy::too_many_arguments)]
+pub fn generate(
+    out: &Path,
+    cfg: &LabelConfig,
+    hash: &str,
+    nominal: &[TransferFunction],
+    refs: &[LabelReference],
+    plant_for: &(dyn Fn(usize) -> Result<Box<dyn Plant>> + Sync),
+    jobs: usize,
+    stop_after: Option<usize>,
+    events: &(dyn Fn(LabelEvent) + Sync),
+) -> Result<Vec<ReferenceSummary>> {
+    let mut pending = Vec::new();
+    for r in refs {
+        match store::load_summary(out, r.index, hash)? {
+            Some(_) => events(LabelEvent::Skipped { index: r.index }),
+            None => pending.push(r),
+        }
+    }
+    let next = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    let limit = stop_after.unwrap_or(usize::MAX);
+    let workers = jobs.max(1).min(pending.len().max(1));
+    std::thread::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|| {
+                loop {
+                    if failed.load(Ordering::SeqCst) {
+                        break;
+                    }
+                    let j = next.fetch_add(1, Ordering::SeqCst);
+                    if j >= pending.len() || j >= limit {
+                        break;
+                    }
+                    let r = pending[j];
+                    events(LabelEvent::Started { index: r.index });
+                    let result = plant_for(r.index).and_then(|mut plant| {
+                        run_reference(out, cfg, hash, nominal, r, plant.as_mut(), events)
+                    });
+                    match result {
+                        Ok(s) => events(LabelEvent::Finished {
+                            index: r.index,
+                            first_m: s.ee_error_first_m,
+                            final_m: s.ee_error_final_m,
+                        }),
+                        Err(e) => {
+                            failed.store(true, Ordering::SeqCst);
+                            if let Ok(mut slot) = first_error.lock() {
+                                slot.get_or_insert(e);
+                            }
+                            break;
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    let mut done = Vec::new();
+    for r in refs {
+        if let Some(s) = store::load_summary(out, r.index, hash)? {
+            done.push(s);
+        }
+    }
+    Ok(done)
+}
+
+/// The figures of `DIR/metrics.json` (means over references of eq. (8), m).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Mean eq. (8) error of the first trial, m.
+    pub ilc_error_first_m: f64,
+    /// Mean eq. (8) error of the u* trial, m.
+    pub ilc_error_final_m: f64,
+    /// Mean eq. (8) error per trial, m (a reference that stopped early contributes its
+    /// u* error to the later trials).
+    pub ilc_error_per_iteration_m: Vec<f64>,
+    /// Trials until the mean error is within 10 % of the final mean (1-based count).
+    pub iterations_to_within_10pct: usize,
+    /// Largest eq. (8) error of u* over the references, m.
+    pub ilc_error_final_max_m: f64,
+    /// Mean final error of the training / validation references, m (NaN if none).
+    pub ilc_error_final_train_m: f64,
+    /// Mean final error of the validation references, m.
+    pub ilc_error_final_validation_m: f64,
+    /// References in the data set (finished).
+    pub references: usize,
+    /// Trials configured per reference.
+    pub iterations: usize,
+    /// Robot time of all ILC trials incl. returns to rest, s.
+    pub robot_time_s: f64,
+    /// Mean RMS joint error per DoF of u*, rad.
+    pub joint_rms_final_rad: [f64; 3],
+    /// Mean number of u* samples at a pressure limit per reference.
+    pub clipped_final_samples_mean: f64,
+    /// References per outcome: converged, iteration limit, diverged.
+    pub outcomes: [usize; 3],
+    /// Commands the plants had to clip (should be 0).
+    pub plant_clipped_commands: u64,
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+/// Aggregates the summaries into [`Metrics`].
+pub fn aggregate(summaries: &[ReferenceSummary], iterations: usize) -> Metrics {
+    let per_it: Vec<f64> = (0..iterations)
+        .map(|k| {
+            mean(summaries.iter().map(|s| {
+                if k < s.iterations_run {
+                    s.ee_error_per_iteration_m[k]
+                } else {
+                    s.ee_error_final_m
+                }
+            }))
+        })
+        .collect();
+    let fin = mean(summaries.iter().map(|s| s.ee_error_final_m));
+    let within = per_it
+        .iter()
+        .position(|&e| e <= 1.1 * fin)
+        .map_or(iterations, |k| k + 1);
+    let split_mean = |name: &str| {
+        mean(
+            summaries
+                .iter()
+                .filter(|s| s.split == name)
+                .map(|s| s.ee_error_final_m),
+        )
+    };
+    let mut outcomes = [0; 3];
+    for s in summaries {
+        let i = match s.outcome {
+            IlcOutcome::Converged { .. } => 0,
+            IlcOutcome::IterationLimit => 1,
+            IlcOutcome::Diverged { .. } => 2,
+        };
+        outcomes[i] += 1;
+    }
+    Metrics {
+        ilc_error_first_m: mean(summaries.iter().map(|s| s.ee_error_first_m)),
+        ilc_error_final_m: fin,
+        ilc_error_per_iteration_m: per_it,
+        iterations_to_within_10pct: within,
+        ilc_error_final_max_m: summaries
+            .iter()
+            .map(|s| s.ee_error_final_m)
+            .fold(0.0, f64::max),
+        ilc_error_final_train_m: split_mean("train"),
+        ilc_error_final_validation_m: split_mean("validation"),
+        references: summaries.len(),
+        iterations,
+        robot_time_s: summaries.iter().map(|s| s.robot_time_s).sum(),
+        joint_rms_final_rad: std::array::from_fn(|d| {
+            mean(summaries.iter().map(|s| s.joint_rms_final_rad[d]))
+        }),
+        clipped_final_samples_mean: mean(summaries.iter().map(|s| s.clipped_final_samples as f64)),
+        outcomes,
+        plant_clipped_commands: summaries
+            .iter()
+            .map(|s| s.plant_clipped.iter().sum::<u64>())
+            .sum(),
+    }
+}
+
+#[cfg(test)]
+mod tests;

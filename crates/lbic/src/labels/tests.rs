@@ -1,0 +1,159 @@
+//! Label generation on a linear plant: resume after a killed run, config guard, metrics.
+
+use super::*;
+use crate::labels::references::sample_references;
+use lbic_control::{TfPlant, TfPlantConfig, presets};
+use std::collections::BTreeMap;
+use std::sync::atomic::AtomicUsize;
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("lbic-labels-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn small_config() -> LabelConfig {
+    let mut c = LabelConfig {
+        references: 3,
+        seed: 11,
+        ..LabelConfig::default()
+    };
+    c.ilc.iterations = 3;
+    c
+}
+
+fn plant(seed: u64) -> Result<Box<dyn Plant>> {
+    let (lo, hi) = lbic_arm::PressureLimits::default().u_ranges();
+    let cfg = TfPlantConfig {
+        rest_q_rad: lbic_arm::REST_Q_RAD,
+        u_min: lo,
+        u_max: hi,
+        seed,
+        ..TfPlantConfig::default()
+    };
+    Ok(Box::new(TfPlant::set_a(cfg)?))
+}
+
+fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir.join(store::REFS_DIR))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| !n.starts_with('.'))
+        .map(|n| {
+            let b = std::fs::read(dir.join(store::REFS_DIR).join(&n)).unwrap();
+            (n, b)
+        })
+        .collect()
+}
+
+#[test]
+fn resume_after_a_killed_run_gives_the_same_data_set() {
+    let cfg = small_config();
+    let (refs, origin) =
+        sample_references(&cfg.plan, &cfg.sampler, 3, cfg.n_train(), cfg.seed, None).unwrap();
+    assert_eq!(origin.source, "built-in");
+    assert_eq!(refs.len(), 3);
+    let models = presets::set_a().to_vec();
+    let plant_for = |i: usize| plant(plant_seed(cfg.seed, i));
+    let quiet = |_: LabelEvent| {};
+    // Uninterrupted, two workers.
+    let a = tmp("full");
+    let full = generate(&a, &cfg, "h1", &models, &refs, &plant_for, 2, None, &quiet).unwrap();
+    assert_eq!(full.len(), 3);
+    // Killed after one reference: simulate the leftovers of a crash in the middle of
+    // the next one (a series file without its summary, a stray temporary file).
+    let b = tmp("resumed");
+    let part = generate(
+        &b,
+        &cfg,
+        "h1",
+        &models,
+        &refs,
+        &plant_for,
+        1,
+        Some(1),
+        &quiet,
+    )
+    .unwrap();
+    assert_eq!(part.len(), 1);
+    let [series1, _, _] = store::ref_paths(&b, 1);
+    std::fs::write(&series1, b"torn").unwrap();
+    std::fs::write(b.join(store::REFS_DIR).join(".ref_002.csv.tmp99"), b"x").unwrap();
+    let skipped = AtomicUsize::new(0);
+    let count = |e: LabelEvent| {
+        if matches!(e, LabelEvent::Skipped { .. }) {
+            skipped.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        }
+    };
+    let resumed = generate(&b, &cfg, "h1", &models, &refs, &plant_for, 1, None, &count).unwrap();
+    assert_eq!(skipped.load(std::sync::atomic::Ordering::SeqCst), 1);
+    assert_eq!(resumed, full);
+    assert_eq!(files(&a), files(&b));
+    // Another configuration must not mix into this folder.
+    let e = generate(&b, &cfg, "h2", &models, &refs, &plant_for, 1, None, &quiet).unwrap_err();
+    assert!(e.to_string().contains("config hash"), "{e}");
+    // The files read back and match the summaries.
+    let cols = store::read_csv_columns(&store::ref_paths(&a, 0)[0]).unwrap();
+    assert_eq!(cols.len(), store::SERIES_HEADER.split(',').count());
+    assert_eq!(cols[0].1.len(), full[0].q);
+    let m = aggregate(&full, cfg.ilc.iterations);
+    assert_eq!(m.references, 3);
+    assert_eq!(m.ilc_error_per_iteration_m.len(), 3);
+    assert!(
+        (m.ilc_error_first_m - full.iter().map(|s| s.ee_error_first_m).sum::<f64>() / 3.0).abs()
+            < 1e-15
+    );
+    assert_eq!(m.plant_clipped_commands, 0);
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+#[test]
+fn recorded_interceptions_give_the_authors_split() {
+    let path = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/pamy1_interceptions.csv"
+    ));
+    if !path.exists() {
+        eprintln!("skipped: real data not found");
+        return;
+    }
+    let cfg = LabelConfig::default();
+    let (refs, origin) =
+        sample_references(&cfg.plan, &cfg.sampler, 43, cfg.n_train(), 0, Some(path)).unwrap();
+    assert_eq!(origin.source, "recorded");
+    assert_eq!(
+        refs.iter()
+            .filter(|r| r.split == references::LabelSplit::Train)
+            .count(),
+        30
+    );
+    assert_eq!(refs.len(), 43);
+    for r in &refs {
+        // Lifted: starts one sample after rest, q = 255..268 samples.
+        assert!((250..=275).contains(&r.t_s.len()), "q = {}", r.t_s.len());
+        assert!((r.t_s[0] - 0.01).abs() < 1e-9);
+        assert!(r.y_des.iter().all(|y| y.len() == r.t_s.len()));
+    }
+}
+
+#[test]
+fn config_defaults_and_validation() {
+    let c = LabelConfig::default();
+    c.validate().unwrap();
+    assert_eq!((c.references, c.n_train(), c.ilc.iterations), (43, 30, 30));
+    let bad = LabelConfig {
+        train_fraction: 1.5,
+        ..LabelConfig::default()
+    };
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("train_fraction")
+    );
+    let t: LabelConfig = toml::from_str("references = 5\n[ilc]\niterations = 4\n").unwrap();
+    assert_eq!((t.references, t.ilc.iterations), (5, 4));
+    assert!(toml::from_str::<LabelConfig>("refs = 5\n").is_err());
+}

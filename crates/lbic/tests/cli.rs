@@ -1,0 +1,188 @@
+//! End-to-end checks of the `lbic` binary: the commands a user runs, their files and errors.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed call is a failed test
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn lbic(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lbic"))
+        .args(args)
+        .output()
+        .expect("running lbic")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lbic-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn data_dir() -> Option<PathBuf> {
+    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
+    if d.is_dir() {
+        Some(d)
+    } else {
+        eprintln!("skipped: real data not found");
+        None
+    }
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("reading json"))
+        .expect("parsing json")
+}
+
+#[test]
+fn sysid_set_a_recovers_set_a_within_1_db_and_5_degrees() {
+    let out = tmp("sysid");
+    let o = lbic(&["sysid", "--plant", "setA", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "model.json",
+        "frf.csv",
+        "frf.png",
+        "report.json",
+        "config.json",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let model = json(&out.join("model.json"));
+    let dofs = model["dofs"].as_array().unwrap();
+    assert_eq!(dofs.len(), 4);
+    // numerators unscaled: set A's DoF0 b0 is -0.2689e-5
+    let b0 = dofs[0]["num"][0].as_f64().unwrap();
+    assert!((b0 + 0.268873573843934e-5).abs() < 0.01e-5, "b0 = {b0}");
+    assert_eq!(dofs[3]["delay"].as_u64(), Some(1));
+    let report = json(&out.join("report.json"));
+    for d in report["deviation_from_set_a"].as_array().unwrap() {
+        let db = d["max_gain_dev_db"].as_f64().unwrap();
+        let deg = d["max_phase_dev_deg"].as_f64().unwrap();
+        assert!(db < 1.0 && deg < 5.0, "DoF{}: {db} dB, {deg} deg", d["dof"]);
+    }
+    let csv = std::fs::read_to_string(out.join("frf.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("dof,f_hz,bla_re,bla_im,mag_db,phase_deg"));
+    // 4 DoFs x 40 bins
+    assert_eq!(csv.lines().count(), 1 + 4 * 40);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn sysid_rejects_a_bad_config_naming_the_field() {
+    let out = tmp("badcfg");
+    std::fs::create_dir_all(&out).unwrap();
+    let cfg = out.join("sysid.toml");
+    std::fs::write(&cfg, "signals = 1\n").unwrap();
+    let o = lbic(&[
+        "sysid",
+        "--plant",
+        "setA",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("signals"), "{err}");
+    std::fs::write(&cfg, "signalz = 3\n").unwrap();
+    let o = lbic(&[
+        "sysid",
+        "--plant",
+        "setA",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("signalz"));
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn plan_writes_the_reference_and_refuses_unreachable_targets() {
+    let o = lbic(&["plan", "--target", "0.25,0.65,1.07", "--t-hit", "0.9"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = String::from_utf8(o.stdout).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "t_s,q0_rad,q1_rad,q2_rad,dq0_radps,dq1_radps,dq2_radps,ddq0_radps2,ddq1_radps2,ddq2_radps2,theta_rad,eta_m,xi_m"
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    // T1 + 1.5 s + 0.2 s at 100 Hz, first and last at rest
+    assert_eq!(rows.len(), 261);
+    assert!((rows[0][2] - 0.514884).abs() < 1e-9 && (rows[260][2] - 0.514884).abs() < 1e-9);
+    // at t = 0.9 s: the end effector at the target with tangential speed 5 m/s
+    let hit = &rows[90];
+    assert!((hit[0] - 0.9).abs() < 1e-9);
+    let eta = hit[11];
+    assert!((eta * hit[4]).abs() - 5.0 < 1e-6 && (eta * hit[4]).abs() > 5.0 - 1e-6);
+    let o = lbic(&["plan", "--target", "0,1.5,1.2", "--t-hit", "0.9"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("out of reach") && err.contains("0.72"),
+        "{err}"
+    );
+}
+
+#[test]
+fn ball_commands_on_recorded_data() {
+    let Some(d) = data_dir() else { return };
+    let set = d.join("launcher_2019/ball_gun_pos_1");
+    let o = lbic(&["ball", "fit-impact", "--data", set.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let fit = v.as_object().unwrap().values().next().unwrap();
+    let g = &fit["gamma"];
+    // physical: restitution along the normal flips and shrinks vz
+    let gzz = g[2][2].as_f64().unwrap();
+    assert!((-1.0..-0.8).contains(&gzz), "Gamma_zz = {gzz}");
+    let file = std::fs::read_dir(d.join("aimy_2023"))
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("mn5008_no_spin_000")
+        })
+        .unwrap();
+    let o = lbic(&[
+        "ball",
+        "predict",
+        "--input",
+        file.to_str().unwrap(),
+        "--until-s",
+        "0.3",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["apex_m"].as_array().unwrap().len(), 3);
+    assert!(v["t_apex_s"].as_f64().unwrap().is_finite());
+    let o = lbic(&[
+        "ball",
+        "predict",
+        "--input",
+        d.join("pamy1_interceptions.csv").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a ball trajectory"));
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    for sub in ["sysid", "plan", "ball", "bench"] {
+        let o = lbic(&[sub, "--help"]);
+        assert!(o.status.success(), "{sub}");
+        assert!(
+            String::from_utf8_lossy(&o.stdout).len() > 200,
+            "{sub} help too short"
+        );
+    }
+}
