@@ -41,7 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
             for j in 1..b.len() {
-                if k >= 1 + j {
+                if k > j {
                     acc -= b[j] * u[k - 1 - j][d];
                 }
             }

@@ -1,6 +1,8 @@
 //! Physical checks of the arm simulator: energy conservation of the free chain, static
 //! balance of gravity, the hysteresis loop, bit-for-bit determinism, pressure limits.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is a test failure
+
 use lbic_core::{NUM_DOFS, Plant, PlantError};
 use lbic_sim::arm::dynamics::GRAVITY_MPS2;
 use lbic_sim::arm::{ArmSim, ArmSimConfig};

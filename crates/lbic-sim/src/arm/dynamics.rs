@@ -22,6 +22,9 @@
 //! - energy `E = 1/2 q'^T M q' + sum_k m_k g0 c_k.z`.
 //!
 //! Units: kg, m, s, rad, N m. All functions are pure and allocation-free.
+//!
+//! This generic formulation is the reference; the simulator integrates the closed-form
+//! Lagrangian of [`super::lagrange`] (about 3x faster), which the tests check against it.
 
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
@@ -154,40 +157,43 @@ impl ChainParams {
 /// factorisation; `None` if `m` is not positive definite.
 #[inline]
 pub fn solve_spd4(m: &Matrix4<f64>, b: &[f64; 4]) -> Option<[f64; 4]> {
+    // Column-major storage of nalgebra: m[(i, j)] = s[i + 4 j].
+    let s = m.as_slice();
     let mut l = [[0.0f64; 4]; 4];
+    let mut inv = [0.0f64; 4];
     for j in 0..4 {
-        let mut d = m[(j, j)];
+        let mut d = s[j + 4 * j];
         for k in 0..j {
             d -= l[j][k] * l[j][k];
         }
         if d.is_nan() || d <= 0.0 {
             return None;
         }
-        let ljj = d.sqrt();
-        l[j][j] = ljj;
+        let r = 1.0 / d.sqrt();
+        inv[j] = r;
         for i in j + 1..4 {
-            let mut s = m[(i, j)];
+            let mut v = s[i + 4 * j];
             for k in 0..j {
-                s -= l[i][k] * l[j][k];
+                v -= l[i][k] * l[j][k];
             }
-            l[i][j] = s / ljj;
+            l[i][j] = v * r;
         }
     }
     let mut y = [0.0; 4];
     for i in 0..4 {
-        let mut s = b[i];
+        let mut v = b[i];
         for k in 0..i {
-            s -= l[i][k] * y[k];
+            v -= l[i][k] * y[k];
         }
-        y[i] = s / l[i][i];
+        y[i] = v * inv[i];
     }
     let mut x = [0.0; 4];
     for i in (0..4).rev() {
-        let mut s = y[i];
+        let mut v = y[i];
         for k in i + 1..4 {
-            s -= l[k][i] * x[k];
+            v -= l[k][i] * x[k];
         }
-        x[i] = s / l[i][i];
+        x[i] = v * inv[i];
     }
     Some(x)
 }
@@ -342,8 +348,10 @@ impl Chain {
         for b in 0..4 {
             let mass = self.bodies[b].mass;
             let mut jv = [Vector3::zeros(); 4];
-            for j in 0..=b {
-                jv[j] = k.axis[j].cross(&(k.com[b] - k.origin[j]));
+            if mass != 0.0 {
+                for j in 0..=b {
+                    jv[j] = k.axis[j].cross(&(k.com[b] - k.origin[j]));
+                }
             }
             let iw = &k.inertia_world[b];
             for i in 0..=b {

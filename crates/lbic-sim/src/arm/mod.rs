@@ -13,6 +13,7 @@
 pub mod config;
 pub mod dynamics;
 mod error;
+pub mod lagrange;
 pub mod muscle;
 pub mod noise;
 pub mod sim;

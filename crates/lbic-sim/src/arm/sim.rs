@@ -28,6 +28,7 @@ use lbic_core::{CONTROL_PERIOD_NS, NUM_DOFS, Observation, Plant, PlantError, Pla
 use super::config::{ArmSimConfig, MAX_DELAY_PERIODS};
 use super::dynamics::{Chain, GRAVITY_MPS2};
 use super::error::SimError;
+use super::lagrange::LagrangeChain;
 use super::muscle::{McKibben, NUM_PLAYS, gauge_pa};
 use super::noise::NoiseStream;
 
@@ -42,6 +43,7 @@ pub type MusclePressures = [[f64; 2]; NUM_DOFS];
 pub struct ArmModel {
     cfg: ArmSimConfig,
     chain: Chain,
+    fast: LagrangeChain,
     laws: [McKibben; NUM_DOFS],
     rest_contraction: [[f64; 2]; NUM_DOFS],
     lag_decay: [f64; NUM_DOFS],
@@ -101,6 +103,7 @@ impl ArmModel {
             0.0
         };
         let chain = Chain::new(&cfg.chain, g);
+        let fast = LagrangeChain::new(&cfg.chain, g);
         let laws = cfg.dofs.map(|d| McKibben::new(&d.muscle));
         let dt_s = cfg.dt_s();
         let lag_decay = cfg.dofs.map(|d| (-dt_s / d.pressure_lag_s).exp());
@@ -132,6 +135,7 @@ impl ArmModel {
         Ok(Self {
             cfg,
             chain,
+            fast,
             laws,
             rest_contraction,
             lag_decay,
@@ -282,12 +286,9 @@ impl ArmModel {
         tau_ext: &[f64; NUM_DOFS],
     ) -> Result<Ode, SimError> {
         let (tau, creep_rate, damping) = self.applied_torques(x, p_eff, tau_ext);
-        let k = self.chain.kinematics(&x.q);
         let half_h = 0.5 * self.dt_s;
         let extra = damping.map(|d| half_h * d);
-        let qdd = self
-            .chain
-            .forward_dynamics_with_armature(&k, &x.dq, &tau, &extra)?;
+        let qdd = self.fast.forward_dynamics(&x.q, &x.dq, &tau, &extra)?;
         Ok(Ode {
             q: x.dq,
             dq: qdd,

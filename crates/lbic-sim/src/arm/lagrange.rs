@@ -1,0 +1,233 @@
+//! Closed-form Lagrangian dynamics of this particular chain (the fast path of the
+//! simulator; cross-checked against the generic RNEA/CRBA of [`super::dynamics`] in tests).
+//!
+//! Coordinates `q = (q0 yaw, q1 shoulder, q2 elbow, q3 roll)`, `phi = q1 + q2`. In the yawed
+//! frame the kinetic energy is `T = 1/2 w^T N w` with `w = (q0', q1', phi', q3')`:
+//!
+//! - `N00 = Ka s1^2 + x1 c1^2 + 2 Kb s1 sphi + Q sphi^2 + X cphi^2 + Ic`,
+//! - `N11 = Ka`, `N1phi = Kb cos q2`, `Nphiphi = Kc + Rx s3^2 + Ry c3^2`,
+//! - `N0phi = (Ry - Rx) s3 c3 sphi`, `N03 = Rz cphi`, `N33 = Rz`, the rest 0,
+//!
+//! with `Ka = m1 a1^2 + t1 + (m2 + m3) l1^2`, `Kb = (m2 a2 + m3 a3) l1`,
+//! `Kc = m2 a2^2 + t2 + m3 a3^2`, `Q = m2 a2^2 + m3 a3^2 + t2 + Rx c3^2 + Ry s3^2`,
+//! `X = x2 + Rz` (`m` masses, `a` centres of mass along the links, `t`/`x` transverse/axial
+//! tube inertias, `Rx, Ry, Rz` racket principal inertias, `Ic` the yaw carriage).
+//! `M = P^T N P + diag(armature)` with `phi' = q1' + q2'`; Coriolis and centrifugal torques
+//! `C q' = M' q' - 1/2 [q'^T (dM/dq_i) q']_i`; gravity `g = dV/dq`,
+//! `V = g0 (m1 a1 c1 + (m2 + m3) l1 c1 + (m2 a2 + m3 a3) cphi)`.
+
+use nalgebra::Matrix4;
+
+use super::dynamics::{ChainParams, solve_spd4};
+use super::error::SimError;
+
+/// Precomputed constants of the closed-form model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LagrangeChain {
+    ka: f64,
+    kb: f64,
+    kc: f64,
+    base_q: f64,
+    x1: f64,
+    x_phi: f64,
+    ic: f64,
+    rx: f64,
+    ry: f64,
+    rz: f64,
+    g_upper: f64,
+    g_far: f64,
+    armature: [f64; 4],
+}
+
+/// `M(q)` and its partial derivatives `dM/dq1, dM/dq2, dM/dq3` (q0 does not enter).
+struct MassAndPartials {
+    m: [[f64; 4]; 4],
+    dm: [[[f64; 4]; 4]; 3],
+    sin1: f64,
+    sin_phi: f64,
+}
+
+impl LagrangeChain {
+    /// Constants for the parameters `p` and gravity `gravity_mps2`.
+    pub fn new(p: &ChainParams, gravity_mps2: f64) -> Self {
+        let (m1, m2, m3) = (p.upper_arm_mass_kg, p.forearm_mass_kg, p.racket_mass_kg);
+        let (a1, a2, a3, l1) = (p.upper_arm_com_m, p.forearm_com_m, p.racket_com_m, p.l1_m);
+        let [t1, x1] = p.upper_arm_inertia_kgm2;
+        let [t2, x2] = p.forearm_inertia_kgm2;
+        let [rx, ry, rz] = p.racket_inertia_kgm2;
+        Self {
+            ka: m1 * a1 * a1 + t1 + (m2 + m3) * l1 * l1,
+            kb: (m2 * a2 + m3 * a3) * l1,
+            kc: m2 * a2 * a2 + t2 + m3 * a3 * a3,
+            base_q: m2 * a2 * a2 + m3 * a3 * a3 + t2,
+            x1,
+            x_phi: x2 + rz,
+            ic: p.yaw_carriage_izz_kgm2,
+            rx,
+            ry,
+            rz,
+            g_upper: gravity_mps2 * (m1 * a1 + (m2 + m3) * l1),
+            g_far: gravity_mps2 * (m2 * a2 + m3 * a3),
+            armature: p.armature_kgm2,
+        }
+    }
+
+    fn mass_and_partials(&self, q: &[f64; 4]) -> MassAndPartials {
+        let (s1, c1) = q[1].sin_cos();
+        let (s2, c2) = q[2].sin_cos();
+        let (sp, cp) = (q[1] + q[2]).sin_cos();
+        let (s3, c3) = q[3].sin_cos();
+        let (rx, ry, rz) = (self.rx, self.ry, self.rz);
+        let qq = self.base_q + rx * c3 * c3 + ry * s3 * s3;
+        let x = self.x_phi;
+        // N entries.
+        let n00 = self.ka * s1 * s1
+            + self.x1 * c1 * c1
+            + 2.0 * self.kb * s1 * sp
+            + qq * sp * sp
+            + x * cp * cp
+            + self.ic;
+        let n11 = self.ka;
+        let n1p = self.kb * c2;
+        let npp = self.kc + rx * s3 * s3 + ry * c3 * c3;
+        let dr = (ry - rx) * s3 * c3;
+        let n0p = dr * sp;
+        let n03 = rz * cp;
+        // Partials of N by theta1 (direct), phi, beta = q2 (direct), q3.
+        let d_t1_n00 = 2.0 * (self.ka - self.x1) * s1 * c1 + 2.0 * self.kb * c1 * sp;
+        let d_p_n00 = 2.0 * self.kb * s1 * cp + 2.0 * (qq - x) * sp * cp;
+        let d_3_n00 = 2.0 * (ry - rx) * s3 * c3 * sp * sp;
+        let d_p_n0p = dr * cp;
+        let d_3_n0p = (ry - rx) * (c3 * c3 - s3 * s3) * sp;
+        let d_p_n03 = -rz * sp;
+        let d_b_n1p = -self.kb * s2;
+        let d_3_npp = 2.0 * (rx - ry) * s3 * c3;
+        let a = &self.armature;
+        // M = P^T N P: M00 = N00, M01 = M02 = N0phi, M03 = N03, M11 = N11 + 2 N1phi + Nphiphi,
+        // M12 = N1phi + Nphiphi, M22 = Nphiphi, M33 = Rz.
+        let build = |n00: f64,
+                     n11: f64,
+                     n1p: f64,
+                     npp: f64,
+                     n0p: f64,
+                     n03: f64,
+                     n33: f64,
+                     arm: [f64; 4]| {
+            let mut m = [[0.0; 4]; 4];
+            m[0][0] = n00 + arm[0];
+            m[0][1] = n0p;
+            m[0][2] = n0p;
+            m[0][3] = n03;
+            m[1][1] = n11 + 2.0 * n1p + npp + arm[1];
+            m[1][2] = n1p + npp;
+            m[2][2] = npp + arm[2];
+            m[3][3] = n33 + arm[3];
+            for i in 0..4 {
+                for j in 0..i {
+                    m[i][j] = m[j][i];
+                }
+            }
+            m
+        };
+        let m = build(n00, n11, n1p, npp, n0p, n03, rz, *a);
+        let z = [0.0; 4];
+        // d/dq1 = d_theta1 + d_phi; d/dq2 = d_phi + d_beta; d/dq3.
+        let dm1 = build(d_t1_n00 + d_p_n00, 0.0, 0.0, 0.0, d_p_n0p, d_p_n03, 0.0, z);
+        let dm2 = build(d_p_n00, 0.0, d_b_n1p, 0.0, d_p_n0p, d_p_n03, 0.0, z);
+        let dm3 = build(d_3_n00, 0.0, 0.0, d_3_npp, d_3_n0p, 0.0, 0.0, z);
+        MassAndPartials {
+            m,
+            dm: [dm1, dm2, dm3],
+            sin1: s1,
+            sin_phi: sp,
+        }
+    }
+
+    /// Mass matrix `M(q)` including armature, kg m^2.
+    pub fn mass_matrix(&self, q: &[f64; 4]) -> Matrix4<f64> {
+        let mp = self.mass_and_partials(q);
+        Matrix4::from_fn(|i, j| mp.m[i][j])
+    }
+
+    /// Bias torques `C(q, qd) qd + g(q)`, N m (what RNEA returns for `qdd = 0`).
+    pub fn bias_torques(&self, q: &[f64; 4], qd: &[f64; 4]) -> [f64; 4] {
+        let mp = self.mass_and_partials(q);
+        bias_from(&mp, qd, self.g_upper, self.g_far)
+    }
+
+    /// Forward dynamics `qdd = (M + diag(extra))^-1 (tau - C qd - g)`, rad/s^2.
+    pub fn forward_dynamics(
+        &self,
+        q: &[f64; 4],
+        qd: &[f64; 4],
+        tau: &[f64; 4],
+        extra: &[f64; 4],
+    ) -> Result<[f64; 4], SimError> {
+        let mp = self.mass_and_partials(q);
+        let h = bias_from(&mp, qd, self.g_upper, self.g_far);
+        let mut m = Matrix4::from_fn(|i, j| mp.m[i][j]);
+        for i in 0..4 {
+            m[(i, i)] += extra[i];
+        }
+        let rhs = [tau[0] - h[0], tau[1] - h[1], tau[2] - h[2], tau[3] - h[3]];
+        solve_spd4(&m, &rhs).ok_or(SimError::SingularMassMatrix)
+    }
+}
+
+fn bias_from(mp: &MassAndPartials, qd: &[f64; 4], g_upper: f64, g_far: f64) -> [f64; 4] {
+    // C qd = Mdot qd - 1/2 [qd^T dM_i qd], Mdot = sum_k dM_k qd_k (k = 1..3).
+    let mut h = [0.0; 4];
+    let mut quad = [0.0; 3];
+    for k in 0..3 {
+        let dm = &mp.dm[k];
+        let mut qf = 0.0;
+        for i in 0..4 {
+            let row: f64 = (0..4).map(|j| dm[i][j] * qd[j]).sum();
+            h[i] += row * qd[k + 1];
+            qf += qd[i] * row;
+        }
+        quad[k] = qf;
+    }
+    for k in 0..3 {
+        h[k + 1] -= 0.5 * quad[k];
+    }
+    // Gravity: g = dV/dq with V = g_upper c1 + g_far cphi.
+    h[1] += -g_upper * mp.sin1 - g_far * mp.sin_phi;
+    h[2] += -g_far * mp.sin_phi;
+    h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::dynamics::Chain;
+    use super::*;
+
+    #[test]
+    fn closed_form_matches_rnea_and_crba() {
+        let p = ChainParams::default();
+        let generic = Chain::new(&p, 9.81);
+        let fast = LagrangeChain::new(&p, 9.81);
+        let poses = [
+            [0.0, 0.514884, 0.513349, 0.0],
+            [0.3, 1.2, 0.2, -0.7],
+            [-0.9, -0.3, 1.4, 1.1],
+            [1.3, 0.05, -0.4, 2.5],
+        ];
+        let qd = [0.7, -1.3, 2.1, 3.0];
+        for q in poses {
+            let m1 = generic.mass_matrix(&q);
+            let m2 = fast.mass_matrix(&q);
+            assert!((m1 - m2).norm() < 1e-12, "M at {q:?}: {m1} vs {m2}");
+            let h1 = generic.rnea(&q, &qd, &[0.0; 4]);
+            let h2 = fast.bias_torques(&q, &qd);
+            for i in 0..4 {
+                assert!(
+                    (h1[i] - h2[i]).abs() < 1e-11,
+                    "h[{i}] at {q:?}: {} vs {}",
+                    h1[i],
+                    h2[i]
+                );
+            }
+        }
+    }
+}
