@@ -414,6 +414,12 @@ pub fn run(args: &IlcArgs) -> Result<()> {
     let nominal = resolve_nominal(&args.nominal, args.seed)?;
     let prep = prepare(args, &nominal)?;
     check_manifest(out, &prep.hash)?;
+    // Claim the folder for this configuration before identifying (a killed run then
+    // resumes with the same model.json, and another configuration is refused).
+    write_atomic(
+        &out.join("manifest.json"),
+        serde_json::to_string_pretty(&manifest(&prep, args, "identifying", &[]))?.as_bytes(),
+    )?;
     let (models, sysid_info) = nominal_models(args, &nominal, out)?;
     if models.len() < 3 {
         bail!(
@@ -513,8 +519,11 @@ pub fn run(args: &IlcArgs) -> Result<()> {
             figs.push(fig3(out, s.index, split, s.iterations_run)?);
         }
     }
-    println!(
-        "ILC on {} references x {} iterations ({} plant, nominal {}): eq. (8) mean error first {:.1} mm, final {:.2} mm (max {:.2} mm); within 10 % of final after {} iterations",
+    let text = format!(
+        "ILC on {} references x {} iterations ({} plant, nominal {}): eq. (8) mean error first {:.1} mm, \
+         final {:.2} mm (max {:.2} mm); within 10 % of final after {} iterations\n  \
+         robot time {:.0} s ({:.2} h) for ILC{}; outcomes converged/limit/diverged {:?}\n\
+         wrote {}/{{refs/,metrics.json,manifest.json,model.json,config.json,*.png}}",
         m.references,
         k,
         args.plant_name(),
@@ -522,19 +531,20 @@ pub fn run(args: &IlcArgs) -> Result<()> {
         1000.0 * m.ilc_error_first_m,
         1000.0 * m.ilc_error_final_m,
         1000.0 * m.ilc_error_final_max_m,
-        m.iterations_to_within_10pct
-    );
-    println!(
-        "  robot time {:.0} s ({:.2} h) for ILC{}; outcomes converged/limit/diverged {:?}",
+        m.iterations_to_within_10pct,
         m.robot_time_s,
         m.robot_time_s / 3600.0,
         sysid_time.map_or(String::new(), |t| format!(", plus {t:.0} s for sysid")),
-        m.outcomes
-    );
-    println!(
-        "wrote {}/{{refs/,metrics.json,manifest.json,model.json,config.json,*.png}}",
+        m.outcomes,
         out.display()
     );
+    crate::emit(&text)?;
+    let names: Vec<String> = figs.iter().map(|p| p.display().to_string()).collect();
+    crate::emit(&format!(
+        "plots: {}/error_per_iteration.png, {}",
+        out.display(),
+        names.join(", ")
+    ))?;
     Ok(())
 }
 
