@@ -4,6 +4,7 @@
 //! speed figures. Every subcommand has `--help`.
 
 mod cmd;
+mod labels;
 mod plot;
 mod progress;
 
@@ -25,6 +26,7 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     Sysid(cmd::sysid::SysidArgs),
+    Ilc(cmd::ilc::IlcArgs),
     Plan(cmd::plan::PlanArgs),
     Ball(cmd::ball::BallArgs),
     Bench(cmd::bench::BenchArgs),
@@ -44,6 +46,7 @@ fn main() -> std::process::ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Sysid(a) => cmd::sysid::run(&a),
+        Command::Ilc(a) => cmd::ilc::run(&a),
         Command::Plan(a) => cmd::plan::run(&a),
         Command::Ball(a) => cmd::ball::run(&a),
         Command::Bench(a) => cmd::bench::run(&a),

@@ -2,6 +2,7 @@
 
 pub mod ball;
 pub mod bench;
+pub mod ilc;
 pub mod plan;
 pub mod sysid;
 
@@ -20,6 +21,7 @@ pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
     v.extend(sysid::benches(reps)?);
     v.extend(plan::benches(reps)?);
     v.extend(ball::benches(reps)?);
+    v.extend(ilc::benches(reps)?);
     v.extend(sim_benches()?);
     Ok(v)
 }
