@@ -52,6 +52,10 @@ pub struct IlcDof {
     pub u_min: f64,
     /// Upper command limit, pressure units.
     pub u_max: f64,
+    /// Largest modulus of the numerator's zeros (0 for a constant numerator). Above 1
+    /// the model is non-minimum phase: `pinv(Bu)` then grows exponentially over the
+    /// horizon and the clipped inputs are poor; the paper's set A is minimum phase.
+    pub zero_max_modulus: f64,
 }
 
 /// An ILC for one reference: validated config, per-DoF models and the reference.
@@ -159,6 +163,29 @@ pub struct IlcProgress {
     pub error_rad: f64,
 }
 
+/// Largest modulus of the zeros of `b0 z^nb + b1 z^{nb-1} + ... + b_nb` (eigenvalues of
+/// the companion matrix of the monic numerator); 0 for `nb = 0`.
+pub fn zero_max_modulus(tf: &TransferFunction) -> Result<f64, IlcError> {
+    let b = tf.num();
+    let nb = b.len() - 1;
+    if nb == 0 || b[0] == 0.0 {
+        return Ok(0.0);
+    }
+    let companion = crate::linalg::from_fn(nb, nb, |i, j| {
+        if i == 0 {
+            -b[j + 1] / b[0]
+        } else if i == j + 1 {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    Ok(crate::linalg::eigenvalues(&companion)?
+        .iter()
+        .map(|z| z.abs())
+        .fold(0.0, f64::max))
+}
+
 impl Ilc {
     /// Builds the ILC for the reference `y_des` (three DoFs, each of length `q >= 1`,
     /// rad, deviation from rest, lifted: index `i` at time `(i + 1) * 0.01 s`) with the
@@ -220,6 +247,7 @@ impl Ilc {
                 filter,
                 u_min: config.u_min[i],
                 u_max: config.u_max[i],
+                zero_max_modulus: zero_max_modulus(tf)?,
             });
         }
         Ok(Self {

@@ -243,3 +243,19 @@ fn rejects_bad_inputs_by_name() {
     let e = Ilc::new(&IlcConfig::default(), &ms, &bump_reference(20, [0.1; 3])).unwrap_err();
     assert!(matches!(e, IlcError::SingularModel { dof: 1, .. }), "{e}");
 }
+
+#[test]
+fn set_a_is_minimum_phase() {
+    // FACTS.md: set A is minimum phase; a zero outside the unit circle is detected.
+    for tf in &set_a()[..3] {
+        let m = zero_max_modulus(tf).unwrap();
+        assert!(m < 1.0, "{m}");
+    }
+    let nmp = TransferFunction::new(vec![1.0, -2.0], vec![1.0, -0.5], 0).unwrap();
+    assert!((zero_max_modulus(&nmp).unwrap() - 2.0).abs() < 1e-12);
+    let set_b_zeros: Vec<f64> = set_b()[..3]
+        .iter()
+        .map(|t| zero_max_modulus(t).unwrap())
+        .collect();
+    eprintln!("set B zero moduli {set_b_zeros:?}");
+}
