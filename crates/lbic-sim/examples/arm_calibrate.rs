@@ -76,6 +76,9 @@ fn apply(cfg: &mut ArmSimConfig, dof: usize, x: &[f64]) {
     d.friction.coulomb_nm = x[3].exp().min(40.0);
     d.creep.stiffness_nm_per_rad = x[4].exp().min(9000.0);
     d.creep.rate_per_s = x[5].exp().clamp(0.01, 900.0);
+    if x.len() > 6 {
+        d.friction.smoothing_radps = x[6].exp().clamp(0.01, 9.0);
+    }
 }
 
 fn params(cfg: &ArmSimConfig, dof: usize) -> Vec<f64> {
@@ -87,8 +90,29 @@ fn params(cfg: &ArmSimConfig, dof: usize) -> Vec<f64> {
         d.friction.coulomb_nm.max(1e-3).ln(),
         d.creep.stiffness_nm_per_rad.max(1e-2).ln(),
         d.creep.rate_per_s.ln(),
+        d.friction.smoothing_radps.ln(),
     ]
 }
+
+/// Largest rate of `dof` during a full-range swing (0.75 s at the lowest admissible u, then
+/// 0.75 s at the highest), rad/s.
+fn swing_peak_rate(cfg: &ArmSimConfig, dof: usize) -> Result<f64, String> {
+    use lbic_core::Plant;
+    let mut sim = ArmSim::new(cfg.clone()).map_err(|e| e.to_string())?;
+    let (lo, hi) = cfg.pressures.u_range(dof);
+    sim.reset().map_err(|e| e.to_string())?;
+    let mut peak: f64 = 0.0;
+    for k in 0..150 {
+        let mut u = [0.0; 4];
+        u[dof] = if k < 75 { lo } else { hi };
+        let o = sim.step(&u).map_err(|e| e.to_string())?;
+        peak = peak.max(o.dq_radps.map_or(0.0, |d| d[dof].abs()));
+    }
+    Ok(peak)
+}
+
+/// Peak swing rates the real robot reaches (robot_ball_2022 logs: 8.0, 5.1, 7.0, 7.4 rad/s), 80 %.
+const RATE_TARGET: [f64; 4] = [6.4, 4.0, 5.6, 5.9];
 
 fn cost(cfg: &ArmSimConfig, dof: usize, x: &[f64]) -> f64 {
     let mut c = cfg.clone();
@@ -100,7 +124,11 @@ fn cost(cfg: &ArmSimConfig, dof: usize, x: &[f64]) -> f64 {
             for r in &d.rows {
                 s += (r.1 / 3.0).powi(2) + (r.2 / 30.0).powi(2);
             }
-            (d.bla_db / 3.0).max(d.bla_deg / 30.0) + s / d.rows.len() as f64
+            let speed = match swing_peak_rate(&c, dof) {
+                Ok(p) => 3.0 * ((RATE_TARGET[dof] - p) / RATE_TARGET[dof]).max(0.0),
+                Err(_) => 1e3,
+            };
+            (d.bla_db / 3.0).max(d.bla_deg / 30.0) + s / d.rows.len() as f64 + speed
         }
         Err(_) => 1e9,
     }
@@ -193,7 +221,12 @@ fn main() -> Result<(), String> {
             apply(&mut c, dof, &x);
             println!("DoF{dof} cost {v:.4}: {:#?}", c.dofs[dof]);
             let d = deviation(&c, dof, false)?;
-            println!("  BLA max {:.2} dB {:.1} deg", d.bla_db, d.bla_deg);
+            println!(
+                "  BLA max {:.2} dB {:.1} deg, swing peak rate {:.2} rad/s",
+                d.bla_db,
+                d.bla_deg,
+                swing_peak_rate(&c, dof)?
+            );
         }
         "eval" => {
             // eval <dof> r0 L0 viscous coulomb creep_k creep_rate delay
@@ -207,10 +240,17 @@ fn main() -> Result<(), String> {
             if v.len() >= 7 {
                 c.dofs[dof].valve_delay_substeps = v[6] as u32;
             }
+            if v.len() >= 8 {
+                c.dofs[dof].friction.smoothing_radps = v[7];
+            }
             let d = deviation(&c, dof, true)?;
             println!(
-                "BLA {:.2} dB {:.1} deg model {:.2} dB {:.1} deg",
-                d.bla_db, d.bla_deg, d.model_db, d.model_deg
+                "BLA {:.2} dB {:.1} deg model {:.2} dB {:.1} deg; swing peak rate {:.2} rad/s",
+                d.bla_db,
+                d.bla_deg,
+                d.model_db,
+                d.model_deg,
+                swing_peak_rate(&c, dof)?
             );
             for r in d.rows.iter().step_by(5) {
                 println!("   f {:.1} Hz  BLA {:+.2} dB {:+.1} deg", r.0, r.1, r.2);

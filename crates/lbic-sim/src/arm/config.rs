@@ -1,9 +1,43 @@
 //! Configuration of the arm simulator: an immutable, validated parameter set.
 //!
-//! `Default` gives the calibrated values (see each field for its source: FACTS, a
-//! datasheet-like typical value, or "calibrated to set A", i.e. chosen so that the best
-//! linear approximation identified around rest matches the real robot's set A model in
-//! FACTS within 3 dB and 30 deg from 0.2 to 4 Hz).
+//! `Default` gives the calibrated values. "Calibrated" means chosen (Nelder-Mead on the
+//! deviation, example `arm_calibrate`) so that `lbic_control::sysid::identify` with its
+//! default configuration finds, around rest, a response that matches the real robot's set A
+//! (FACTS) within 3 dB and 30 deg from 0.2 to 4 Hz, while a full-range swing still reaches
+//! the joint rates logged on the real robot (robot_ball_2022: up to 8.0, 5.1, 7.0, 7.4 rad/s;
+//! target 80 % of DoF1's).
+//!
+//! | parameter | DoF0 | DoF1 | DoF2 | DoF3 | source |
+//! |---|---|---|---|---|---|
+//! | pulley radius, m | 0.037 | 0.037 | 0.037 | 0.037 | FACTS |
+//! | pressure lag, s | 0.0159 | 0.0439 | 0.0439 | 0.0439 | FACTS (lab's MuJoCo model) |
+//! | valve delay, ms | 10 | 10 | 0 | 5 | FACTS: 1-3 samples on the robot; DoF2/3 calibrated (set A has nd = 0) |
+//! | anchors, limits | FACTS | FACTS | FACTS | FACTS | `lbic_arm::PressureLimits` |
+//! | muscle inner radius, mm | 18.35 | 24.59 | 17.35 | 11.4 | calibrated (Festo DMSP-20..40 sizes) |
+//! | braid angle, deg | 23 | 23 | 23 | 23 | typical McKibben (20-30 deg) |
+//! | muscle rest length, m | 0.272 | 0.230 | 0.310 | 0.511 | calibrated |
+//! | mean rest contraction | 0.10 | 0.10 | 0.10 | 0.10 | typical pretension; the split is solved for equilibrium |
+//! | Coulomb c0, N m | 0.30 | 24.3 | 1.02 | 0.005 | calibrated |
+//! | Coulomb smoothing v_s, rad/s | 0.05 | 0.19 | 0.10 | 0.049 | calibrated (DoF1: saturating damping, see below) |
+//! | Coulomb per rope tension | 0.002 | 0.002 | 0.004 | 0 | typical; the largest ratio on DoF2 (FACTS: most rope friction on the elbow), but DoF1's calibrated c0 dominates in absolute terms |
+//! | viscous, N m s/rad | 9.65 | 17.2 | 3.66 | 0.096 | calibrated |
+//! | creep stiffness, N m/rad | 0.01 | 3.45 | 84 | 229 | calibrated |
+//! | creep rate, 1/s | 1.19 | 0.011 | 15.2 | 6.89 | calibrated |
+//! | end stop, N m/rad; N m s/rad | 1000; 5 | 1000; 5 | 1000; 5 | 300; 0.5 | numerical (stiff, resolved at 1 kHz) |
+//! | process noise, N m | 0.02 | 0.02 | 0.02 | 0.002 | typical (small, non-repeatable) |
+//! | encoder quantum, rad | 2 pi / 40000 | same | same | same | typical optical encoder |
+//! | angle noise, rad | 5e-5 | 5e-5 | 5e-5 | 5e-5 | typical |
+//!
+//! Hysteresis: play operators of half-width 100, 300, 600 units, weight 0.15 each (loop
+//! width 300 units = 0.06 bar; typical of PAM force-pressure loops). Inertias: FACTS masses
+//! ([`ChainParams`]). The physics behind set A's shape: the muscles are stiff (tens of
+//! N m/rad) but heavily damped around rest, so the slow real pole is stiffness over damping;
+//! on DoF1 gravity's negative stiffness (4.4 N m/rad at rest) lowers it further; the pressure
+//! lag and the creep element (a Maxwell spring-dashpot: stiff for fast motion, relaxed at
+//! rest) shape the band near 2 Hz. Set A's heavy small-signal damping of DoF1 would, as a
+//! viscous term, cap the shoulder at about 1.7 rad/s; a regularised Coulomb term with a wide
+//! transition (v_s = 0.19 rad/s) gives the same damping at identification rates and lets
+//! full strokes reach 4 rad/s.
 
 use lbic_arm::{JointLimits, PressureLimits, REST_Q_RAD};
 use serde::{Deserialize, Serialize};
@@ -187,34 +221,34 @@ fn default_dofs() -> [DofParams; 4] {
         ),
         dof(
             -1.0,
-            0.01785,
-            0.2021,
+            0.02459,
+            0.2302,
             0.0439,
             10,
-            [5.17, 0.002, 0.1, 30.06],
-            [1.157, 0.0702],
+            [24.27, 0.002, 0.1917, 17.22],
+            [3.448, 0.01096],
             [1000.0, 5.0],
             0.02,
         ),
         dof(
             -1.0,
             0.01735,
-            0.3052,
+            0.31,
             0.0439,
             0,
             [1.018, 0.004, 0.1, 3.66],
-            [81.4, 15.23],
+            [84.0, 15.23],
             [1000.0, 5.0],
             0.02,
         ),
         dof(
             1.0,
-            0.003,
-            0.35,
+            0.0114,
+            0.5105,
             0.0439,
             5,
-            [0.02, 0.0, 0.05, 0.3],
-            [30.0, 19.2],
+            [0.00503, 0.0, 0.0486, 0.0959],
+            [229.2, 6.89],
             [300.0, 0.5],
             0.002,
         ),
@@ -348,17 +382,21 @@ impl ArmSimConfig {
                 0.01,
             )?;
             check_range(f("angle_noise_rad"), d.angle_noise_rad, 0.0, 0.1)?;
-            // Explicit-step resolution: stiffness w^2 = k / J and damping rate c / J.
-            let w_stop = (d.stop_stiffness_nm_per_rad / j_min[i]).sqrt();
-            if w_stop * dt > 1.0 {
-                return Err(SimError::invalid(
-                    f("stop_stiffness_nm_per_rad"),
-                    d.stop_stiffness_nm_per_rad,
-                    format!(
-                        "too stiff for the step {dt} s: need sqrt(k / J_min) dt <= 1 with J_min {:.2e}",
-                        j_min[i]
-                    ),
-                ));
+            // Explicit-step resolution of the stiff springs: sqrt(k / J_min) dt <= 1.
+            for (name, k) in [
+                ("stop_stiffness_nm_per_rad", d.stop_stiffness_nm_per_rad),
+                ("creep.stiffness_nm_per_rad", d.creep.stiffness_nm_per_rad),
+            ] {
+                if (k / j_min[i]).sqrt() * dt > 1.0 {
+                    return Err(SimError::invalid(
+                        f(name),
+                        k,
+                        format!(
+                            "too stiff for the step {dt} s: need sqrt(k / J_min) dt <= 1 with J_min {:.2e} kg m^2",
+                            j_min[i]
+                        ),
+                    ));
+                }
             }
         }
         Ok(())
