@@ -427,6 +427,15 @@ pub fn run(args: &IlcArgs) -> Result<()> {
             models.len()
         );
     }
+    for (d, tf) in models.iter().take(3).enumerate() {
+        let m = lbic_control::ilc::zero_max_modulus(tf)?;
+        if m >= 1.0 {
+            eprintln!(
+                "warning: nominal model of DoF{d} is non-minimum phase (zero modulus {m:.3}): \
+                 pinv(Bu) grows over the horizon and the ILC inputs will mostly be clipped"
+            );
+        }
+    }
     let resolved = serde_json::json!({
         "plant": args.plant, "seed": args.seed, "nominal": args.nominal,
         "config_hash": prep.hash, "labels": prep.cfg,
