@@ -25,6 +25,12 @@ fn deviation(cfg: &ArmSimConfig, dof: usize, full: bool) -> Result<Dev, String> 
         dofs: vec![dof],
         ..SysidConfig::default()
     };
+    if let Some(peak) = std::env::var("CAL_PEAK")
+        .ok()
+        .and_then(|s| s.parse::<f64>().ok())
+    {
+        sc.peak_u = [peak; 4];
+    }
     if !full {
         sc.signals = 4;
         sc.periods = 3;
@@ -60,10 +66,12 @@ fn deviation(cfg: &ArmSimConfig, dof: usize, full: bool) -> Result<Dev, String> 
         return Ok(d);
     }
     println!(
-        "DoF{dof}: model {:?} / {:?} nd {}",
+        "DoF{dof}: model {:?} / {:?} nd {}; clipped commands {} of {}",
         r.model.num(),
         r.model.den(),
-        r.model.delay()
+        r.model.delay(),
+        r.clipped_commands,
+        rep.steps
     );
     Ok(d)
 }
@@ -254,6 +262,19 @@ fn main() -> Result<(), String> {
             );
             for r in d.rows.iter().step_by(5) {
                 println!("   f {:.1} Hz  BLA {:+.2} dB {:+.1} deg", r.0, r.1, r.2);
+            }
+        }
+        "pose" => {
+            // Identify around another equilibrium (a hitting posture): how far the linear
+            // model of rest is from the dynamics elsewhere.
+            let mut c = cfg.clone();
+            c.rest_q_rad = [0.5, 1.2, 0.6, 0.0];
+            for dof in 0..3 {
+                let d = deviation(&c, dof, true)?;
+                println!(
+                    "pose {:?} DoF{dof}: BLA vs set A max {:.2} dB {:.1} deg",
+                    c.rest_q_rad, d.bla_db, d.bla_deg
+                );
             }
         }
         "grid" => {

@@ -16,7 +16,16 @@ fn quintic(s: f64) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let q = 260;
-    let hit = [0.45, 0.55, -0.35]; // rad from rest (q0 yaw, q1 shoulder, q2 elbow)
+    // rad from rest (q0 yaw, q1 shoulder, q2 elbow); `arm_inverse_ff a0 a1 a2` overrides.
+    let args: Vec<f64> = std::env::args()
+        .skip(1)
+        .filter_map(|s| s.parse().ok())
+        .collect();
+    let hit = if args.len() == 3 {
+        [args[0], args[1], args[2]]
+    } else {
+        [0.45, 0.55, -0.35]
+    };
     let y_des: Vec<[f64; 3]> = (0..q)
         .map(|k| {
             let t = k as f64 * 0.01;

@@ -75,7 +75,8 @@ impl LagrangeChain {
     fn mass_and_partials(&self, q: &[f64; 4]) -> MassAndPartials {
         let (s1, c1) = q[1].sin_cos();
         let (s2, c2) = q[2].sin_cos();
-        let (sp, cp) = (q[1] + q[2]).sin_cos();
+        // sin/cos of phi = q1 + q2 by the addition theorem (one sincos fewer per evaluation).
+        let (sp, cp) = (s1 * c2 + c1 * s2, c1 * c2 - s1 * s2);
         let (s3, c3) = q[3].sin_cos();
         let (rx, ry, rz) = (self.rx, self.ry, self.rz);
         let qq = self.base_q + rx * c3 * c3 + ry * s3 * s3;
