@@ -13,7 +13,7 @@
 //! | pressure lag, s | 0.0159 | 0.0439 | 0.0439 | 0.0439 | FACTS (lab's MuJoCo model) |
 //! | valve delay, ms | 10 | 10 | 0 | 5 | FACTS: 1-3 samples on the robot; DoF2/3 calibrated (set A has nd = 0) |
 //! | anchors, limits | FACTS | FACTS | FACTS | FACTS | `lbic_arm::PressureLimits` |
-//! | muscle inner radius, mm | 18.35 | 24.59 | 17.35 | 11.4 | calibrated (Festo DMSP-20..40 sizes) |
+//! | muscle inner radius, mm | 18.35 | 24.3 | 17.35 | 11.4 | calibrated (Festo DMSP-20..40 sizes) |
 //! | braid angle, deg | 23 | 23 | 23 | 23 | typical McKibben (20-30 deg) |
 //! | muscle rest length, m | 0.272 | 0.230 | 0.310 | 0.511 | calibrated |
 //! | mean rest contraction | 0.10 | 0.10 | 0.10 | 0.10 | typical pretension; the split is solved for equilibrium |
@@ -221,7 +221,7 @@ fn default_dofs() -> [DofParams; 4] {
         ),
         dof(
             -1.0,
-            0.02459,
+            0.0243,
             0.2302,
             0.0439,
             10,
