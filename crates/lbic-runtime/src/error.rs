@@ -1,0 +1,65 @@
+//! Errors of the runtime: invalid configuration, failing plant or world, log mismatches.
+
+use lbic_core::PlantError;
+
+/// A configuration of the loop is invalid (the message names the field and the bound).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// A rate.
+    #[error(transparent)]
+    Rate(#[from] crate::schedule::RateError),
+    /// The EKF or the prediction.
+    #[error("predictor: {0}")]
+    Predictor(#[from] lbic_ball::ParamError),
+    /// The planning component.
+    #[error(transparent)]
+    Planning(#[from] crate::planning::PlanningError),
+    /// PID gains.
+    #[error("controller: {0}")]
+    Control(#[from] lbic_control::ControlError),
+    /// Pressure limits, arm geometry or racket.
+    #[error("arm: {0}")]
+    Arm(#[from] lbic_arm::ArmError),
+    /// Another field of the round configuration.
+    #[error("round.{field} = {value}: must be {bound}")]
+    Round {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The bound.
+        bound: &'static str,
+    },
+}
+
+/// Why a round could not be run to its end.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RoundError {
+    /// Invalid configuration.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The plant failed.
+    #[error("plant failed at t = {t_ns} ns: {source}")]
+    Plant {
+        /// Round time, ns.
+        t_ns: lbic_core::TimeNs,
+        /// The plant's error.
+        source: PlantError,
+    },
+    /// The ball world failed.
+    #[error("ball world failed at t = {t_ns} ns: {reason}")]
+    World {
+        /// Round time, ns.
+        t_ns: lbic_core::TimeNs,
+        /// Why.
+        reason: String,
+    },
+    /// A real-time thread panicked or could not be joined.
+    #[error("real-time task `{task}` failed: {reason}")]
+    Thread {
+        /// The task.
+        task: &'static str,
+        /// Why.
+        reason: String,
+    },
+}

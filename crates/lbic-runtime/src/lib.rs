@@ -1,0 +1,47 @@
+//! The online interception loop of the paper's Sect. 3.4 (Fig. 6) as a multi-rate runtime.
+//!
+//! Tasks and rates ([`schedule`]): physics 100 Hz (the [`lbic_core::Plant`] step and the
+//! ball world), vision 180 Hz, ball prediction 60 Hz ([`predictor`]: EKF + apex after the
+//! bounce), planning 30 Hz ([`planning`]: first plan, re-plans when the interception moved
+//! by > 0.01 s or 2 cm), feedforward 10 Hz ([`feedforward`]: any
+//! [`lbic_core::Feedforward`], e.g. the inverse nominal model), control 100 Hz
+//! ([`controller`]: feedforward + FACTS tracking PID). They share only latest values with
+//! the time they are valid for, through lock-free seqlock [`slot`]s on a [`messages::Bus`].
+//!
+//! Two runners call the same task ticks ([`tasks`]):
+//! - [`round::run_round`]: deterministic, single-threaded, simulated time (integer ns),
+//!   the documented order at shared instants; same inputs -> bit-identical [`log::RoundLog`];
+//!   [`round::replay_round`] reproduces a logged round's outputs exactly;
+//! - [`realtime::run_round_realtime`]: one thread per task on wall-clock deadlines, with
+//!   per-task jitter and deadline-miss statistics.
+//!
+//! The runtime never depends on the simulator: the ball side is the [`world::BallSensor`] /
+//! [`world::BallWorld`] seam; [`world::ContactBallWorld`] is a simulated ball built from
+//! `lbic-ball` types (the true flight with swept racket contact) fed with vision samples
+//! computed elsewhere (e.g. by `lbic-sim`).
+
+pub mod controller;
+pub mod error;
+pub mod feedforward;
+pub mod log;
+pub mod messages;
+pub mod planning;
+pub mod predictor;
+pub mod round;
+pub mod schedule;
+pub mod slot;
+pub mod tasks;
+pub mod words;
+pub mod world;
+
+pub use controller::{Controller, ControllerParams, ControllerState};
+pub use error::{ConfigError, RoundError};
+pub use feedforward::{FeedforwardComponent, FeedforwardState, InverseModelFeedforward};
+pub use log::{RoundLog, RoundOutcome};
+pub use messages::Bus;
+pub use planning::{PlanEvent, PlanningComponent, PlanningParams, PlanningState};
+pub use predictor::{BallPredictor, PredictorParams, PredictorState};
+pub use round::{LoopComponents, RoundConfig, replay_round, run_round};
+pub use schedule::{Rates, Schedule, Task};
+pub use slot::{Latest, ReadError, Slot, SlotView};
+pub use world::{BallSensor, BallWorld, ContactBallWorld, ReplaySensor, TimedMeasurement};

@@ -1,0 +1,243 @@
+//! The plain-data messages that the tasks exchange through latest-value slots, and
+//! the [`Bus`] of slots shared by the runners.
+
+use lbic_core::{NUM_DOFS, TimeNs};
+
+use crate::impl_words;
+use crate::slot::Slot;
+
+/// Longest reference (and feedforward) a slot carries: 400 samples = 4 s at 100 Hz.
+pub const MAX_REF_SAMPLES: usize = 400;
+
+/// Measurements kept in the vision window (the predictor reads every new one).
+pub const VISION_WINDOW: usize = 32;
+
+/// One ball position measurement.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Measurement {
+    /// Capture time stamp (launch clock), ns.
+    pub t_capture_ns: TimeNs,
+    /// Measured ball centre in the world frame, m.
+    pub p_m: [f64; 3],
+}
+impl_words!(Measurement {
+    t_capture_ns: i64,
+    p_m: [f64; 3]
+});
+
+/// The last [`VISION_WINDOW`] measurements as a ring: measurement number `i`
+/// (0-based, in arrival order) sits at `items[i % VISION_WINDOW]` while `i + VISION_WINDOW > count`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VisionWindow {
+    /// Measurements published so far.
+    pub count: u64,
+    /// The ring.
+    pub items: [Measurement; VISION_WINDOW],
+}
+impl_words!(VisionWindow {
+    count: u64,
+    items: [Measurement; VISION_WINDOW]
+});
+
+impl Default for VisionWindow {
+    fn default() -> Self {
+        Self {
+            count: 0,
+            items: [Measurement::default(); VISION_WINDOW],
+        }
+    }
+}
+
+impl VisionWindow {
+    /// Appends a measurement.
+    pub fn push(&mut self, m: Measurement) {
+        self.items[(self.count % VISION_WINDOW as u64) as usize] = m;
+        self.count += 1;
+    }
+
+    /// Measurement number `i`, if still in the window.
+    pub fn get(&self, i: u64) -> Option<Measurement> {
+        (i < self.count && i + VISION_WINDOW as u64 >= self.count)
+            .then(|| self.items[(i % VISION_WINDOW as u64) as usize])
+    }
+}
+
+/// The latest interception prediction (the apex after the bounce).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct PredictionMsg {
+    /// True when the prediction below holds.
+    pub valid: bool,
+    /// Predicted interception point (ball centre at the apex), world, m.
+    pub apex_m: [f64; 3],
+    /// Predicted interception time (launch clock), ns.
+    pub t_apex_ns: TimeNs,
+    /// Square root of the trace of the apex covariance, m.
+    pub apex_sd_m: f64,
+    /// Standard deviation of the apex time, s.
+    pub t_apex_sd_s: f64,
+    /// Measurements the EKF has accepted so far.
+    pub accepted: u64,
+    /// Time of the EKF estimate the prediction started from, ns.
+    pub t_estimate_ns: TimeNs,
+}
+impl_words!(PredictionMsg {
+    valid: bool,
+    apex_m: [f64; 3],
+    t_apex_ns: i64,
+    apex_sd_m: f64,
+    t_apex_sd_s: f64,
+    accepted: u64,
+    t_estimate_ns: i64
+});
+
+/// The current joint reference, from its origin `t0_ns` (at rest) on the 10 ms grid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceMsg {
+    /// Number of (re-)plans behind this reference (0: none yet, hold rest).
+    pub version: u64,
+    /// Origin of the reference (sample 0, at rest), ns; a multiple of 10 ms.
+    pub t0_ns: TimeNs,
+    /// Valid samples in `q_rel_rad`.
+    pub len: u64,
+    /// Planned interception time, ns.
+    pub t_hit_ns: TimeNs,
+    /// Planned interception point, world, m.
+    pub hit_point_m: [f64; 3],
+    /// `q - q_rest` of DoF0-2 at `t0_ns + k * 10 ms`, rad.
+    pub q_rel_rad: [[f64; 3]; MAX_REF_SAMPLES],
+}
+impl_words!(ReferenceMsg {
+    version: u64,
+    t0_ns: i64,
+    len: u64,
+    t_hit_ns: i64,
+    hit_point_m: [f64; 3],
+    q_rel_rad: [[f64; 3]; MAX_REF_SAMPLES]
+});
+
+impl Default for ReferenceMsg {
+    fn default() -> Self {
+        Self {
+            version: 0,
+            t0_ns: 0,
+            len: 0,
+            t_hit_ns: 0,
+            hit_point_m: [0.0; 3],
+            q_rel_rad: [[0.0; 3]; MAX_REF_SAMPLES],
+        }
+    }
+}
+
+impl ReferenceMsg {
+    /// The valid samples.
+    pub fn samples(&self) -> &[[f64; 3]] {
+        &self.q_rel_rad[..(self.len as usize).min(MAX_REF_SAMPLES)]
+    }
+}
+
+/// Feedforward inputs for one reference version, indexed like the reference:
+/// `u[k]` is held during `[t0 + k 10 ms, t0 + (k+1) 10 ms)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FeedforwardMsg {
+    /// Version of the reference it was computed for.
+    pub ref_version: u64,
+    /// Origin of that reference, ns.
+    pub t0_ns: TimeNs,
+    /// Valid samples in `u`.
+    pub len: u64,
+    /// Pressure differences, pressure units.
+    pub u: [[f64; NUM_DOFS]; MAX_REF_SAMPLES],
+}
+impl_words!(FeedforwardMsg {
+    ref_version: u64,
+    t0_ns: i64,
+    len: u64,
+    u: [[f64; NUM_DOFS]; MAX_REF_SAMPLES]
+});
+
+impl Default for FeedforwardMsg {
+    fn default() -> Self {
+        Self {
+            ref_version: 0,
+            t0_ns: 0,
+            len: 0,
+            u: [[0.0; NUM_DOFS]; MAX_REF_SAMPLES],
+        }
+    }
+}
+
+/// The plant's latest observation.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct ObservationMsg {
+    /// Measurement time, ns.
+    pub t_ns: TimeNs,
+    /// Joint angles, rad (absolute).
+    pub q_rad: [f64; NUM_DOFS],
+}
+impl_words!(ObservationMsg {
+    t_ns: i64,
+    q_rad: [f64; NUM_DOFS]
+});
+
+/// The command of the low-level controller.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct CommandMsg {
+    /// Control tick, ns.
+    pub t_ns: TimeNs,
+    /// Clipped pressure difference to apply, pressure units.
+    pub u: [f64; NUM_DOFS],
+    /// Its feedforward part, pressure units.
+    pub u_ff: [f64; NUM_DOFS],
+    /// The reference used (absolute angles), rad.
+    pub r_rad: [f64; NUM_DOFS],
+}
+impl_words!(CommandMsg {
+    t_ns: i64,
+    u: [f64; NUM_DOFS],
+    u_ff: [f64; NUM_DOFS],
+    r_rad: [f64; NUM_DOFS]
+});
+
+/// The slots of one interception loop (clones share the same slots).
+#[derive(Clone, Default)]
+pub struct Bus {
+    /// Vision -> predictor.
+    pub vision: Slot<VisionWindow>,
+    /// Predictor -> planner.
+    pub prediction: Slot<PredictionMsg>,
+    /// Planner -> feedforward, controller.
+    pub reference: Slot<ReferenceMsg>,
+    /// Feedforward -> controller.
+    pub feedforward: Slot<FeedforwardMsg>,
+    /// Plant -> controller.
+    pub observation: Slot<ObservationMsg>,
+    /// Controller -> actuation / plant.
+    pub command: Slot<CommandMsg>,
+}
+
+impl Bus {
+    /// Empty slots.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vision_window_keeps_the_last_items() {
+        let mut w = VisionWindow::default();
+        for i in 0..40 {
+            w.push(Measurement {
+                t_capture_ns: i,
+                p_m: [0.0; 3],
+            });
+        }
+        assert_eq!(w.get(7), None);
+        assert_eq!(w.get(8).unwrap().t_capture_ns, 8);
+        assert_eq!(w.get(39).unwrap().t_capture_ns, 39);
+        assert_eq!(w.get(40), None);
+    }
+}

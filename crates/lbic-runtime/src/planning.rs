@@ -1,0 +1,331 @@
+//! Planning (30 Hz): the first interception plan once a plausible prediction exists, then
+//! re-plans from the current planned state when the predicted interception moved by more
+//! than `replan_dt_s` (0.01 s) or `replan_dist_m` (0.02 m), as the authors did.
+//!
+//! Time: the reference's origin `t0` is the first 10 ms grid point at or after the tick of
+//! the first plan (the arm is at rest until then), so its samples `t0 + k 10 ms` fall on
+//! control ticks. Plan time is `tau = t - t0`. A re-plan at tick `t` calls
+//! [`Planner::replan`] at `tau_now = t - t0` (exactly continuous in position, velocity and
+//! acceleration); the published reference keeps the samples before `tau_now` and takes the
+//! new plan's from there on, so it always starts at rest at `t0` (what the feedforward needs).
+
+use lbic_core::TimeNs;
+use lbic_core::time::{CONTROL_PERIOD_NS, ns_to_s, s_to_ns};
+use lbic_plan::{CylinderPlan, HitTarget, PlanConfig, PlanError, Planner};
+use serde::{Deserialize, Serialize};
+
+use crate::messages::{MAX_REF_SAMPLES, PredictionMsg, ReferenceMsg};
+use crate::slot::Latest;
+
+/// Parameters of the planning component.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlanningParams {
+    /// The planner.
+    pub plan: PlanConfig,
+    /// Re-plan when the predicted interception time moved by more than this, s (0.01).
+    pub replan_dt_s: f64,
+    /// Re-plan when the predicted interception point moved by more than this, m (0.02).
+    pub replan_dist_m: f64,
+    /// Accepted measurements the EKF needs before the first plan (10, about 60 ms of vision).
+    pub min_accepted: u64,
+    /// Largest apex standard deviation (sqrt trace) for a plan, m (1.0: with the authors'
+    /// process noise the cubature spread stays at 0.2-0.35 m until the bounce, so this only
+    /// rejects diverged tracks).
+    pub max_apex_sd_m: f64,
+    /// Oldest prediction used, s (0.1).
+    pub max_prediction_age_s: f64,
+}
+
+impl Default for PlanningParams {
+    fn default() -> Self {
+        Self {
+            plan: PlanConfig::default(),
+            replan_dt_s: 0.01,
+            replan_dist_m: 0.02,
+            min_accepted: 10,
+            max_apex_sd_m: 1.0,
+            max_prediction_age_s: 0.1,
+        }
+    }
+}
+
+/// Invalid planning parameters.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanningError {
+    /// A threshold is out of range.
+    #[error("planning.{field} = {value}: must be {bound}")]
+    Invalid {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The bound.
+        bound: &'static str,
+    },
+    /// The planner configuration is invalid.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+}
+
+impl PlanningParams {
+    /// Checks the thresholds and the planner configuration (its `dt_s` must be 0.01 s).
+    pub fn validate(&self) -> Result<(), PlanningError> {
+        let pos = |field, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(PlanningError::Invalid {
+                    field,
+                    value,
+                    bound: "finite and > 0",
+                })
+            }
+        };
+        pos("replan_dt_s", self.replan_dt_s)?;
+        pos("replan_dist_m", self.replan_dist_m)?;
+        pos("max_apex_sd_m", self.max_apex_sd_m)?;
+        pos("max_prediction_age_s", self.max_prediction_age_s)?;
+        if (self.plan.dt_s - 0.01).abs() > 1e-12 {
+            return Err(PlanningError::Invalid {
+                field: "plan.dt_s",
+                value: self.plan.dt_s,
+                bound: "0.01 s (the control period)",
+            });
+        }
+        self.plan.validate()?;
+        Ok(())
+    }
+}
+
+/// What a planner tick did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum PlanEvent {
+    /// No usable prediction and no plan yet.
+    Waiting(String),
+    /// The first plan was made.
+    First,
+    /// Re-planned towards a moved interception.
+    Replanned {
+        /// Time moved, s.
+        dt_s: f64,
+        /// Point moved, m.
+        dist_m: f64,
+    },
+    /// Kept the current plan (prediction within the thresholds, missing, or past the hit).
+    Kept,
+    /// A plan or re-plan was rejected; the current plan (if any) is kept.
+    Rejected(String),
+}
+
+/// Mutable state of the planning component.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PlanningState {
+    /// Origin of the reference, ns (set by the first plan).
+    pub t0_ns: Option<TimeNs>,
+    /// The latest plan in the cylinder frame (plan time from `t0`).
+    pub cylinder: Option<CylinderPlan>,
+    /// The target of the latest plan (round time).
+    pub target_t_hit_ns: TimeNs,
+    /// The target point of the latest plan, world, m.
+    pub target_point_m: [f64; 3],
+    /// The stitched reference `q - q_rest` from `t0` on the 10 ms grid, rad.
+    pub q_rel_rad: Vec<[f64; 3]>,
+    /// Plans made (first + re-plans).
+    pub version: u64,
+    /// Rejected plan attempts.
+    pub rejected: u64,
+}
+
+/// What one planner tick produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanningOutput {
+    /// What happened.
+    pub event: PlanEvent,
+    /// For a new plan: the index of the first new sample in the stitched reference.
+    pub new_from_index: Option<usize>,
+}
+
+/// The planning component (immutable; state in [`PlanningState`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanningComponent {
+    params: PlanningParams,
+    planner: Planner,
+}
+
+impl PlanningComponent {
+    /// Validates the parameters and builds the planner.
+    pub fn new(params: PlanningParams) -> Result<Self, PlanningError> {
+        params.validate()?;
+        Ok(Self {
+            params,
+            planner: Planner::new(params.plan)?,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &PlanningParams {
+        &self.params
+    }
+
+    /// The planner.
+    pub fn planner(&self) -> &Planner {
+        &self.planner
+    }
+
+    fn plausible(&self, p: &Latest<PredictionMsg>, t_ns: TimeNs) -> Result<(), String> {
+        let v = &p.value;
+        if !v.valid {
+            return Err("no valid prediction".into());
+        }
+        if p.is_stale(t_ns, s_to_ns(self.params.max_prediction_age_s)) {
+            return Err(format!("prediction {} ns old", p.age_ns(t_ns)));
+        }
+        if v.accepted < self.params.min_accepted {
+            return Err(format!(
+                "{} accepted measurements < min_accepted {}",
+                v.accepted, self.params.min_accepted
+            ));
+        }
+        if v.apex_sd_m.is_nan() || v.apex_sd_m > self.params.max_apex_sd_m {
+            return Err(format!(
+                "apex sd {:.3} m > max_apex_sd_m {}",
+                v.apex_sd_m, self.params.max_apex_sd_m
+            ));
+        }
+        Ok(())
+    }
+
+    /// One tick at `t_ns` with the latest prediction (if any).
+    pub fn step(
+        &self,
+        st: &mut PlanningState,
+        prediction: Option<&Latest<PredictionMsg>>,
+        t_ns: TimeNs,
+    ) -> PlanningOutput {
+        let kept = |event| PlanningOutput {
+            event,
+            new_from_index: None,
+        };
+        let pred = match prediction {
+            Some(p) => match self.plausible(p, t_ns) {
+                Ok(()) => p.value,
+                Err(why) if st.cylinder.is_none() => return kept(PlanEvent::Waiting(why)),
+                Err(_) => return kept(PlanEvent::Kept),
+            },
+            None if st.cylinder.is_none() => {
+                return kept(PlanEvent::Waiting("no prediction".into()));
+            }
+            None => return kept(PlanEvent::Kept),
+        };
+        match (st.t0_ns, st.cylinder) {
+            (Some(t0), Some(prev)) => {
+                let dt_s = ns_to_s(pred.t_apex_ns - st.target_t_hit_ns);
+                let dist_m = dist(&pred.apex_m, &st.target_point_m);
+                if dt_s.abs() <= self.params.replan_dt_s && dist_m <= self.params.replan_dist_m {
+                    return kept(PlanEvent::Kept);
+                }
+                let tau_now = ns_to_s(t_ns - t0);
+                if prev.t_hit_s().is_none_or(|th| tau_now >= th) {
+                    return kept(PlanEvent::Kept);
+                }
+                let target = HitTarget {
+                    point_world_m: pred.apex_m,
+                    t_hit_s: ns_to_s(pred.t_apex_ns - t0),
+                };
+                match self.planner.replan(&prev, tau_now, Some(&target)) {
+                    Ok(plan) => {
+                        let Some(first) = plan.reference.samples.first() else {
+                            st.rejected += 1;
+                            return kept(PlanEvent::Rejected("empty re-plan".into()));
+                        };
+                        let from = (first.t_s / 0.01).round().max(0.0) as usize;
+                        let total = from + plan.reference.samples.len();
+                        if total > MAX_REF_SAMPLES || from > st.q_rel_rad.len() {
+                            st.rejected += 1;
+                            return kept(PlanEvent::Rejected(format!(
+                                "re-plan of {total} samples exceeds MAX_REF_SAMPLES {MAX_REF_SAMPLES}"
+                            )));
+                        }
+                        st.q_rel_rad.truncate(from);
+                        st.q_rel_rad
+                            .extend(plan.reference.samples.iter().map(|s| s.q_rel_rad));
+                        st.cylinder = Some(plan.cylinder);
+                        st.target_t_hit_ns = pred.t_apex_ns;
+                        st.target_point_m = pred.apex_m;
+                        st.version += 1;
+                        PlanningOutput {
+                            event: PlanEvent::Replanned { dt_s, dist_m },
+                            new_from_index: Some(from),
+                        }
+                    }
+                    Err(e) => {
+                        st.rejected += 1;
+                        kept(PlanEvent::Rejected(e.to_string()))
+                    }
+                }
+            }
+            _ => {
+                let t0 = t_ns.div_euclid(CONTROL_PERIOD_NS) * CONTROL_PERIOD_NS
+                    + if t_ns.rem_euclid(CONTROL_PERIOD_NS) == 0 {
+                        0
+                    } else {
+                        CONTROL_PERIOD_NS
+                    };
+                let target = HitTarget {
+                    point_world_m: pred.apex_m,
+                    t_hit_s: ns_to_s(pred.t_apex_ns - t0),
+                };
+                match self.planner.plan(&target) {
+                    Ok(plan) if plan.reference.samples.len() <= MAX_REF_SAMPLES => {
+                        st.t0_ns = Some(t0);
+                        st.cylinder = Some(plan.cylinder);
+                        st.q_rel_rad = plan.reference.samples.iter().map(|s| s.q_rel_rad).collect();
+                        st.target_t_hit_ns = pred.t_apex_ns;
+                        st.target_point_m = pred.apex_m;
+                        st.version += 1;
+                        PlanningOutput {
+                            event: PlanEvent::First,
+                            new_from_index: Some(0),
+                        }
+                    }
+                    Ok(plan) => {
+                        st.rejected += 1;
+                        kept(PlanEvent::Waiting(format!(
+                            "plan of {} samples exceeds MAX_REF_SAMPLES {MAX_REF_SAMPLES}",
+                            plan.reference.samples.len()
+                        )))
+                    }
+                    Err(e) => {
+                        st.rejected += 1;
+                        kept(PlanEvent::Waiting(e.to_string()))
+                    }
+                }
+            }
+        }
+    }
+
+    /// The reference message of the current state (version 0 and empty before the first plan).
+    pub fn reference_msg(&self, st: &PlanningState, out: &mut ReferenceMsg) {
+        out.version = st.version;
+        out.t0_ns = st.t0_ns.unwrap_or(0);
+        let n = st.q_rel_rad.len().min(MAX_REF_SAMPLES);
+        out.len = n as u64;
+        out.t_hit_ns = st.target_t_hit_ns;
+        out.hit_point_m = st.target_point_m;
+        out.q_rel_rad[..n].copy_from_slice(&st.q_rel_rad[..n]);
+        for v in &mut out.q_rel_rad[n..] {
+            *v = [0.0; 3];
+        }
+    }
+
+    /// End of the current reference (back at rest after the hold), ns.
+    pub fn reference_end_ns(&self, st: &PlanningState) -> Option<TimeNs> {
+        st.t0_ns
+            .map(|t0| t0 + (st.q_rel_rad.len().saturating_sub(1)) as TimeNs * CONTROL_PERIOD_NS)
+    }
+}
+
+fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}

@@ -1,0 +1,326 @@
+//! The ball side of the world seen by the runtime: a [`BallSensor`] (vision: time-stamped
+//! positions, possibly none) and, in simulation, a [`BallWorld`] that also advances the
+//! true ball with the racket's motion and reports the racket contact.
+//!
+//! [`ContactBallWorld`] is a simulated ball built only from `lbic-ball` types: it
+//! integrates the true flight with [`lbic_ball::contact::World::step`] (1 ms steps,
+//! table, net, floor and the moving racket blade located in time inside each step, so
+//! a fast blade cannot pass through the ball unseen) and replays a list of vision
+//! samples computed beforehand for the flight without racket (e.g. by `lbic-sim`'s
+//! `observe`), delivering only those captured before the racket contact.
+
+use lbic_arm::racket::BladePose;
+use lbic_ball::BallState;
+use lbic_ball::contact::{
+    ContactEvent, ContactKind, ContactParams, RacketMotion, RacketPose, World,
+};
+use lbic_ball::{FlightParams, TableGeometry};
+use lbic_core::TimeNs;
+use lbic_core::time::{ns_to_s, s_to_ns};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::messages::Measurement;
+
+/// A vision sample with the time it becomes available to the program.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TimedMeasurement {
+    /// The measurement (capture time and position).
+    pub m: Measurement,
+    /// Time it becomes available, ns (capture + latency).
+    pub available_ns: TimeNs,
+}
+
+/// Time-stamped ball position measurements.
+pub trait BallSensor {
+    /// Appends to `out` every measurement that became available by `t_ns` and was not
+    /// delivered before, in capture order.
+    fn poll(&mut self, t_ns: TimeNs, out: &mut Vec<Measurement>);
+}
+
+/// The racket blade's motion over one physics step: poses at both ends (linear in between).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RacketSweep {
+    /// Start of the step, ns.
+    pub t0_ns: TimeNs,
+    /// End of the step, ns.
+    pub t1_ns: TimeNs,
+    /// Blade pose at the start.
+    pub pose0: BladePose,
+    /// Blade pose at the end.
+    pub pose1: BladePose,
+    /// Blade width (across the forearm), m.
+    pub width_m: f64,
+    /// Blade height (along the forearm), m.
+    pub height_m: f64,
+}
+
+impl RacketMotion for RacketSweep {
+    /// Linear interpolation of the centre, normal and axis (renormalised) over the step;
+    /// the blade velocity is the centre's mean velocity over the step.
+    fn pose_at(&self, t_s: f64) -> Option<RacketPose> {
+        let (t0, t1) = (ns_to_s(self.t0_ns), ns_to_s(self.t1_ns));
+        let span = t1 - t0;
+        let a = if span > 0.0 {
+            ((t_s - t0) / span).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let v3 = |x: [f64; 3]| Vector3::new(x[0], x[1], x[2]);
+        let lerp = |p: [f64; 3], q: [f64; 3]| v3(p) * (1.0 - a) + v3(q) * a;
+        let c = lerp(self.pose0.centre_m, self.pose1.centre_m);
+        let n = lerp(self.pose0.normal, self.pose1.normal);
+        let ax = lerp(self.pose0.axis, self.pose1.axis);
+        let (nn, an) = (n.norm(), ax.norm());
+        if !(nn > 1e-9 && an > 1e-9) {
+            return None;
+        }
+        let velocity = if span > 0.0 {
+            (v3(self.pose1.centre_m) - v3(self.pose0.centre_m)) / span
+        } else {
+            Vector3::zeros()
+        };
+        let normal = n / nn;
+        // Keep the axis orthogonal to the normal after interpolation.
+        let axis = ax / an;
+        let axis = (axis - normal * axis.dot(&normal)).normalize();
+        Some(RacketPose {
+            center: c,
+            normal,
+            long_axis: axis,
+            half_long_m: 0.5 * self.height_m,
+            half_short_m: 0.5 * self.width_m,
+            velocity,
+        })
+    }
+}
+
+/// True ball state at a physics tick (simulation only).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BallTruth {
+    /// Ball centre, m.
+    pub p_m: [f64; 3],
+    /// Velocity, m/s.
+    pub v_mps: [f64; 3],
+}
+
+/// The racket contact.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RacketHit {
+    /// Contact time, ns.
+    pub t_ns: TimeNs,
+    /// Ball centre at contact, m.
+    pub ball_m: [f64; 3],
+    /// Ball velocity before, m/s.
+    pub v_before_mps: [f64; 3],
+    /// Ball velocity after, m/s.
+    pub v_after_mps: [f64; 3],
+}
+
+/// The first table contact after the racket contact.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Landing {
+    /// Contact time, ns.
+    pub t_ns: TimeNs,
+    /// Ball centre at contact, m.
+    pub ball_m: [f64; 3],
+}
+
+/// A ball world: vision plus (in simulation) the true ball and its contacts.
+pub trait BallWorld: BallSensor {
+    /// Advances the true ball to `t_ns` (`sweep` covers the step). Hardware: nothing.
+    fn advance(&mut self, t_ns: TimeNs, sweep: &RacketSweep) -> Result<(), String>;
+    /// The true ball now, if known.
+    fn truth(&self) -> Option<BallTruth>;
+    /// The racket contact, once it happened.
+    fn racket_hit(&self) -> Option<RacketHit>;
+    /// The first table contact after the racket contact, once it happened.
+    fn landing(&self) -> Option<Landing>;
+}
+
+/// A ball world that only replays measurements (no truth, no contacts): hardware logs,
+/// replay of a logged round.
+#[derive(Debug, Clone, Default)]
+pub struct ReplaySensor {
+    items: Vec<TimedMeasurement>,
+    next: usize,
+}
+
+impl ReplaySensor {
+    /// Measurements sorted by availability (stable: equal times keep their order).
+    pub fn new(mut items: Vec<TimedMeasurement>) -> Self {
+        items.sort_by_key(|m| m.available_ns);
+        Self { items, next: 0 }
+    }
+}
+
+impl BallSensor for ReplaySensor {
+    fn poll(&mut self, t_ns: TimeNs, out: &mut Vec<Measurement>) {
+        while let Some(m) = self.items.get(self.next) {
+            if m.available_ns > t_ns {
+                break;
+            }
+            out.push(m.m);
+            self.next += 1;
+        }
+    }
+}
+
+impl BallWorld for ReplaySensor {
+    fn advance(&mut self, _t_ns: TimeNs, _sweep: &RacketSweep) -> Result<(), String> {
+        Ok(())
+    }
+    fn truth(&self) -> Option<BallTruth> {
+        None
+    }
+    fn racket_hit(&self) -> Option<RacketHit> {
+        None
+    }
+    fn landing(&self) -> Option<Landing> {
+        None
+    }
+}
+
+/// The simulated ball of the module doc.
+#[derive(Debug, Clone)]
+pub struct ContactBallWorld {
+    flight: FlightParams,
+    table: TableGeometry,
+    contacts: ContactParams,
+    dt_s: f64,
+    state: BallState,
+    k: u64,
+    pending: Vec<TimedMeasurement>,
+    next: usize,
+    hit: Option<RacketHit>,
+    landing: Option<Landing>,
+    events: Vec<ContactEvent>,
+    finished: bool,
+}
+
+impl ContactBallWorld {
+    /// A ball launched at t = 0 from `launch` with the given physics (`dt_s` = integration
+    /// step, 0.001 s as the simulator's truth) and the vision samples of its flight
+    /// without racket (any order).
+    pub fn new(
+        launch: BallState,
+        flight: FlightParams,
+        table: TableGeometry,
+        contacts: ContactParams,
+        dt_s: f64,
+        mut measurements: Vec<TimedMeasurement>,
+    ) -> Result<Self, String> {
+        flight.validate().map_err(|e| e.to_string())?;
+        table.validate().map_err(|e| e.to_string())?;
+        contacts.validate().map_err(|e| e.to_string())?;
+        if !(dt_s.is_finite() && dt_s > 0.0 && dt_s <= 0.01) {
+            return Err(format!("ball world dt_s = {dt_s}: must be in (0, 0.01] s"));
+        }
+        measurements.sort_by_key(|m| m.available_ns);
+        Ok(Self {
+            flight,
+            table,
+            contacts,
+            dt_s,
+            state: launch,
+            k: 0,
+            pending: measurements,
+            next: 0,
+            hit: None,
+            landing: None,
+            events: Vec::new(),
+            finished: false,
+        })
+    }
+
+    /// Current simulated time of the true ball, s.
+    pub fn t_s(&self) -> f64 {
+        self.k as f64 * self.dt_s
+    }
+
+    /// Every contact so far.
+    pub fn events(&self) -> &[ContactEvent] {
+        &self.events
+    }
+}
+
+impl BallSensor for ContactBallWorld {
+    fn poll(&mut self, t_ns: TimeNs, out: &mut Vec<Measurement>) {
+        let world_t_ns = s_to_ns(self.t_s());
+        while let Some(m) = self.pending.get(self.next) {
+            // Not yet available, or captured later than the true ball has been simulated
+            // (its racket contact would not be known yet).
+            if m.available_ns > t_ns || m.m.t_capture_ns > world_t_ns {
+                break;
+            }
+            self.next += 1;
+            if self.hit.is_some_and(|h| m.m.t_capture_ns >= h.t_ns) {
+                continue;
+            }
+            out.push(m.m);
+        }
+    }
+}
+
+impl BallWorld for ContactBallWorld {
+    fn advance(&mut self, t_ns: TimeNs, sweep: &RacketSweep) -> Result<(), String> {
+        let t_end = ns_to_s(t_ns);
+        let world = World {
+            flight: self.flight,
+            table: self.table,
+            contacts: self.contacts,
+            racket: Some(sweep),
+        };
+        while !self.finished && (self.k + 1) as f64 * self.dt_s <= t_end + 1e-12 {
+            let t = self.t_s();
+            let n0 = self.events.len();
+            self.state = world.step(&self.state, t, self.dt_s, &mut self.events);
+            self.k += 1;
+            if !self
+                .state
+                .p
+                .iter()
+                .chain(self.state.v.iter())
+                .all(|v| v.is_finite())
+            {
+                return Err(format!("ball state not finite at t = {t:.3} s"));
+            }
+            for e in &self.events[n0..] {
+                match e.kind {
+                    ContactKind::Racket if self.hit.is_none() => {
+                        self.hit = Some(RacketHit {
+                            t_ns: s_to_ns(e.t_s),
+                            ball_m: e.before.p.into(),
+                            v_before_mps: e.before.v.into(),
+                            v_after_mps: e.after.v.into(),
+                        });
+                    }
+                    ContactKind::Table if self.hit.is_some() && self.landing.is_none() => {
+                        self.landing = Some(Landing {
+                            t_ns: s_to_ns(e.t_s),
+                            ball_m: e.before.p.into(),
+                        });
+                    }
+                    ContactKind::Floor => self.finished = true,
+                    _ => {}
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn truth(&self) -> Option<BallTruth> {
+        Some(BallTruth {
+            p_m: self.state.p.into(),
+            v_mps: self.state.v.into(),
+        })
+    }
+
+    fn racket_hit(&self) -> Option<RacketHit> {
+        self.hit
+    }
+
+    fn landing(&self) -> Option<Landing> {
+        self.landing
+    }
+}

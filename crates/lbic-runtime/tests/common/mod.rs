@@ -1,0 +1,41 @@
+//! Adapters from `lbic-sim` to the runtime's seams (what the CLI does too).
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+
+use lbic_arm::PressureLimits;
+use lbic_control::presets::set_a;
+use lbic_core::time::s_to_ns;
+use lbic_runtime::messages::Measurement;
+use lbic_runtime::{ContactBallWorld, InverseModelFeedforward, TimedMeasurement};
+use lbic_sim::arm::ArmSim;
+use lbic_sim::ballworld::{BallWorldParams, simulate_ball};
+
+/// The simulated ball number `index` under `seed` as a runtime ball world.
+pub fn ball_world(seed: u64, index: u64) -> ContactBallWorld {
+    let ball = simulate_ball(&BallWorldParams::default(), seed, index, None).unwrap();
+    let meas = ball
+        .measurements
+        .iter()
+        .map(|s| TimedMeasurement {
+            m: Measurement {
+                t_capture_ns: s_to_ns(s.t_s),
+                p_m: s.p_m,
+            },
+            available_ns: s_to_ns(s.available_s),
+        })
+        .collect();
+    let t = &ball.truth;
+    ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas).unwrap()
+}
+
+/// The default simulated arm with `seed`.
+pub fn arm(seed: u64) -> ArmSim {
+    ArmSim::with_seed(seed).unwrap()
+}
+
+/// The inverse of set A as feedforward.
+pub fn inverse_ff() -> Box<InverseModelFeedforward> {
+    Box::new(
+        InverseModelFeedforward::new(&set_a()[..3], &PressureLimits::default(), "inverse-set-a")
+            .unwrap(),
+    )
+}

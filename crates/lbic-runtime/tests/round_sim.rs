@@ -1,0 +1,121 @@
+//! A whole round end to end on the simulator (dev-dependency), determinism and replay.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use lbic_core::ZeroFeedforward;
+use lbic_core::time::CONTROL_PERIOD_NS;
+use lbic_runtime::{LoopComponents, PlanEvent, RoundConfig, RoundLog, replay_round, run_round};
+
+fn round(seed: u64, index: u64, inverse: bool) -> (LoopComponents, RoundLog) {
+    let parts = LoopComponents::new(RoundConfig::default()).unwrap();
+    let mut plant = common::arm(seed);
+    let mut world = common::ball_world(seed, index);
+    let ff: Box<dyn lbic_core::Feedforward + Send> = if inverse {
+        common::inverse_ff()
+    } else {
+        Box::new(ZeroFeedforward)
+    };
+    let log = run_round(&parts, &mut plant, &mut world, ff, None).unwrap();
+    (parts, log)
+}
+
+#[test]
+fn quick_round_runs_and_logs_consistently() {
+    let (_, log) = round(3, 0, true);
+    let o = &log.outcome;
+    eprintln!("outcome: {o:?}");
+    // A plan was made from a plausible prediction, then re-planned.
+    assert!(o.planned && o.plans >= 1);
+    assert!(matches!(
+        log.plans
+            .iter()
+            .find(|p| p.from_index.is_some())
+            .unwrap()
+            .event,
+        PlanEvent::First
+    ));
+    // Every physics and control tick of the round on the 10 ms grid, in order.
+    let n = log.physics.len();
+    assert_eq!(log.commands.len(), n);
+    for (k, (p, c)) in log.physics.iter().zip(&log.commands).enumerate() {
+        assert_eq!(p.t_ns, k as i64 * CONTROL_PERIOD_NS);
+        assert_eq!(c.t_ns, p.t_ns);
+        assert!(p.q_rad.iter().all(|v| v.is_finite()));
+        assert!(c.u.iter().all(|v| v.is_finite()));
+        assert!(p.ball.is_some());
+    }
+    // The round lasts until the reference is over (back at rest after the hold).
+    let reference = log.final_reference();
+    let t0 = log.plans.iter().find_map(|p| p.t0_ns).unwrap();
+    assert_eq!(
+        log.physics.last().unwrap().t_ns,
+        t0 + (reference.len() as i64 - 1) * CONTROL_PERIOD_NS
+    );
+    assert!(reference.last().unwrap().iter().all(|v| v.abs() < 1e-9));
+    // The commands used the stitched reference and the feedforward of the latest reference.
+    let rest = lbic_arm::REST_Q_RAD;
+    for c in &log.commands {
+        if c.t_ns >= t0 + 2 * CONTROL_PERIOD_NS {
+            let k = ((c.t_ns - t0) / CONTROL_PERIOD_NS) as usize;
+            // The last plan made before this tick defines the sample.
+            let mut q: Vec<[f64; 3]> = Vec::new();
+            for p in log.plans.iter().filter(|p| p.t_ns <= c.t_ns) {
+                if let Some(f) = p.from_index {
+                    q.truncate(f);
+                    q.extend_from_slice(&p.new_samples);
+                }
+            }
+            for d in 0..3 {
+                assert_eq!(c.r_rad[d], rest[d] + q[k][d]);
+            }
+        } else if c.t_ns < t0 {
+            assert_eq!(c.r_rad, rest);
+            assert_eq!(c.u_ff, [0.0; 4]);
+        }
+    }
+    // Vision samples were delivered in capture order, predictions at 60 Hz, ff at 10 Hz ticks.
+    assert!(
+        log.vision
+            .windows(2)
+            .all(|w| w[0].m.t_capture_ns < w[1].m.t_capture_ns)
+    );
+    assert!(
+        log.feedforward
+            .iter()
+            .all(|f| f.t_ns % 100_000_000 == 0 && f.error.is_none())
+    );
+    assert!(!log.feedforward.is_empty());
+    // Outcome fields agree with the log.
+    if let Some(h) = o.hit {
+        let p = o.planned_point_m.unwrap();
+        let d = ((h.ball_m[0] - p[0]).powi(2)
+            + (h.ball_m[1] - p[1]).powi(2)
+            + (h.ball_m[2] - p[2]).powi(2))
+        .sqrt();
+        assert_eq!(o.distance_m, Some(d));
+    }
+    // The log survives JSON exactly.
+    let back = RoundLog::from_json(&log.to_json().unwrap()).unwrap();
+    assert_eq!(back, log);
+}
+
+#[test]
+fn same_seed_gives_bit_identical_logs() {
+    let (_, a) = round(5, 1, false);
+    let (_, b) = round(5, 1, false);
+    assert_eq!(a.to_json().unwrap(), b.to_json().unwrap());
+    let (_, c) = round(6, 1, false);
+    assert_ne!(a.physics, c.physics);
+}
+
+#[test]
+fn replay_reproduces_the_outputs_exactly() {
+    let (parts, log) = round(7, 2, true);
+    let json = log.to_json().unwrap();
+    let logged = RoundLog::from_json(&json).unwrap();
+    let replayed = replay_round(&parts, &logged, common::inverse_ff()).unwrap();
+    assert_eq!(replayed.outputs(), log.outputs());
+    assert_eq!(replayed.vision, log.vision);
+    assert_eq!(replayed.physics.len(), log.physics.len());
+}
