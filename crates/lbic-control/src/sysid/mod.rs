@@ -142,7 +142,9 @@ impl Default for FitConfig {
 pub struct SysidConfig {
     /// DoFs to identify, in order (default `[0, 1, 2, 3]`).
     pub dofs: Vec<usize>,
-    /// Peak multisine amplitude per DoF, pressure units (default 2500).
+    /// Peak multisine amplitude per DoF, pressure units (default 2500, FACTS; DoF1 1620,
+    /// 90 % of the +1800 that both DoF1 muscles admit around the newer anchors, so that
+    /// the excitation is never clipped).
     pub peak_u: [f64; NUM_DOFS],
     /// Samples per period `N` (default 1000: 0.1 Hz resolution at 100 Hz).
     pub period_samples: usize,
@@ -166,7 +168,7 @@ impl Default for SysidConfig {
     fn default() -> Self {
         Self {
             dofs: vec![0, 1, 2, 3],
-            peak_u: [2500.0; NUM_DOFS],
+            peak_u: [2500.0, 1620.0, 2500.0, 2500.0],
             period_samples: 1000,
             k_min: 1,
             k_max: 40,
