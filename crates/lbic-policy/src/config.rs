@@ -201,8 +201,8 @@ pub struct TrainConfig {
     pub learning_rate: f64,
     /// Learning-rate factor per epoch (`lr_e = lr * decay^e`, 1 = constant).
     pub lr_decay_per_epoch: f64,
-    /// Mini-batch size, samples.
-    pub batch_size: usize,
+    /// References per batch (each with all its windows).
+    pub batch_references: usize,
     /// Upper bound on epochs.
     pub max_epochs: usize,
     /// Stop when no network's validation loss improved for this many epochs.
@@ -219,7 +219,7 @@ impl Default for TrainConfig {
             loss: Loss::L1,
             learning_rate: 1e-3,
             lr_decay_per_epoch: 0.97,
-            batch_size: 64,
+            batch_references: 2,
             max_epochs: 150,
             patience: 15,
             seed: 0,
@@ -246,8 +246,12 @@ impl TrainConfig {
                 "must be in (0, 1]",
             ));
         }
-        if self.batch_size == 0 {
-            return Err(PolicyError::invalid("train.batch_size", 0, "must be >= 1"));
+        if self.batch_references == 0 {
+            return Err(PolicyError::invalid(
+                "train.batch_references",
+                0,
+                "must be >= 1",
+            ));
         }
         if self.max_epochs == 0 {
             return Err(PolicyError::invalid("train.max_epochs", 0, "must be >= 1"));

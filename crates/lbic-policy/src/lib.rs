@@ -23,8 +23,7 @@ pub use config::{Loss, NetConfig, Normalisation, TrainConfig};
 pub use error::PolicyError;
 pub use policy::Policy;
 pub use train::{
-    EpochReport, LabelledReference, StopReason, TrainOutcome, WindowSet, evaluate_loss, train,
-    train_on_sets,
+    EpochReport, LabelledReference, SequenceSet, StopReason, TrainOutcome, evaluate_loss, train,
 };
 pub use weights::{NamedTensor, NetWeights};
 

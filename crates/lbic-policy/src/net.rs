@@ -153,12 +153,24 @@ impl PolicyNet {
 
     /// Forward pass: `(N, 3, 2h+1, 3)` -> `(N, 1)`.
     pub fn forward(&self, input: Tensor<4>) -> Tensor<2> {
+        let x = self.forward_conv(input);
+        let [n, c, t, w] = x.dims();
+        self.forward_fc(x.reshape([n, c * t * w]))
+    }
+
+    /// The six convolutions with ReLU: `(N, 3, T, 3)` -> `(N, C6, T - 6(F-1), 1)` (valid along
+    /// time, so a long padded sequence gives every window's features at once).
+    pub fn forward_conv(&self, input: Tensor<4>) -> Tensor<4> {
         let mut x = input;
         for c in &self.convs {
             x = relu(c.forward(x));
         }
-        let [n, c, t, w] = x.dims();
-        let mut z: Tensor<2> = x.reshape([n, c * t * w]);
+        x
+    }
+
+    /// The fully connected layers: `(N, C6 L)` (channel-major flatten) -> `(N, 1)`.
+    pub fn forward_fc(&self, input: Tensor<2>) -> Tensor<2> {
+        let mut z = input;
         let last = self.fcs.len().saturating_sub(1);
         for (j, fc) in self.fcs.iter().enumerate() {
             z = fc.forward(z);
@@ -167,6 +179,24 @@ impl PolicyNet {
             }
         }
         z
+    }
+}
+
+impl PolicyNet {
+    /// All windows' outputs of padded sequences: `x (B, 3, Q + 2h, 3)` (each sequence zero
+    /// outside its samples) -> `(B Q, 1)`, row `b Q + k` = the output for window `k` of
+    /// sequence `b`. Convolutions run once per sequence; the windows of the last conv
+    /// output (`k..k+L`) are gathered (narrow + stack, differentiable) and flattened
+    /// channel-major as in [`Self::forward`].
+    pub fn forward_sequences(&self, x: Tensor<4>, q: usize, config: &NetConfig) -> Tensor<2> {
+        let y = self.forward_conv(x);
+        let [b, c, _l_out, _] = y.dims();
+        let y3: Tensor<3> = y.reshape([b, c, _l_out]);
+        let l = config.conv_out_len();
+        let slices: Vec<Tensor<3>> = (0..l).map(|t| y3.clone().narrow(2, t, q)).collect();
+        let z: Tensor<4> = Tensor::stack(slices, 3); // (B, C, Q, L)
+        let z = z.swap_dims(1, 2); // (B, Q, C, L)
+        self.forward_fc(z.reshape([b * q, c * l]))
     }
 }
 

@@ -2,13 +2,13 @@
 
 use std::path::Path;
 
-use crate::config::{IN_DOFS, NetConfig, Normalisation};
+use crate::config::{IN_CHANNELS, IN_DOFS, NetConfig, Normalisation};
 use crate::error::PolicyError;
-use crate::features::{check_reference, reference_windows};
+use crate::features::{channels, check_reference};
 use crate::net::{PolicyNet, input_tensor, tensor_values};
 use crate::store;
 use crate::weights::NetWeights;
-use burn::tensor::Device;
+use burn::tensor::{Device, Tensor, TensorData};
 use lbic_core::NUM_DOFS;
 
 /// The CNN feedforward policy `pi_ff = (pi_0, pi_1, pi_2)` for inference on the flex (CPU) device.
@@ -103,19 +103,75 @@ impl Policy {
     }
 
     /// Feedforward for a whole relative reference `y_rel_rad[k] = q_des,k - q_rest` (rad,
-    /// DoF0-2, 100 Hz): all `q` windows in one batch through the three networks,
-    /// `u_ff[k][d] = pi_d(X_k) * u_scale[d]` (pressure units) for d = 0..2 and `u_ff[k][3] = 0`.
+    /// DoF0-2, 100 Hz): `u_ff[k][d] = pi_d(X_k) * u_scale[d]` (pressure units) for d = 0..2 and
+    /// `u_ff[k][3] = 0`, all `q` windows in one batch per network.
+    ///
+    /// The convolutions are valid along time, so they run once over the zero-padded sequence
+    /// `(1, 3, q + 2h, 3)`; window `k`'s features are the conv outputs at `k..k+L` (exactly the
+    /// windowed computation, about 40x cheaper); the fully connected layers then take all `q`
+    /// windows as one `(q, C6 L)` batch.
     pub fn feedforward(&self, y_rel_rad: &[[f64; 3]]) -> Result<Vec<[f64; NUM_DOFS]>, PolicyError> {
         check_reference(y_rel_rad, "feedforward reference")?;
         let q = y_rel_rad.len();
-        let windows = reference_windows(y_rel_rad, &self.normalisation, self.net.half_window);
-        let out = self.forward_windows(windows, q)?;
+        let h = self.net.half_window;
+        let len = q + 2 * h;
+        let chan = channels(y_rel_rad, &self.normalisation);
+        let mut buf = vec![0.0f32; IN_CHANNELS * len * IN_DOFS];
+        for (c, ch) in chan.iter().enumerate() {
+            for (j, row) in ch.iter().enumerate() {
+                for d in 0..IN_DOFS {
+                    buf[(c * len + j + h) * IN_DOFS + d] = row[d] as f32;
+                }
+            }
+        }
+        let x = Tensor::<4>::from_data(
+            TensorData::new(buf, [1, IN_CHANNELS, len, IN_DOFS]),
+            &self.device,
+        );
+        let l = self.net.conv_out_len();
+        let c6 = self.net.conv_channels[5];
         let mut u = vec![[0.0; NUM_DOFS]; q];
-        for (d, vals) in out.iter().enumerate() {
+        for (d, net) in self.nets.iter().enumerate() {
+            let y = net.forward_conv(x.clone());
+            let [_, c_out, l_out, _] = y.dims();
+            if c_out != c6 || l_out != q + l - 1 {
+                return Err(PolicyError::Backend(format!(
+                    "conv output ({c_out}, {l_out}), expected ({c6}, {})",
+                    q + l - 1
+                )));
+            }
+            let v = tensor_values(y)?;
+            let mut z = vec![0.0f32; q * c6 * l];
             for k in 0..q {
-                u[k][d] = f64::from(vals[k]) * self.normalisation.u_scale[d];
+                for c in 0..c6 {
+                    let src = &v[c * l_out + k..c * l_out + k + l];
+                    z[k * c6 * l + c * l..k * c6 * l + (c + 1) * l].copy_from_slice(src);
+                }
+            }
+            let zt = Tensor::<2>::from_data(TensorData::new(z, [q, c6 * l]), &self.device);
+            let out = tensor_values(net.forward_fc(zt))?;
+            for k in 0..q {
+                u[k][d] = f64::from(out[k]) * self.normalisation.u_scale[d];
             }
         }
         Ok(u)
+    }
+}
+
+impl lbic_core::Feedforward for Policy {
+    /// [`Policy::feedforward`]; an invalid reference maps to `InvalidReference`, anything else
+    /// to `Failed`.
+    fn feedforward(
+        &mut self,
+        q_rel_rad: &[[f64; 3]],
+    ) -> Result<Vec<[f64; NUM_DOFS]>, lbic_core::FeedforwardError> {
+        Policy::feedforward(self, q_rel_rad).map_err(|e| match e {
+            PolicyError::InvalidData(m) => lbic_core::FeedforwardError::InvalidReference(m),
+            other => lbic_core::FeedforwardError::Failed(other.to_string()),
+        })
+    }
+
+    fn name(&self) -> String {
+        format!("cnn (F = {})", self.net.kernel_height)
     }
 }

@@ -5,7 +5,7 @@ use crate::config::{Loss, NetConfig, Normalisation, TrainConfig};
 use crate::error::PolicyError;
 use crate::features::{channels, reference_windows, window_len};
 use crate::policy::Policy;
-use crate::train::{LabelledReference, loss_and_gradients, train};
+use crate::train::{LabelledReference, SequenceSet, loss_and_gradients, train};
 use crate::weights::NetWeights;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -150,38 +150,57 @@ fn burn_forward_matches_the_reference_forward() {
 }
 
 #[test]
-fn autodiff_gradient_matches_finite_differences() {
-    let cfg = NetConfig {
+fn autodiff_gradient_of_the_training_loss_matches_finite_differences() {
+    let net = NetConfig {
         kernel_height: 2,
         half_window: 3,
         conv_channels: [2, 2, 2, 2, 2, 2],
         fc_hidden: vec![4],
     };
-    let w = NetWeights::init(&cfg, 11);
+    let cfg = TrainConfig {
+        net: net.clone(),
+        ..TrainConfig::default()
+    };
+    let w = NetWeights::init(&net, 11);
     let mut rng = StdRng::seed_from_u64(3);
-    let n = 5;
-    let x: Vec<f32> = (0..n * window_len(3))
-        .map(|_| rng.random_range(-1.0..1.0f32))
+    // Two references of different lengths (the batch pads the shorter one and masks it).
+    let refs: Vec<LabelledReference> = [9usize, 6]
+        .iter()
+        .enumerate()
+        .map(|(i, &q)| LabelledReference {
+            name: format!("r{i}"),
+            y_rel_rad: bump_reference(q, std::array::from_fn(|_| rng.random_range(-0.002..0.002))),
+            u_star: (0..q)
+                .map(|_| std::array::from_fn(|_| rng.random_range(-2000.0..2000.0)))
+                .collect(),
+        })
         .collect();
-    let t: Vec<f32> = (0..n).map(|_| rng.random_range(-0.5..0.5f32)).collect();
+    let set = SequenceSet::build(&refs, &cfg).unwrap();
+    let dof = 1;
+    let norm = Normalisation::default();
     for loss in [Loss::Mse, Loss::L1] {
-        let (l_ad, g) = loss_and_gradients(&w, x.clone(), t.clone(), loss).unwrap();
-        // the same loss in f64 from the reference forward
+        let (l_ad, g) = loss_and_gradients(&w, &set, &[0, 1], dof, loss).unwrap();
+        // The same loss from the windowed f64 reference forward.
         let loss_f64 = |w: &NetWeights| -> f64 {
-            let out = w.forward_f64(&x);
-            out.iter()
-                .zip(&t)
-                .map(|(o, y)| {
-                    let e = o - f64::from(*y);
-                    match loss {
+            let (mut s, mut n) = (0.0, 0usize);
+            for r in &refs {
+                let out = w.forward_f64(&reference_windows(&r.y_rel_rad, &norm, 3));
+                for (o, u) in out.iter().zip(&r.u_star) {
+                    let e = o - u[dof] / norm.u_scale[dof];
+                    s += match loss {
                         Loss::Mse => e * e,
                         Loss::L1 => e.abs(),
-                    }
-                })
-                .sum::<f64>()
-                / n as f64
+                    };
+                    n += 1;
+                }
+            }
+            s / n as f64
         };
-        assert!((l_ad - loss_f64(&w)).abs() < 1e-5, "{loss:?}: loss {l_ad}");
+        assert!(
+            (l_ad - loss_f64(&w)).abs() < 1e-5 * l_ad.max(1.0),
+            "{loss:?}: loss {l_ad} vs {}",
+            loss_f64(&w)
+        );
         let (mut num, mut den, mut count) = (0.0f64, 0.0f64, 0usize);
         for (ti, tensor) in w.tensors.iter().enumerate() {
             for j in 0..tensor.values.len() {
@@ -200,7 +219,7 @@ fn autodiff_gradient_matches_finite_differences() {
             }
         }
         let rel = (num / den.max(1e-30)).sqrt();
-        assert_eq!(count, cfg.num_params());
+        assert_eq!(count, net.num_params());
         assert!(den > 1e-8, "{loss:?}: gradient vanishes");
         assert!(rel < 2e-3, "{loss:?}: |g_ad - g_fd| / |g_fd| = {rel}");
     }
@@ -338,9 +357,9 @@ fn training_lowers_the_validation_loss_on_synthetic_labels() {
         loss: Loss::Mse,
         learning_rate: 3e-3,
         lr_decay_per_epoch: 0.98,
-        batch_size: 32,
-        max_epochs: 25,
-        patience: 25,
+        batch_references: 1,
+        max_epochs: 40,
+        patience: 40,
         seed: 9,
         ..TrainConfig::default()
     };
@@ -354,8 +373,7 @@ fn training_lowers_the_validation_loss_on_synthetic_labels() {
     let best: f64 = out.best_val_loss.iter().sum();
     assert!(best < 0.5 * first, "validation loss {first} -> {best}");
     // The returned policy has the best validation loss.
-    let set = crate::train::WindowSet::build(&val_refs, &cfg).unwrap();
-    let again = crate::train::evaluate_loss(&out.policy, &set, Loss::Mse).unwrap();
+    let again = crate::train::evaluate_loss(&out.policy, &val_refs, Loss::Mse).unwrap();
     for d in 0..3 {
         assert!((again[d] - out.best_val_loss[d]).abs() <= 1e-6 * out.best_val_loss[d].max(1e-9));
     }

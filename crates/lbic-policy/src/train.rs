@@ -1,16 +1,18 @@
 //! Supervised training of the three networks on (reference, ILC input) pairs.
 //!
-//! Per epoch: shuffle the training windows (seeded), Adam steps on mini-batches of the summed
-//! loss `sum_d loss(pi_d(X), u*_d / u_scale_d)` (the networks share no parameters, so this is
-//! three independent trainings that share the input batches), learning rate
+//! Per epoch: shuffle the training references (seeded), Adam steps on batches of
+//! `batch_references` whole references (all their windows; the convolutions run once per
+//! padded sequence, see [`PolicyNet::forward_sequences`]) with the summed loss
+//! `sum_d mean_k loss(pi_d(X_k), u*_{k,d} / u_scale_d)` (the networks share no parameters, so
+//! this is three independent trainings that share the input batches), learning rate
 //! `lr * decay^epoch`; then the validation loss per network. Each network keeps its weights of
 //! the epoch with its lowest validation loss (early stopping); training stops when no network
 //! improved for `patience` epochs or after `max_epochs`.
 
-use crate::config::{IN_DOFS, Loss, TrainConfig};
+use crate::config::{IN_CHANNELS, IN_DOFS, Loss, TrainConfig};
 use crate::error::PolicyError;
-use crate::features::{channels, check_reference, push_windows, window_len};
-use crate::net::{PolicyNet, input_tensor, tensor_values};
+use crate::features::{channels, check_reference};
+use crate::net::{PolicyNet, tensor_values};
 use crate::policy::Policy;
 use crate::weights::NetWeights;
 use burn::module::Module;
@@ -32,24 +34,24 @@ pub struct LabelledReference {
     pub u_star: Vec<[f64; 3]>,
 }
 
-/// Windows and normalised targets of a set of references.
+/// The references of a training or validation set as padded sequences with normalised targets.
 #[derive(Debug, Clone, PartialEq)]
-pub struct WindowSet {
-    /// `(n, 3, 2h+1, 3)` windows.
-    pub windows: Vec<f32>,
-    /// Normalised targets `u*_k / u_scale` per window.
-    pub targets: Vec<[f32; 3]>,
+pub struct SequenceSet {
+    /// Per reference: the channels `(3, q + 2h, 3)` with `h` zero samples at both ends.
+    pub inputs: Vec<Vec<f32>>,
+    /// Per reference: normalised targets `u*_k / u_scale` per DoF, `[dof][k]`.
+    pub targets: Vec<[Vec<f32>; 3]>,
     /// Half window h.
     pub half_window: usize,
 }
 
-impl WindowSet {
-    /// Windows of every sample of every reference (checked: non-empty, equal lengths, finite).
+impl SequenceSet {
+    /// Checks the references (non-empty, equal lengths, finite) and builds their sequences.
     pub fn build(refs: &[LabelledReference], cfg: &TrainConfig) -> Result<Self, PolicyError> {
         let h = cfg.net.half_window;
         let norm = &cfg.normalisation;
-        let mut windows = Vec::new();
-        let mut targets = Vec::new();
+        let mut inputs = Vec::with_capacity(refs.len());
+        let mut targets = Vec::with_capacity(refs.len());
         for r in refs {
             check_reference(&r.y_rel_rad, &r.name)?;
             if r.u_star.len() != r.y_rel_rad.len() {
@@ -70,98 +72,164 @@ impl WindowSet {
                     r.name
                 )));
             }
+            let q = r.y_rel_rad.len();
+            let len = q + 2 * h;
             let chan = channels(&r.y_rel_rad, norm);
-            let ks: Vec<usize> = (0..r.y_rel_rad.len()).collect();
-            push_windows(&chan, h, &ks, &mut windows);
-            targets.extend(r.u_star.iter().map(|u| {
-                [
-                    (u[0] / norm.u_scale[0]) as f32,
-                    (u[1] / norm.u_scale[1]) as f32,
-                    (u[2] / norm.u_scale[2]) as f32,
-                ]
+            let mut buf = vec![0.0f32; IN_CHANNELS * len * IN_DOFS];
+            for (c, ch) in chan.iter().enumerate() {
+                for (j, row) in ch.iter().enumerate() {
+                    for d in 0..IN_DOFS {
+                        buf[(c * len + j + h) * IN_DOFS + d] = row[d] as f32;
+                    }
+                }
+            }
+            inputs.push(buf);
+            targets.push(std::array::from_fn(|d| {
+                r.u_star
+                    .iter()
+                    .map(|u| (u[d] / norm.u_scale[d]) as f32)
+                    .collect()
             }));
         }
         Ok(Self {
-            windows,
+            inputs,
             targets,
             half_window: h,
         })
     }
 
-    /// Number of windows.
+    /// Number of references.
     pub fn len(&self) -> usize {
-        self.targets.len()
+        self.inputs.len()
     }
 
-    /// `true` without windows.
+    /// `true` without references.
     pub fn is_empty(&self) -> bool {
-        self.targets.is_empty()
+        self.inputs.is_empty()
     }
 
-    fn gather(&self, idx: &[usize]) -> (Vec<f32>, [Vec<f32>; 3]) {
-        let wl = window_len(self.half_window);
-        let mut x = Vec::with_capacity(idx.len() * wl);
-        let mut t = [
-            Vec::with_capacity(idx.len()),
-            Vec::with_capacity(idx.len()),
-            Vec::with_capacity(idx.len()),
-        ];
-        for &i in idx {
-            x.extend_from_slice(&self.windows[i * wl..(i + 1) * wl]);
-            for d in 0..IN_DOFS {
-                t[d].push(self.targets[i][d]);
+    /// Number of windows (samples) over all references.
+    pub fn windows(&self) -> usize {
+        self.targets.iter().map(|t| t[0].len()).sum()
+    }
+
+    /// Batch of references `idx` padded to the longest: input `(B, 3, Q + 2h, 3)`, targets
+    /// `[dof]` of length `B Q` (row `b Q + k`), mask (1 for real samples, 0 for padding), Q.
+    pub fn batch(&self, idx: &[usize]) -> (Vec<f32>, [Vec<f32>; 3], Vec<f32>, usize) {
+        let h = self.half_window;
+        let qmax = idx
+            .iter()
+            .map(|&i| self.targets[i][0].len())
+            .max()
+            .unwrap_or(0);
+        let len = qmax + 2 * h;
+        let per = IN_CHANNELS * len * IN_DOFS;
+        let mut x = vec![0.0f32; idx.len() * per];
+        let mut t: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0f32; idx.len() * qmax]);
+        let mut mask = vec![0.0f32; idx.len() * qmax];
+        for (b, &i) in idx.iter().enumerate() {
+            let q = self.targets[i][0].len();
+            let l_i = q + 2 * h;
+            let src = &self.inputs[i];
+            for c in 0..IN_CHANNELS {
+                let from = c * l_i * IN_DOFS;
+                let to = b * per + c * len * IN_DOFS;
+                x[to..to + l_i * IN_DOFS].copy_from_slice(&src[from..from + l_i * IN_DOFS]);
             }
+            for d in 0..IN_DOFS {
+                t[d][b * qmax..b * qmax + q].copy_from_slice(&self.targets[i][d]);
+            }
+            mask[b * qmax..b * qmax + q]
+                .iter_mut()
+                .for_each(|m| *m = 1.0);
         }
-        (x, t)
+        (x, t, mask, qmax)
     }
 }
 
-/// Loss of one network's outputs `(N, 1)` against targets `(N, 1)` (mean over the batch).
-pub fn loss_tensor(pred: Tensor<2>, target: Tensor<2>, loss: Loss) -> Tensor<1> {
-    let e = pred - target;
-    match loss {
-        Loss::L1 => e.abs().mean(),
-        Loss::Mse => e.powi_scalar(2).mean(),
-    }
-}
-
-/// The training objective of one mini-batch: `sum_d loss(nets[d](x), targets[d])`.
-pub fn batch_loss(
-    nets: &[PolicyNet],
-    x: Tensor<4>,
-    targets: &[Tensor<2>],
+/// Masked mean loss of outputs `(N, 1)` against targets `(N, 1)`: `sum(mask l(e)) / n_valid`.
+pub fn loss_tensor(
+    pred: Tensor<2>,
+    target: Tensor<2>,
+    mask: Tensor<2>,
+    n_valid: usize,
     loss: Loss,
 ) -> Tensor<1> {
+    let e = pred - target;
+    let per = match loss {
+        Loss::L1 => e.abs(),
+        Loss::Mse => e.powi_scalar(2),
+    };
+    (per * mask).sum().div_scalar(n_valid.max(1) as f32)
+}
+
+fn column(v: Vec<f32>, device: &Device) -> Tensor<2> {
+    let n = v.len();
+    Tensor::from_data(TensorData::new(v, [n, 1]), device)
+}
+
+/// The training objective of one batch of references `idx`:
+/// `sum_d masked_mean loss(nets[d](windows), targets[d])`, plus the per-network losses.
+pub fn batch_loss(
+    nets: &[PolicyNet],
+    set: &SequenceSet,
+    idx: &[usize],
+    cfg: &crate::config::NetConfig,
+    loss: Loss,
+    device: &Device,
+) -> (Tensor<1>, Vec<Tensor<1>>) {
+    let (xb, tb, mb, qmax) = set.batch(idx);
+    let n_valid = mb.iter().filter(|m| **m > 0.0).count();
+    let x = Tensor::<4>::from_data(
+        TensorData::new(
+            xb,
+            [idx.len(), IN_CHANNELS, qmax + 2 * set.half_window, IN_DOFS],
+        ),
+        device,
+    );
+    let mask = column(mb, device);
+    let mut parts = Vec::with_capacity(nets.len());
     let mut total: Option<Tensor<1>> = None;
-    for (net, t) in nets.iter().zip(targets) {
-        let l = loss_tensor(net.forward(x.clone()), t.clone(), loss);
+    for (net, t) in nets.iter().zip(tb) {
+        let pred = net.forward_sequences(x.clone(), qmax, cfg);
+        let l = loss_tensor(pred, column(t, device), mask.clone(), n_valid, loss);
+        parts.push(l.clone());
         total = Some(match total {
             Some(acc) => acc + l,
             None => l,
         });
     }
-    total.unwrap_or_else(|| Tensor::zeros([1], &x.device()))
+    let total = total.unwrap_or_else(|| Tensor::zeros([1], device));
+    (total, parts)
 }
 
-fn target_tensor(v: Vec<f32>, device: &Device) -> Tensor<2> {
-    let n = v.len();
-    Tensor::from_data(TensorData::new(v, [n, 1]), device)
-}
-
-/// Loss and autodiff gradients of one network on a batch, exactly as the training loop
-/// computes them ([`batch_loss`] with one network); for gradient checks.
+/// Loss and autodiff gradients of one network (trained on DoF `dof`'s labels) on a batch of
+/// references, exactly as the training loop computes them ([`batch_loss`]); for gradient checks.
 pub fn loss_and_gradients(
     weights: &NetWeights,
-    windows: Vec<f32>,
-    targets: Vec<f32>,
+    set: &SequenceSet,
+    idx: &[usize],
+    dof: usize,
     loss: Loss,
 ) -> Result<(f64, NetWeights), PolicyError> {
     let device = Device::flex().autodiff();
     let net = PolicyNet::from_weights(weights, &device)?;
-    let n = targets.len();
-    let x = input_tensor(windows, n, weights.config.half_window, &device);
-    let t = target_tensor(targets, &device);
-    let l = batch_loss(std::slice::from_ref(&net), x, &[t], loss);
+    let mut one = set.clone();
+    for t in &mut one.targets {
+        t[0] = t[dof.min(2)].clone();
+    }
+    let (_, parts) = batch_loss(
+        std::slice::from_ref(&net),
+        &one,
+        idx,
+        &weights.config,
+        loss,
+        &device,
+    );
+    let l = parts
+        .into_iter()
+        .next()
+        .ok_or_else(|| PolicyError::Backend("no loss".into()))?;
     let value = tensor_values(l.clone())?
         .first()
         .copied()
@@ -171,27 +239,27 @@ pub fn loss_and_gradients(
     Ok((f64::from(value), g))
 }
 
-/// Mean loss per network of `policy` on a window set (evaluated in chunks).
+/// Mean loss per network of `policy` over all samples of `refs` (normalised outputs), through
+/// [`Policy::feedforward`].
 pub fn evaluate_loss(
     policy: &Policy,
-    set: &WindowSet,
+    refs: &[LabelledReference],
     loss: Loss,
 ) -> Result<[f64; 3], PolicyError> {
-    const CHUNK: usize = 2048;
     let mut sum = [0.0f64; 3];
-    let n = set.len();
-    let idx: Vec<usize> = (0..n).collect();
-    for c in idx.chunks(CHUNK) {
-        let (x, t) = set.gather(c);
-        let out = policy.forward_windows(x, c.len())?;
-        for d in 0..IN_DOFS {
-            for (p, y) in out[d].iter().zip(&t[d]) {
-                let e = f64::from(*p) - f64::from(*y);
+    let mut n = 0usize;
+    let scale = policy.normalisation().u_scale;
+    for r in refs {
+        let u = policy.feedforward(&r.y_rel_rad)?;
+        for (p, y) in u.iter().zip(&r.u_star) {
+            for d in 0..IN_DOFS {
+                let e = (p[d] - y[d]) / scale[d];
                 sum[d] += match loss {
                     Loss::L1 => e.abs(),
                     Loss::Mse => e * e,
                 };
             }
+            n += 1;
         }
     }
     let n = n.max(1) as f64;
@@ -248,26 +316,15 @@ pub fn train(
     progress: &mut dyn FnMut(&EpochReport),
 ) -> Result<TrainOutcome, PolicyError> {
     cfg.validate()?;
-    let train_set = WindowSet::build(train_refs, cfg)?;
-    let val_set = WindowSet::build(val_refs, cfg)?;
-    if train_set.is_empty() || val_set.is_empty() {
+    let train_set = SequenceSet::build(train_refs, cfg)?;
+    SequenceSet::build(val_refs, cfg)?;
+    if train_set.is_empty() || val_refs.is_empty() {
         return Err(PolicyError::InvalidData(format!(
-            "need training and validation windows (got {} and {})",
+            "need training and validation references (got {} and {})",
             train_set.len(),
-            val_set.len()
+            val_refs.len()
         )));
     }
-    train_on_sets(cfg, &train_set, &val_set, progress)
-}
-
-/// [`train`] on prebuilt window sets.
-pub fn train_on_sets(
-    cfg: &TrainConfig,
-    train_set: &WindowSet,
-    val_set: &WindowSet,
-    progress: &mut dyn FnMut(&EpochReport),
-) -> Result<TrainOutcome, PolicyError> {
-    cfg.validate()?;
     let device = Device::flex().autodiff();
     let init: Vec<NetWeights> = (0..IN_DOFS)
         .map(|d| {
@@ -297,22 +354,10 @@ pub fn train_on_sets(
         order.shuffle(&mut rng);
         let mut tsum = [0.0f64; 3];
         let mut nb = 0usize;
-        for idx in order.chunks(cfg.batch_size) {
-            let (xb, tb) = train_set.gather(idx);
-            let x = input_tensor(xb, idx.len(), cfg.net.half_window, &device);
-            let ts: Vec<Tensor<2>> = tb.into_iter().map(|t| target_tensor(t, &device)).collect();
-            let mut losses = Vec::with_capacity(IN_DOFS);
-            let mut total: Option<Tensor<1>> = None;
-            for (net, t) in model.nets.iter().zip(&ts) {
-                let l = loss_tensor(net.forward(x.clone()), t.clone(), cfg.loss);
-                losses.push(l.clone());
-                total = Some(match total {
-                    Some(acc) => acc + l,
-                    None => l,
-                });
-            }
-            let Some(total) = total else { break };
-            for (d, l) in losses.into_iter().enumerate() {
+        for idx in order.chunks(cfg.batch_references) {
+            let (total, parts) =
+                batch_loss(&model.nets, &train_set, idx, &cfg.net, cfg.loss, &device);
+            for (d, l) in parts.into_iter().enumerate() {
                 tsum[d] += f64::from(
                     tensor_values(l.detach())?
                         .first()
@@ -330,7 +375,7 @@ pub fn train_on_sets(
             .map(|n| n.to_weights(&cfg.net))
             .collect::<Result<Vec<_>, _>>()?;
         let current = Policy::new(weights.clone(), cfg.normalisation.clone())?;
-        let val = evaluate_loss(&current, val_set, cfg.loss)?;
+        let val = evaluate_loss(&current, val_refs, cfg.loss)?;
         let mut improved = false;
         for d in 0..IN_DOFS {
             if val[d] < best_val[d] {
