@@ -1,6 +1,9 @@
 //! Ball prediction (60 Hz): the EKF on every vision sample that arrived since the last
 //! tick (in arrival order), then one apex prediction ([`lbic_ball::predict_apex`]) from
 //! the filter's estimate: the interception point `p_int` and time of the paper's Sect. 3.4.
+//! Once a track of the round has bounced, predictions are of the apex after that bounce
+//! even if the track restarts (a round has one ball), and once the estimate has passed that
+//! apex there are no more predictions (the rules allow no later interception).
 
 use lbic_ball::predict::PredictError;
 use lbic_ball::{Ekf, EkfParams, EkfState, ParamError, PredictParams, UpdateOutcome, predict_apex};
@@ -44,6 +47,11 @@ pub struct PredictorState {
     pub consumed: u64,
     /// Measurements that fell out of the window before they were read.
     pub missed: u64,
+    /// A track of this round has bounced (kept across track restarts: one ball per round,
+    /// so a restarted track after the bounce must not predict a second bounce).
+    pub seen_bounce: bool,
+    /// The ball passed the apex after its first bounce: no more predictions this round.
+    pub past_apex: bool,
 }
 
 /// What one predictor tick produced.
@@ -104,13 +112,26 @@ impl BallPredictor {
                 error: Some("no ball track yet".into()),
             };
         }
+        st.seen_bounce |= st.ekf.has_bounced();
+        st.past_apex |= st.seen_bounce && st.ekf.x[5] <= 0.0;
+        if st.past_apex {
+            return PredictorOutput {
+                prediction: PredictionMsg {
+                    accepted,
+                    t_estimate_ns: s_to_ns(st.ekf.t_s),
+                    ..PredictionMsg::default()
+                },
+                updates,
+                error: Some("the ball is past the apex after its first bounce".into()),
+            };
+        }
         let e = &st.ekf;
         match predict_apex(
             &self.params.ekf.model,
             &e.x,
             &e.p,
             e.t_s,
-            e.has_bounced(),
+            st.seen_bounce,
             &self.params.predict,
         ) {
             Ok(a) => {

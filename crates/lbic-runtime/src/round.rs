@@ -188,7 +188,7 @@ pub fn run_round(
 }
 
 /// The outcome of a finished round from its log and the world's contacts.
-fn outcome(
+pub(crate) fn outcome(
     log: &RoundLog,
     world: &dyn BallWorld,
     plans: u64,

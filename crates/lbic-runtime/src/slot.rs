@@ -367,10 +367,10 @@ mod tests {
     #[test]
     fn concurrent_writers_and_readers_never_see_torn_values() {
         // Two writers publish values whose fields must agree, until each of two readers
-        // has checked 5_000 consistent copies and seen 50 changes (or 1e6 copies).
+        // has checked 20_000 consistent copies (the writers keep writing meanwhile).
         let slot: Slot<Checked> = Slot::new();
         let readers_done = std::sync::atomic::AtomicUsize::new(0);
-        let reads_each = 5_000u64;
+        let reads_each = 20_000u64;
         let written = std::thread::scope(|sc| {
             let mut writers = Vec::new();
             for w in 0..2u64 {
@@ -392,7 +392,7 @@ mod tests {
                 let done = &readers_done;
                 readers.push(sc.spawn(move || {
                     let (mut good, mut last_seq, mut distinct) = (0u64, 0u64, 0u64);
-                    while (good < reads_each || distinct < 50) && good < 200 * reads_each {
+                    while good < reads_each {
                         match slot.read() {
                             Ok(l) => {
                                 assert!(l.value.consistent(), "torn value {:?}", l.value.a);

@@ -119,3 +119,54 @@ fn replay_reproduces_the_outputs_exactly() {
     assert_eq!(replayed.vision, log.vision);
     assert_eq!(replayed.physics.len(), log.physics.len());
 }
+
+#[test]
+fn realtime_runner_runs_a_short_round_with_the_same_records() {
+    // 0.3 s of wall-clock time; no timing assertions, only the bookkeeping and the log.
+    let parts = LoopComponents::new(RoundConfig::default()).unwrap();
+    let mut plant = common::arm(9);
+    let mut world = common::ball_world(9, 0);
+    let run = lbic_runtime::run_round_realtime(
+        &parts,
+        &lbic_runtime::RealtimeConfig::default(),
+        &mut plant,
+        &mut world,
+        common::inverse_ff(),
+        Some(300_000_000),
+    )
+    .unwrap();
+    let names: Vec<&str> = run.timing.iter().map(|t| t.task.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "physics",
+            "vision",
+            "predict",
+            "plan",
+            "feedforward",
+            "control"
+        ]
+    );
+    for t in &run.timing {
+        assert!(t.ticks >= 1, "{} never ran", t.task);
+        assert!(t.deadline_misses <= t.ticks);
+    }
+    let log = &run.log;
+    assert_eq!(log.physics.len() as u64, run.timing[0].ticks);
+    assert!(
+        log.physics
+            .iter()
+            .enumerate()
+            .all(|(k, p)| p.t_ns == k as i64 * CONTROL_PERIOD_NS)
+    );
+    assert!(
+        log.commands
+            .iter()
+            .all(|c| c.u.iter().all(|v| v.is_finite()))
+    );
+    assert!(
+        log.vision
+            .windows(2)
+            .all(|w| w[0].m.t_capture_ns < w[1].m.t_capture_ns)
+    );
+}

@@ -1,0 +1,165 @@
+//! Plays N consecutive launcher balls on the simulator with the deterministic runner and
+//! prints the interception figures.
+//! `cargo run --release -p lbic-runtime --example rounds -- [N] [SEED] [inverse|zero] [spread|one]`
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use lbic_arm::PressureLimits;
+use lbic_control::presets::set_a;
+use lbic_core::ZeroFeedforward;
+use lbic_core::time::s_to_ns;
+use lbic_runtime::messages::Measurement;
+use lbic_runtime::{
+    ContactBallWorld, InverseModelFeedforward, LoopComponents, RoundConfig, TimedMeasurement,
+    run_round,
+};
+use lbic_sim::arm::ArmSim;
+use lbic_sim::ballworld::{BallWorldParams, LauncherParams, simulate_ball};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let n: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(20);
+    let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let inverse = args.get(3).is_none_or(|s| s != "zero");
+    let spread = args.get(4).is_none_or(|s| s != "one");
+    let parts = LoopComponents::new(RoundConfig::default()).unwrap();
+    let bw = BallWorldParams {
+        launcher: if spread {
+            LauncherParams::paper_spread()
+        } else {
+            LauncherParams::default()
+        },
+        ..BallWorldParams::default()
+    };
+    let (mut hit, mut ret, mut planned) = (0, 0, 0);
+    let (mut dists, mut ee) = (Vec::new(), Vec::new());
+    let t_wall = std::time::Instant::now();
+    let mut sim_s = 0.0;
+    for i in 0..n {
+        let ball = simulate_ball(&bw, seed, i, None).unwrap();
+        let meas = ball
+            .measurements
+            .iter()
+            .map(|s| TimedMeasurement {
+                m: Measurement {
+                    t_capture_ns: s_to_ns(s.t_s),
+                    p_m: s.p_m,
+                },
+                available_ns: s_to_ns(s.available_s),
+            })
+            .collect();
+        let t = &ball.truth;
+        let mut world =
+            ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas)
+                .unwrap();
+        let mut plant =
+            ArmSim::with_seed(lbic_core::derive_seed(seed, &format!("arm{i}"))).unwrap();
+        let ff: Box<dyn lbic_core::Feedforward + Send> = if inverse {
+            Box::new(
+                InverseModelFeedforward::new(&set_a()[..3], &PressureLimits::default(), "inverse")
+                    .unwrap(),
+            )
+        } else {
+            Box::new(ZeroFeedforward)
+        };
+        let log = run_round(&parts, &mut plant, &mut world, ff, None).unwrap();
+        let o = &log.outcome;
+        if std::env::var("DEBUG_BALL")
+            .ok()
+            .and_then(|v| v.parse::<u64>().ok())
+            == Some(i)
+        {
+            let mut last = String::new();
+            for p in &log.plans {
+                let e = format!("{:?}", p.event);
+                if e != last {
+                    println!(
+                        "    plan t {} {} v{} T1 {} target {:?}",
+                        p.t_ns,
+                        e.chars().take(160).collect::<String>(),
+                        p.version,
+                        p.target_t_hit_ns,
+                        p.target_point_m
+                    );
+                    last = e;
+                }
+            }
+            if let Some(b) = log
+                .physics
+                .iter()
+                .find(|r| r.ball.is_some_and(|b| b.p_m[2] < 0.8))
+            {
+                println!("    ball below 0.8 m at {} : {:?}", b.t_ns, b.ball);
+            }
+        }
+        if !o.planned {
+            let mut why: Vec<String> = log.plans.iter().map(|p| format!("{:?}", p.event)).collect();
+            why.dedup();
+            if std::env::var("DEBUG_PRED").is_ok() {
+                for p in log.predictions.iter().take(40) {
+                    println!(
+                        "    pred t {} valid {} apex {:?} t_apex {} acc {} t_est {} err {:?}",
+                        p.t_ns,
+                        p.msg.valid,
+                        p.msg.apex_m,
+                        p.msg.t_apex_ns,
+                        p.msg.accepted,
+                        p.msg.t_estimate_ns,
+                        p.error
+                    );
+                }
+            }
+            println!(
+                "  not planned: {}",
+                why.iter()
+                    .rev()
+                    .take(3)
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            );
+        }
+        sim_s += o.duration_s;
+        planned += usize::from(o.planned);
+        hit += usize::from(o.intercepted);
+        ret += usize::from(o.returned);
+        if let Some(d) = o.distance_m {
+            dists.push(d);
+        }
+        if let Some(e) = o.ee_to_target_at_planned_hit_m {
+            ee.push(e);
+        }
+        println!(
+            "ball {i:3}: planned {} plans {:2} hit {} returned {} dist {:>7} ee@T1 {:>7} ball@T1 {:>7} target {:?} T1 {:?}",
+            o.planned,
+            o.plans,
+            o.intercepted,
+            o.returned,
+            o.distance_m.map_or("-".into(), |d| format!("{d:.3}")),
+            o.ee_to_target_at_planned_hit_m
+                .map_or("-".into(), |d| format!("{d:.3}")),
+            o.ball_to_target_at_planned_hit_m
+                .map_or("-".into(), |d| format!("{d:.3}")),
+            o.planned_point_m
+                .map(|p| p.map(|v| (v * 1000.0).round() / 1000.0)),
+            o.planned_t_hit_s.map(|t| (t * 1000.0).round() / 1000.0),
+        );
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let wall = t_wall.elapsed().as_secs_f64();
+    println!(
+        "feedforward {} launcher {}: {n} balls, planned {planned}, intercepted {hit}, returned {ret}, mean distance {:.4} m (n={}), mean ee-to-target at T1 {:.4} m (n={}); {:.1} s simulated in {:.2} s wall ({:.0}x real time)",
+        if inverse { "inverse-set-a" } else { "zero" },
+        if spread {
+            "paper_spread"
+        } else {
+            "one-setting"
+        },
+        mean(&dists),
+        dists.len(),
+        mean(&ee),
+        ee.len(),
+        sim_s,
+        wall,
+        sim_s / wall
+    );
+}

@@ -1,0 +1,386 @@
+//! The real-time runner: one thread per task on wall-clock deadlines, sharing only the
+//! [`Bus`] slots (lock-free on the 100 Hz path), with per-task timing statistics.
+//!
+//! Task `i` of rate `f` wakes at `start + phase_i + floor(k 1e9 / f)` (sleeping until the
+//! deadline), runs the same tick as the deterministic runner with the simulated time
+//! `t_k = floor(k 1e9 / f)`, and records its *jitter* (wake-up time minus deadline), its
+//! execution time, and a *deadline miss* when the tick ends after the next deadline (the
+//! next tick then starts at once; ticks are never skipped, so `t_k` stays the task's
+//! simulated time). Small phase offsets keep the documented order at shared instants
+//! (physics first, control last). The simulated ball world is shared by the physics and
+//! vision threads behind a mutex (on hardware vision is a separate producer of the
+//! vision slot); no lock is taken on the control path.
+//!
+//! Not deterministic (thread timing decides which latest value a task sees); use
+//! [`crate::round::run_round`] for reproducible runs.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use lbic_core::time::{CONTROL_PERIOD_NS, s_to_ns};
+use lbic_core::{Feedforward, Plant, TimeNs};
+use serde::{Deserialize, Serialize};
+
+use crate::error::RoundError;
+use crate::feedforward::FeedforwardState;
+use crate::log::{RoundLog, RoundOutcome};
+use crate::messages::Bus;
+use crate::round::{LoopComponents, outcome};
+use crate::schedule::{Task, instant_ns};
+use crate::tasks::{ControlTask, FeedforwardTask, PhysicsTask, PlanTask, PredictTask, VisionTask};
+use crate::world::BallWorld;
+
+/// Timing statistics of one task (bookkeeping only; no policy).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TaskTiming {
+    /// Task name.
+    pub task: String,
+    /// Rate, Hz.
+    pub rate_hz: u32,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Mean wake-up jitter (wake - deadline), us.
+    pub mean_jitter_us: f64,
+    /// 99th percentile of the jitter, us.
+    pub p99_jitter_us: f64,
+    /// Largest jitter, us.
+    pub max_jitter_us: f64,
+    /// Mean execution time of a tick, us.
+    pub mean_exec_us: f64,
+    /// Largest execution time, us.
+    pub max_exec_us: f64,
+    /// Ticks that ended after the next deadline.
+    pub deadline_misses: u64,
+}
+
+/// Accumulates the timing of one task's ticks.
+#[derive(Debug, Clone, Default)]
+pub struct TimingRecorder {
+    jitter_ns: Vec<i64>,
+    exec_sum_ns: i128,
+    exec_max_ns: i64,
+    misses: u64,
+}
+
+impl TimingRecorder {
+    /// A recorder with room for `capacity` ticks.
+    pub fn with_capacity(capacity: usize) -> Self {
+        Self {
+            jitter_ns: Vec::with_capacity(capacity),
+            ..Self::default()
+        }
+    }
+
+    /// Records one tick: its deadline, wake-up and end times and the next deadline (ns on
+    /// one monotonic clock).
+    pub fn record(&mut self, deadline_ns: i64, woke_ns: i64, done_ns: i64, next_deadline_ns: i64) {
+        self.jitter_ns.push(woke_ns - deadline_ns);
+        let exec = done_ns - woke_ns;
+        self.exec_sum_ns += i128::from(exec);
+        self.exec_max_ns = self.exec_max_ns.max(exec);
+        if done_ns > next_deadline_ns {
+            self.misses += 1;
+        }
+    }
+
+    /// The statistics so far.
+    pub fn summary(&self, task: &str, rate_hz: u32) -> TaskTiming {
+        let n = self.jitter_ns.len();
+        let mut sorted = self.jitter_ns.clone();
+        sorted.sort_unstable();
+        let us = |ns: f64| ns * 1e-3;
+        let mean = if n == 0 {
+            0.0
+        } else {
+            sorted.iter().map(|&v| v as f64).sum::<f64>() / n as f64
+        };
+        let p99 = if n == 0 {
+            0.0
+        } else {
+            sorted[((n as f64 * 0.99).ceil() as usize).clamp(1, n) - 1] as f64
+        };
+        TaskTiming {
+            task: task.to_string(),
+            rate_hz,
+            ticks: n as u64,
+            mean_jitter_us: us(mean),
+            p99_jitter_us: us(p99),
+            max_jitter_us: us(sorted.last().copied().unwrap_or(0) as f64),
+            mean_exec_us: if n == 0 {
+                0.0
+            } else {
+                us(self.exec_sum_ns as f64 / n as f64)
+            },
+            max_exec_us: us(self.exec_max_ns as f64),
+            deadline_misses: self.misses,
+        }
+    }
+}
+
+/// Real-time runner settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeConfig {
+    /// Wake-up offset per task in the order of [`Task::ALL`], ns (physics 0 ... control
+    /// 2.5 ms, actuation with control), so that tasks of a shared instant run in order.
+    pub phase_ns: [TimeNs; 7],
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        Self {
+            phase_ns: [
+                0, 300_000, 600_000, 900_000, 1_200_000, 2_500_000, 2_500_000,
+            ],
+        }
+    }
+}
+
+/// What the real-time runner measured, with the round's log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealtimeRun {
+    /// The round (the same record types as the deterministic runner).
+    pub log: RoundLog,
+    /// Timing per task (physics, vision, predict, plan, feedforward, control+actuate).
+    pub timing: Vec<TaskTiming>,
+}
+
+/// Sleeps until `deadline` on the monotonic clock.
+fn sleep_until(deadline: Instant) {
+    let now = Instant::now();
+    if deadline > now {
+        std::thread::sleep(deadline - now);
+    }
+}
+
+fn ns_since(start: Instant, t: Instant) -> i64 {
+    t.saturating_duration_since(start).as_nanos() as i64
+}
+
+/// Runs the periodic loop of one task until `stop`: `tick(t_k)` at each deadline.
+fn periodic(
+    start: Instant,
+    phase_ns: TimeNs,
+    rate_hz: u32,
+    stop: &AtomicBool,
+    rec: &mut TimingRecorder,
+    mut tick: impl FnMut(TimeNs) -> Result<bool, RoundError>,
+) -> Result<(), RoundError> {
+    let at =
+        |k: u64| start + Duration::from_nanos((phase_ns + instant_ns(k, rate_hz)).max(0) as u64);
+    let mut k = 0u64;
+    while !stop.load(Ordering::Acquire) {
+        let deadline = at(k);
+        sleep_until(deadline);
+        if stop.load(Ordering::Acquire) {
+            break;
+        }
+        let woke = Instant::now();
+        let go_on = tick(instant_ns(k, rate_hz));
+        let done = Instant::now();
+        rec.record(
+            ns_since(start, deadline),
+            ns_since(start, woke),
+            ns_since(start, done),
+            ns_since(start, at(k + 1)),
+        );
+        match go_on {
+            Ok(true) => {}
+            Ok(false) => stop.store(true, Ordering::Release),
+            Err(e) => {
+                stop.store(true, Ordering::Release);
+                return Err(e);
+            }
+        }
+        k += 1;
+    }
+    Ok(())
+}
+
+/// Runs one round in real time (module doc). The round ends, as in the deterministic
+/// runner, when the reference is over or after `max_duration_s` without a plan (checked
+/// by the physics thread), or at `until_ns` if given.
+pub fn run_round_realtime(
+    parts: &LoopComponents,
+    rt: &RealtimeConfig,
+    plant: &mut (dyn Plant + Send),
+    world: &mut (dyn BallWorld + Send),
+    ff: Box<dyn Feedforward + Send>,
+    until_ns: Option<TimeNs>,
+) -> Result<RealtimeRun, RoundError> {
+    let cfg = parts.config;
+    let rates = cfg.rates;
+    let bus = Bus::new();
+    let ff_name = ff.name();
+    let stop = AtomicBool::new(false);
+    let world = Mutex::new(world);
+    let max_ns = until_ns.unwrap_or(s_to_ns(cfg.max_duration_s));
+    let cap = |hz: u32| (max_ns / 1_000_000_000 + 2) as usize * hz as usize;
+
+    let mut physics = PhysicsTask::new(plant, cfg.geometry(), cfg.racket);
+    let mut vision = VisionTask::default();
+    let mut predict = PredictTask::new(parts.predictor);
+    let mut plan = PlanTask::new(parts.planning.clone());
+    let mut feedforward = FeedforwardTask::new(FeedforwardState::new(ff));
+    let mut control = ControlTask::new(parts.controller);
+    let mut recs: Vec<TimingRecorder> = Task::ALL[..6]
+        .iter()
+        .map(|&t| TimingRecorder::with_capacity(cap(rates.hz(t))))
+        .collect();
+
+    let start = Instant::now() + Duration::from_millis(5);
+    let results: Vec<Result<(), RoundError>> = std::thread::scope(|sc| {
+        let (r_phys, rest) = recs.split_at_mut(1);
+        let (r_vis, rest) = rest.split_at_mut(1);
+        let (r_pred, rest) = rest.split_at_mut(1);
+        let (r_plan, rest) = rest.split_at_mut(1);
+        let (r_ff, r_ctl) = rest.split_at_mut(1);
+        let (bus, stop, world) = (&bus, &stop, &world);
+        let ph = &rt.phase_ns;
+        let lock_err = |task| RoundError::Thread {
+            task,
+            reason: "ball world mutex poisoned".into(),
+        };
+        let physics = &mut physics;
+        let h_phys = sc.spawn(move || {
+            let mut ref_seq = 0u64;
+            let mut end_ns = max_ns;
+            periodic(start, ph[0], rates.physics_hz, stop, &mut r_phys[0], |t| {
+                {
+                    let mut w = world.lock().map_err(|_| lock_err("physics"))?;
+                    physics.tick(&mut **w, bus, t)?;
+                }
+                if until_ns.is_none()
+                    && bus.reference.sequence() != ref_seq
+                    && let Ok(r) = bus.reference.read()
+                {
+                    ref_seq = r.sequence;
+                    if r.value.version > 0 {
+                        end_ns =
+                            r.value.t0_ns + (r.value.len as i64 - 1).max(0) * CONTROL_PERIOD_NS;
+                    }
+                }
+                Ok(t < end_ns)
+            })
+        });
+        let vision = &mut vision;
+        let h_vis = sc.spawn(move || {
+            periodic(start, ph[1], rates.vision_hz, stop, &mut r_vis[0], |t| {
+                let mut w = world.lock().map_err(|_| lock_err("vision"))?;
+                vision.tick(&mut **w, bus, t);
+                Ok(true)
+            })
+        });
+        let predict = &mut predict;
+        let h_pred = sc.spawn(move || {
+            periodic(start, ph[2], rates.predict_hz, stop, &mut r_pred[0], |t| {
+                predict.tick(bus, t);
+                Ok(true)
+            })
+        });
+        let plan = &mut plan;
+        let h_plan = sc.spawn(move || {
+            periodic(start, ph[3], rates.plan_hz, stop, &mut r_plan[0], |t| {
+                plan.tick(bus, t);
+                Ok(true)
+            })
+        });
+        let feedforward = &mut feedforward;
+        let h_ff = sc.spawn(move || {
+            periodic(
+                start,
+                ph[4],
+                rates.feedforward_hz,
+                stop,
+                &mut r_ff[0],
+                |t| {
+                    feedforward.tick(bus, t);
+                    Ok(true)
+                },
+            )
+        });
+        let control = &mut control;
+        let h_ctl = sc.spawn(move || {
+            periodic(start, ph[5], rates.control_hz, stop, &mut r_ctl[0], |t| {
+                control.control(bus, t);
+                control.actuate(bus, t);
+                Ok(true)
+            })
+        });
+        [
+            ("physics", h_phys),
+            ("vision", h_vis),
+            ("predict", h_pred),
+            ("plan", h_plan),
+            ("feedforward", h_ff),
+            ("control", h_ctl),
+        ]
+        .into_iter()
+        .map(|(task, h)| {
+            h.join().unwrap_or_else(|_| {
+                Err(RoundError::Thread {
+                    task,
+                    reason: "thread panicked".into(),
+                })
+            })
+        })
+        .collect()
+    });
+    for r in results {
+        r?;
+    }
+    let timing = Task::ALL[..6]
+        .iter()
+        .zip(&recs)
+        .map(|(&t, r)| r.summary(t.name(), rates.hz(t)))
+        .collect();
+    let world = world.into_inner().map_err(|_| RoundError::Thread {
+        task: "physics",
+        reason: "ball world mutex poisoned".into(),
+    })?;
+    let mut log = RoundLog {
+        feedforward_name: ff_name,
+        physics: physics.log,
+        vision: vision.log,
+        predictions: predict.log,
+        plans: plan.log,
+        feedforward: feedforward.log,
+        commands: control.log,
+        outcome: RoundOutcome::default(),
+    };
+    log.outcome = outcome(
+        &log,
+        &*world,
+        plan.st.version,
+        plan.st.rejected,
+        feedforward.st.failures,
+        &cfg,
+    );
+    Ok(RealtimeRun { log, timing })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timing_bookkeeping() {
+        let mut r = TimingRecorder::with_capacity(4);
+        // deadlines every 10 ms; wake 100/300/200/50 us late; the third tick overruns.
+        r.record(0, 100_000, 600_000, 10_000_000);
+        r.record(10_000_000, 10_300_000, 10_400_000, 20_000_000);
+        r.record(20_000_000, 20_200_000, 31_000_000, 30_000_000);
+        r.record(30_000_000, 31_000_050, 31_100_050, 40_000_000);
+        let s = r.summary("control", 100);
+        assert_eq!(s.ticks, 4);
+        assert_eq!(s.deadline_misses, 1);
+        assert!((s.max_jitter_us - 1000.05).abs() < 1e-9);
+        assert!((s.mean_jitter_us - (100.0 + 300.0 + 200.0 + 1000.05) / 4.0).abs() < 1e-9);
+        assert!((s.p99_jitter_us - 1000.05).abs() < 1e-9);
+        assert!((s.max_exec_us - 10_800.0).abs() < 1e-9);
+        assert!((s.mean_exec_us - (500.0 + 100.0 + 10_800.0 + 100.0) / 4.0).abs() < 1e-9);
+        let empty = TimingRecorder::default().summary("x", 1);
+        assert_eq!((empty.ticks, empty.deadline_misses), (0, 0));
+    }
+}
