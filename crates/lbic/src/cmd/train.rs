@@ -607,3 +607,93 @@ pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
         ("train_epoch_s".into(), epoch_s),
     ])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("lbic-train-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn inverse_labels_reproduce_the_reference_on_the_nominal_model_where_unclipped() {
+        // A slow, small reference needs no clipping: set A driven by u reproduces y_des.
+        let q = 150;
+        let y: Vec<[f64; 3]> = (0..q)
+            .map(|k| {
+                let s = (std::f64::consts::PI * (k + 1) as f64 / q as f64).sin();
+                [0.05 * s * s, 0.01 * s * s, 0.05 * s * s]
+            })
+            .collect();
+        let u = inverse_model_labels(&y);
+        let models = presets::set_a();
+        for d in 0..3 {
+            // lifted convention: the output after step k (time k+1) is y_des[k]
+            let mut st = lbic_control::TfState::rest(&models[d]);
+            for k in 0..q {
+                let yk = models[d].step(&mut st, u[k][d], 0.0);
+                assert!(
+                    (yk - y[k][d]).abs() < 1e-9,
+                    "DoF{d} k{k}: {yk} vs {}",
+                    y[k][d]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn synthetic_data_set_trains_and_evaluates_end_to_end() {
+        let data = tmp("data");
+        let out = tmp("policy");
+        let eval = tmp("eval");
+        let args = TrainArgs {
+            data: data.clone(),
+            out: out.clone(),
+            seed: 1,
+            kernel_heights: vec![7],
+            losses: vec!["l1".into()],
+            learning_rates: vec![1e-3],
+            lr_decays: vec![1.0],
+            epochs: 1,
+            patience: 1,
+            batch_references: 4,
+            synthetic: true,
+        };
+        run(&args).unwrap();
+        let set = load_data(&data).unwrap();
+        assert!(set.synthetic);
+        assert_eq!(set.split("train").len(), 30);
+        assert_eq!(set.split("validation").len(), 13);
+        let p = Policy::load(&out).unwrap();
+        assert_eq!(p.net_config().kernel_height, 7);
+        crate::cmd::evaluate::run(&crate::cmd::evaluate::EvaluateArgs {
+            data: data.clone(),
+            policy: out.clone(),
+            out: eval.clone(),
+            plant: None,
+            fig5_index: None,
+        })
+        .unwrap();
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(eval.join("metrics.json")).unwrap())
+                .unwrap();
+        for k in [
+            "ff_train_m",
+            "ff_validation_m",
+            "ilc_train_m",
+            "ilc_validation_m",
+            "lbic_train_m",
+            "lbic_validation_m",
+        ] {
+            let v = m[k].as_f64().unwrap_or(f64::NAN);
+            assert!(v.is_finite() && v > 0.0 && v < 1.0, "{k} = {v}");
+        }
+        assert!(eval.join("fig4_errors.png").exists());
+        for d in [data, out, eval] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+}
