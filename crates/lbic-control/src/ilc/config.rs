@@ -23,6 +23,18 @@ impl Default for Dof3Hold {
     }
 }
 
+/// How the input update respects the pressure limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LimitMode {
+    /// The paper's: the unconstrained eq. (7), then clipped (default).
+    #[default]
+    Clip,
+    /// Clip inside the forward substitution, so later inputs account for the clipped
+    /// earlier ones (not in the paper; helps when the reference saturates the muscles).
+    Causal,
+}
+
 /// ILC parameters; `Default` = Table 1 and FACTS.md.
 ///
 /// The variances are per learned DoF (index 0..3 = DoF0..DoF2) and are used as
@@ -49,6 +61,8 @@ pub struct IlcConfig {
     pub u_min: [f64; NUM_DOFS],
     /// Upper command limit per DoF, pressure units (default `[4500, 1800, 6000, 7000]`).
     pub u_max: [f64; NUM_DOFS],
+    /// How the input update respects the limits (default: the paper's clipping).
+    pub limit_mode: LimitMode,
     /// How DoF3 is held (default: its FACTS tracking PID towards rest).
     pub dof3: Dof3Hold,
     /// Converged when the tracking error (root of the summed per-DoF mean squares, rad)
@@ -73,6 +87,7 @@ impl Default for IlcConfig {
             sigma_02: [1e-7; NUM_LEARNED_DOFS],
             u_min: [-4500.0, -6700.0, -6000.0, -7000.0],
             u_max: [4500.0, 1800.0, 6000.0, 7000.0],
+            limit_mode: LimitMode::Clip,
             dof3: Dof3Hold::default(),
             converged_rad: 1e-9,
             diverge_iterations: 5,

@@ -81,6 +81,41 @@ pub fn input_update(
     InputUpdate { u, clipped }
 }
 
+/// A variant of [`input_update`] that clips inside the forward substitution (not in
+/// the paper): `u_i = clip((r_i - sum_{j<i} T_{i-j} u_j) / T_0)`, so that each input
+/// accounts for the earlier inputs as clipped. Identical to [`input_update`] when no
+/// sample hits a limit; under saturation it makes up the shortfall in later samples
+/// (greedy, not the constrained least-squares optimum).
+pub fn input_update_causal(
+    bu_col: &[f64],
+    nd: usize,
+    bd_col: &[f64],
+    y_des: &[f64],
+    d_hat: &[f64],
+    lo: f64,
+    hi: f64,
+) -> InputUpdate {
+    let bd_d = lower_toeplitz_mul(bd_col, d_hat);
+    let q = y_des.len();
+    let nd = nd.min(q);
+    let r: Vec<f64> = y_des.iter().zip(&bd_d).map(|(y, b)| y - b).collect();
+    let col = &bu_col[nd..];
+    let rr = &r[nd..];
+    let n = rr.len().min(col.len());
+    let mut u = vec![0.0; q];
+    let mut clipped = 0;
+    for i in 0..n {
+        let s: f64 = (0..i).map(|j| col[i - j] * u[j]).sum();
+        let v = (rr[i] - s) / col[0];
+        let c = if v.is_nan() { 0.0 } else { v.clamp(lo, hi) };
+        if c != v {
+            clipped += 1;
+        }
+        u[i] = c;
+    }
+    InputUpdate { u, clipped }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -110,6 +145,27 @@ mod tests {
         for i in 0..q - 2 {
             assert!((x[i] - u[i]).abs() < 1e-10);
         }
+    }
+
+    #[test]
+    fn causal_equals_clip_without_saturation() {
+        let tf = TransferFunction::new(vec![0.4, -0.1], vec![1.0, -0.7], 2).unwrap();
+        let q = 30;
+        let lm = LiftedModel::new(&tf, q).unwrap();
+        let y: Vec<f64> = (0..q)
+            .map(|i| if i < 2 { 0.0 } else { (i as f64 * 0.3).sin() })
+            .collect();
+        let d = vec![0.01; q];
+        let a = input_update(&lm.bu_col, 2, &lm.bd_col, &y, &d, -1e9, 1e9);
+        let b = input_update_causal(&lm.bu_col, 2, &lm.bd_col, &y, &d, -1e9, 1e9);
+        for (x, z) in a.u.iter().zip(&b.u) {
+            assert!((x - z).abs() < 1e-9);
+        }
+        // With tight limits both saturate; the causal one differs after the first clip.
+        let a = input_update(&lm.bu_col, 2, &lm.bd_col, &y, &d, -0.6, 0.6);
+        let b = input_update_causal(&lm.bu_col, 2, &lm.bd_col, &y, &d, -0.6, 0.6);
+        assert!(a.clipped > 0 && b.clipped > 0);
+        assert_ne!(a.u, b.u);
     }
 
     #[test]

@@ -26,9 +26,9 @@ pub mod error;
 pub mod input;
 pub mod kalman;
 
-pub use config::{Dof3Hold, IlcConfig};
+pub use config::{Dof3Hold, IlcConfig, LimitMode};
 pub use error::IlcError;
-pub use input::{InputUpdate, input_update, pinv_bu_apply};
+pub use input::{InputUpdate, input_update, input_update_causal, pinv_bu_apply};
 pub use kalman::{DisturbanceFilter, KalmanState, kalman_update, lower_toeplitz_mul};
 
 use crate::lifted::input_toeplitz_column;
@@ -299,7 +299,11 @@ impl Ilc {
     }
 
     fn input_for(&self, d: &IlcDof, y_des: &[f64], d_hat: &[f64]) -> InputUpdate {
-        input_update(
+        let update = match self.config.limit_mode {
+            LimitMode::Clip => input_update,
+            LimitMode::Causal => input_update_causal,
+        };
+        update(
             &d.bu_col,
             d.nd,
             &d.filter.bd_col,
