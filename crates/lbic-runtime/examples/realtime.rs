@@ -31,6 +31,16 @@ fn main() {
             "round {i}: {:.2} s, planned {} plans {} intercepted {} returned {} distance {:?}",
             o.duration_s, o.planned, o.plans, o.intercepted, o.returned, o.distance_m
         );
+        let stale = run
+            .log
+            .commands
+            .iter()
+            .filter(|c| c.obs_t_ns != c.t_ns)
+            .count();
+        println!(
+            "  commands from a stale observation: {stale}/{}",
+            run.log.commands.len()
+        );
         for t in &run.timing {
             println!(
                 "  {:12} {:4} Hz ticks {:4} jitter mean {:7.1} us p99 {:7.1} us max {:7.1} us | exec mean {:7.1} us max {:8.1} us | misses {}",

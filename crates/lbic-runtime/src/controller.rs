@@ -115,6 +115,7 @@ impl Controller {
         let (u, _) = self.params.limits.clip(&raw);
         CommandMsg {
             t_ns,
+            obs_t_ns: obs.t_ns,
             u,
             u_ff,
             r_rad: r,

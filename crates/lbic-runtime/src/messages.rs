@@ -190,9 +190,12 @@ pub struct CommandMsg {
     pub u_ff: [f64; NUM_DOFS],
     /// The reference used (absolute angles), rad.
     pub r_rad: [f64; NUM_DOFS],
+    /// Time of the observation the command was computed from, ns (staleness = `t_ns - obs_t_ns`).
+    pub obs_t_ns: TimeNs,
 }
 impl_words!(CommandMsg {
     t_ns: i64,
+    obs_t_ns: i64,
     u: [f64; NUM_DOFS],
     u_ff: [f64; NUM_DOFS],
     r_rad: [f64; NUM_DOFS]

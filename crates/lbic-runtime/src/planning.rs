@@ -329,3 +329,86 @@ impl PlanningComponent {
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pred(point: [f64; 3], t_apex_ns: TimeNs, t_ns: TimeNs) -> Latest<PredictionMsg> {
+        Latest {
+            value: PredictionMsg {
+                valid: true,
+                apex_m: point,
+                t_apex_ns,
+                apex_sd_m: 0.2,
+                t_apex_sd_s: 0.01,
+                accepted: 20,
+                t_estimate_ns: t_ns,
+            },
+            valid_for_t_ns: t_ns,
+            sequence: 1,
+        }
+    }
+
+    #[test]
+    fn first_plan_then_replans_only_beyond_the_thresholds() {
+        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let mut st = PlanningState::default();
+        let p0 = [0.2, 0.6, 1.07];
+        // Not enough measurements yet: waiting.
+        let mut early = pred(p0, 900_000_000, 50_000_000);
+        early.value.accepted = 3;
+        assert!(matches!(
+            c.step(&mut st, Some(&early), 50_000_000).event,
+            PlanEvent::Waiting(_)
+        ));
+        // First plan at t = 0.1033 s: origin on the next 10 ms grid point.
+        let t1 = 103_333_333;
+        let out = c.step(&mut st, Some(&pred(p0, 900_000_000, t1)), t1);
+        assert_eq!(out.event, PlanEvent::First);
+        assert_eq!(st.t0_ns, Some(110_000_000));
+        let first = st.q_rel_rad.clone();
+        assert!(first[0].iter().all(|v| v.abs() < 1e-12), "starts at rest");
+        // A move of 1 cm and 5 ms: kept.
+        let t2 = 200_000_000;
+        let small = pred([0.21, 0.6, 1.07], 905_000_000, t2);
+        assert_eq!(c.step(&mut st, Some(&small), t2).event, PlanEvent::Kept);
+        // 3 cm: re-planned from t2; the samples before t2 are unchanged, the new ones
+        // continue continuously.
+        let big = pred([0.23, 0.6, 1.07], 905_000_000, t2);
+        let out = c.step(&mut st, Some(&big), t2);
+        assert!(
+            matches!(out.event, PlanEvent::Replanned { .. }),
+            "{:?}",
+            out.event
+        );
+        let from = out.new_from_index.unwrap();
+        assert_eq!(from, 9); // (0.2 - 0.11) / 0.01
+        assert_eq!(&st.q_rel_rad[..from], &first[..from]);
+        for d in 0..3 {
+            assert!(
+                (st.q_rel_rad[from][d] - first[from][d]).abs() < 1e-12,
+                "same state at t2"
+            );
+        }
+        assert_eq!(st.version, 2);
+        // A 20 ms later hit also re-plans; a missing prediction keeps the plan.
+        let t3 = 300_000_000;
+        let later = pred([0.23, 0.6, 1.07], 925_000_000, t3);
+        assert!(matches!(
+            c.step(&mut st, Some(&later), t3).event,
+            PlanEvent::Replanned { .. }
+        ));
+        assert_eq!(c.step(&mut st, None, 333_333_333).event, PlanEvent::Kept);
+        let mut msg = ReferenceMsg::default();
+        c.reference_msg(&st, &mut msg);
+        assert_eq!(
+            (msg.version, msg.t0_ns, msg.len as usize),
+            (3, 110_000_000, st.q_rel_rad.len())
+        );
+        assert_eq!(
+            c.reference_end_ns(&st),
+            Some(110_000_000 + (st.q_rel_rad.len() as i64 - 1) * 10_000_000)
+        );
+    }
+}

@@ -324,3 +324,93 @@ impl BallWorld for ContactBallWorld {
         self.landing
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn blade(x: f64, z: f64) -> BladePose {
+        BladePose {
+            centre_m: [x, 0.6, z],
+            normal: [-1.0, 0.0, 0.0],
+            axis: [0.0, 0.0, 1.0],
+        }
+    }
+
+    fn world_with_ball() -> ContactBallWorld {
+        let launch = BallState::new(Vector3::new(0.0, 0.6, 1.0), Vector3::new(0.0, -0.1, 0.0));
+        let m = |t_ms: i64| TimedMeasurement {
+            m: Measurement {
+                t_capture_ns: t_ms * 1_000_000,
+                p_m: [0.0, 0.6, 1.0],
+            },
+            available_ns: t_ms * 1_000_000 + 15_000_000,
+        };
+        ContactBallWorld::new(
+            launch,
+            FlightParams::vacuum(),
+            TableGeometry::default(),
+            ContactParams::default(),
+            0.001,
+            vec![m(5), m(12), m(2)],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_fast_blade_sweeping_through_the_ball_in_one_step_hits_it() {
+        // The blade moves 0.4 m (40 m/s) in one 10 ms step across the ball.
+        let mut w = world_with_ball();
+        let sweep = |z: f64| RacketSweep {
+            t0_ns: 0,
+            t1_ns: 10_000_000,
+            pose0: blade(0.2, z),
+            pose1: blade(-0.2, z),
+            width_m: 0.149,
+            height_m: 0.188,
+        };
+        w.advance(10_000_000, &sweep(1.0)).unwrap();
+        let h = w.racket_hit().expect("swept contact found");
+        // The contact is when the blade plane is one radius from the ball centre: x_c = +0.02.
+        let t_expect = (0.2 - 0.02) / 40.0;
+        assert!(
+            (h.t_ns as f64 * 1e-9 - t_expect).abs() < 1e-4,
+            "hit at {} ns",
+            h.t_ns
+        );
+        assert!(
+            h.v_after_mps[0] < -40.0,
+            "ball pushed along the sweep: {:?}",
+            h.v_after_mps
+        );
+        // The same sweep 0.2 m above the ball (outside the 0.188 m blade) misses.
+        let mut w = world_with_ball();
+        w.advance(10_000_000, &sweep(1.2)).unwrap();
+        assert!(w.racket_hit().is_none());
+    }
+
+    #[test]
+    fn vision_delivers_available_samples_in_order_and_none_after_the_hit() {
+        let mut w = world_with_ball();
+        let still = RacketSweep {
+            t0_ns: 0,
+            t1_ns: 10_000_000,
+            pose0: blade(1.0, 1.0),
+            pose1: blade(1.0, 1.0),
+            width_m: 0.149,
+            height_m: 0.188,
+        };
+        let mut out = Vec::new();
+        w.poll(30_000_000, &mut out);
+        // Captures at 2, 5, 12 ms are available by 30 ms, but the true ball is only at 0 ms.
+        assert!(out.is_empty());
+        w.advance(10_000_000, &still).unwrap();
+        w.poll(30_000_000, &mut out);
+        let t: Vec<i64> = out.iter().map(|m| m.t_capture_ns / 1_000_000).collect();
+        assert_eq!(t, vec![2, 5]);
+        w.advance(20_000_000, &still).unwrap();
+        out.clear();
+        w.poll(30_000_000, &mut out);
+        assert_eq!(out.len(), 1);
+    }
+}

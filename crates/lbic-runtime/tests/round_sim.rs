@@ -41,6 +41,10 @@ fn quick_round_runs_and_logs_consistently() {
     for (k, (p, c)) in log.physics.iter().zip(&log.commands).enumerate() {
         assert_eq!(p.t_ns, k as i64 * CONTROL_PERIOD_NS);
         assert_eq!(c.t_ns, p.t_ns);
+        assert_eq!(
+            c.obs_t_ns, c.t_ns,
+            "the deterministic runner uses the fresh observation"
+        );
         assert!(p.q_rad.iter().all(|v| v.is_finite()));
         assert!(c.u.iter().all(|v| v.is_finite()));
         assert!(p.ball.is_some());
