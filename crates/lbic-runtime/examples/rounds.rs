@@ -119,6 +119,42 @@ fn main() {
             );
         }
         sim_s += o.duration_s;
+        // Joint tracking at the planned hit and RMS over the round (deg).
+        if let Some(th) = o.planned_t_hit_s {
+            let k = log
+                .commands
+                .iter()
+                .position(|c| (c.t_ns as f64 * 1e-9 - th).abs() < 0.005)
+                .unwrap_or(0);
+            let (c, p) = (&log.commands[k], &log.physics[k]);
+            let e: Vec<String> = (0..3)
+                .map(|d| format!("{:+.1}", (p.q_rad[d] - c.r_rad[d]).to_degrees()))
+                .collect();
+            let rms: Vec<String> = (0..3)
+                .map(|d| {
+                    let s: f64 = log
+                        .commands
+                        .iter()
+                        .zip(&log.physics)
+                        .map(|(c, p)| (p.q_rad[d] - c.r_rad[d]).powi(2))
+                        .sum();
+                    format!("{:.1}", (s / log.commands.len() as f64).sqrt().to_degrees())
+                })
+                .collect();
+            let blade = p.blade_centre_m;
+            let bd = p.ball.map(|b| {
+                ((b.p_m[0] - blade[0]).powi(2)
+                    + (b.p_m[1] - blade[1]).powi(2)
+                    + (b.p_m[2] - blade[2]).powi(2))
+                .sqrt()
+            });
+            println!(
+                "  q - r at T1 (deg) [{}], RMS over round (deg) [{}], blade centre to ball at T1 {:?} m",
+                e.join(", "),
+                rms.join(", "),
+                bd.map(|v| (v * 1000.0).round() / 1000.0)
+            );
+        }
         planned += usize::from(o.planned);
         hit += usize::from(o.intercepted);
         ret += usize::from(o.returned);

@@ -171,6 +171,39 @@ impl RoundLog {
         q
     }
 
+    /// Origin of the reference (sample 0), ns, if a plan was made.
+    pub fn reference_origin_ns(&self) -> Option<TimeNs> {
+        self.plans.iter().find_map(|p| p.t0_ns)
+    }
+
+    /// The end-effector path of the final stitched reference in the world frame (Fig. 8's
+    /// dashed line): `(t_ns, p_m)` per 10 ms sample, through `geometry`'s forward kinematics
+    /// of `rest + q_rel` (DoF0-2).
+    pub fn reference_ee_world(
+        &self,
+        geometry: &lbic_arm::ArmGeometry,
+        rest_q_rad: &[f64; NUM_DOFS],
+    ) -> Vec<(TimeNs, [f64; 3])> {
+        let Some(t0) = self.reference_origin_ns() else {
+            return Vec::new();
+        };
+        self.final_reference()
+            .iter()
+            .enumerate()
+            .map(|(k, q)| {
+                let abs = [
+                    rest_q_rad[0] + q[0],
+                    rest_q_rad[1] + q[1],
+                    rest_q_rad[2] + q[2],
+                ];
+                (
+                    t0 + k as TimeNs * lbic_core::CONTROL_PERIOD_NS,
+                    geometry.fk_world(&abs),
+                )
+            })
+            .collect()
+    }
+
     /// JSON text of the log.
     pub fn to_json(&self) -> Result<String, serde_json::Error> {
         serde_json::to_string(self)

@@ -99,6 +99,22 @@ fn quick_round_runs_and_logs_consistently() {
         .sqrt();
         assert_eq!(o.distance_m, Some(d));
     }
+    // The reference path in the world passes the planned point at the planned time.
+    let path = log.reference_ee_world(&lbic_arm::ArmGeometry::default(), &rest);
+    let th = lbic_core::time::s_to_ns(o.planned_t_hit_s.unwrap());
+    let p = o.planned_point_m.unwrap();
+    let nearest = path
+        .iter()
+        .min_by_key(|(t, _)| (t - th).unsigned_abs())
+        .unwrap();
+    let gap = ((nearest.1[0] - p[0]).powi(2)
+        + (nearest.1[1] - p[1]).powi(2)
+        + (nearest.1[2] - p[2]).powi(2))
+    .sqrt();
+    assert!(
+        gap < 0.06,
+        "reference passes {gap} m from the planned point (<= 5 ms at 5 m/s)"
+    );
     // The log survives JSON exactly.
     let back = RoundLog::from_json(&log.to_json().unwrap()).unwrap();
     assert_eq!(back, log);
