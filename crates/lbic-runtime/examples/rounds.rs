@@ -91,6 +91,26 @@ fn main() {
                 println!("    ball below 0.8 m at {} : {:?}", b.t_ns, b.ball);
             }
         }
+        if let Some(h) = o.hit {
+            let k = log
+                .physics
+                .iter()
+                .position(|r| r.t_ns >= h.t_ns)
+                .unwrap_or(1)
+                .max(1);
+            let (a, b) = (&log.physics[k - 1], &log.physics[k]);
+            let v: Vec<f64> = (0..3)
+                .map(|d| {
+                    ((b.blade_centre_m[d] - a.blade_centre_m[d]) / 0.01 * 100.0).round() / 100.0
+                })
+                .collect();
+            let r = |x: [f64; 3]| x.map(|v| (v * 100.0).round() / 100.0);
+            println!(
+                "  hit: blade velocity {v:?} m/s, ball v before {:?} after {:?}",
+                r(h.v_before_mps),
+                r(h.v_after_mps)
+            );
+        }
         if !o.planned {
             let mut why: Vec<String> = log.plans.iter().map(|p| format!("{:?}", p.event)).collect();
             why.dedup();

@@ -21,6 +21,10 @@
 //! reader never blocks a writer, a writer never waits for a reader. Readers retry at
 //! most [`MAX_READ_ATTEMPTS`] times, then report [`ReadError::Contended`].
 //!
+//! Between processes: map a file in `/dev/shm` (e.g. with `memmap2`, not a dependency
+//! here), turn the bytes into words with [`atomic_words`], then [`SlotView::init`] in the
+//! producer and [`SlotView::attach`] (checked length and layout tag) in the consumers.
+//!
 //! Staleness: a value carries the time it is valid for; [`Latest::age_ns`] and
 //! [`Slot::read_fresh`] let the consumer decide if it is too old.
 
@@ -97,6 +101,14 @@ pub enum LayoutError {
         /// Words available.
         have: usize,
     },
+    /// The region does not start on an 8-byte boundary.
+    #[error("region at address offset {offset} is not aligned to {align} bytes")]
+    Misaligned {
+        /// Bytes to the next aligned address.
+        offset: usize,
+        /// Required alignment.
+        align: usize,
+    },
     /// The region was initialised for another type (tag mismatch).
     #[error("region tag {found:#x} does not match the slot's tag {expected:#x}")]
     TagMismatch {
@@ -105,6 +117,25 @@ pub enum LayoutError {
         /// The tag found in the region.
         found: u64,
     },
+}
+
+/// Views a byte region (e.g. a `/dev/shm` file mapped with `memmap2::MmapMut`) as the
+/// atomic words a [`SlotView`] works on: `len / 8` words, the region must be 8-byte
+/// aligned (page-aligned mappings are). Other processes must access the region only
+/// through 64-bit atomic operations on the same layout (this crate's slots do).
+pub fn atomic_words(bytes: &mut [u8]) -> Result<&[AtomicU64], LayoutError> {
+    let align = std::mem::align_of::<AtomicU64>();
+    let ptr = bytes.as_mut_ptr();
+    let offset = ptr.align_offset(align);
+    if offset != 0 {
+        return Err(LayoutError::Misaligned { offset, align });
+    }
+    let n = bytes.len() / std::mem::size_of::<AtomicU64>();
+    // SAFETY: `ptr` is aligned for AtomicU64 (checked), the `n * 8` bytes lie inside the
+    // exclusively borrowed region for the returned lifetime, AtomicU64 has the size and bit
+    // validity of u64 (every bit pattern is a valid value), and all further accesses
+    // through the returned slice are atomic.
+    Ok(unsafe { std::slice::from_raw_parts(ptr.cast::<AtomicU64>().cast_const(), n) })
 }
 
 /// Words of a slot holding `T`.
@@ -362,6 +393,27 @@ mod tests {
             SlotView::<Checked>::init(&region[..10], tag),
             Err(LayoutError::TooShort { .. })
         ));
+    }
+
+    #[test]
+    fn slots_over_a_byte_region() {
+        let words = slot_words::<Checked>();
+        let mut backing = vec![0u64; words + 1];
+        // SAFETY (test): the u64 buffer is viewed as its bytes, aligned, in bounds.
+        let bytes: &mut [u8] = unsafe {
+            std::slice::from_raw_parts_mut(backing.as_mut_ptr().cast::<u8>(), (words + 1) * 8)
+        };
+        assert!(matches!(
+            atomic_words(&mut bytes[1..]),
+            Err(LayoutError::Misaligned { .. })
+        ));
+        let region = atomic_words(bytes).unwrap();
+        assert_eq!(region.len(), words + 1);
+        let tag = layout_tag::<Checked>(7);
+        let w = SlotView::<Checked>::init(region, tag).unwrap();
+        w.write(&Checked::new(11), 5);
+        let r = SlotView::<Checked>::attach(region, tag).unwrap();
+        assert_eq!(r.read().unwrap().value, Checked::new(11));
     }
 
     #[test]
