@@ -85,6 +85,19 @@ impl RoundConfig {
                 });
             }
         }
+        for d in 0..3 {
+            let (a, b) = (
+                self.controller.rest_q_rad[d],
+                self.planning.plan.rest_q_rad[d],
+            );
+            if a != b {
+                return Err(ConfigError::Round {
+                    field: "controller.rest_q_rad",
+                    value: a,
+                    bound: "equal to planning.plan.rest_q_rad (one rest posture)",
+                });
+            }
+        }
         if !self.net_y_m.is_finite() {
             return Err(ConfigError::Round {
                 field: "net_y_m",

@@ -190,3 +190,42 @@ fn realtime_runner_runs_a_short_round_with_the_same_records() {
             .all(|w| w[0].m.t_capture_ns < w[1].m.t_capture_ns)
     );
 }
+
+#[test]
+fn config_errors_name_the_field() {
+    let mut c = RoundConfig::default();
+    c.max_duration_s = -1.0;
+    assert!(
+        LoopComponents::new(c)
+            .unwrap_err()
+            .to_string()
+            .contains("max_duration_s")
+    );
+    let mut c = RoundConfig::default();
+    c.controller.rest_q_rad[1] += 0.1;
+    assert!(
+        LoopComponents::new(c)
+            .unwrap_err()
+            .to_string()
+            .contains("rest_q_rad")
+    );
+    let mut c = RoundConfig::default();
+    c.rates.plan_hz = 0;
+    assert!(
+        LoopComponents::new(c)
+            .unwrap_err()
+            .to_string()
+            .contains("plan_hz")
+    );
+    let mut c = RoundConfig::default();
+    c.planning.replan_dist_m = 0.0;
+    assert!(
+        LoopComponents::new(c)
+            .unwrap_err()
+            .to_string()
+            .contains("replan_dist_m")
+    );
+    let text = serde_json::to_string(&RoundConfig::default()).unwrap();
+    let back: RoundConfig = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, RoundConfig::default());
+}
