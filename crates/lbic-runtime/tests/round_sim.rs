@@ -193,8 +193,10 @@ fn realtime_runner_runs_a_short_round_with_the_same_records() {
 
 #[test]
 fn config_errors_name_the_field() {
-    let mut c = RoundConfig::default();
-    c.max_duration_s = -1.0;
+    let c = RoundConfig {
+        max_duration_s: -1.0,
+        ..RoundConfig::default()
+    };
     assert!(
         LoopComponents::new(c)
             .unwrap_err()
