@@ -217,11 +217,11 @@ impl Default for TrainConfig {
             net: NetConfig::default(),
             normalisation: Normalisation::default(),
             loss: Loss::L1,
-            learning_rate: 1e-3,
-            lr_decay_per_epoch: 0.97,
-            batch_references: 2,
+            learning_rate: 3e-3,
+            lr_decay_per_epoch: 0.98,
+            batch_references: 1,
             max_epochs: 150,
-            patience: 15,
+            patience: 20,
             seed: 0,
         }
     }

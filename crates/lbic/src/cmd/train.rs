@@ -40,22 +40,22 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Kernel heights F to try (F <= 7).
-    #[arg(long, value_delimiter = ',', default_value = "3,5,7")]
+    #[arg(long, value_delimiter = ',', default_value = "1,3,5,7")]
     pub kernel_heights: Vec<usize>,
     /// Losses to try: l1, mse.
     #[arg(long, value_delimiter = ',', default_value = "l1")]
     pub losses: Vec<String>,
     /// Initial Adam learning rates to try.
-    #[arg(long, value_delimiter = ',', default_value = "0.001")]
+    #[arg(long, value_delimiter = ',', default_value = "0.003")]
     pub learning_rates: Vec<f64>,
     /// Learning-rate factors per epoch to try (1 = constant).
-    #[arg(long, value_delimiter = ',', default_value = "0.97")]
+    #[arg(long, value_delimiter = ',', default_value = "0.98")]
     pub lr_decays: Vec<f64>,
     /// Upper bound on epochs per candidate.
-    #[arg(long, default_value_t = 120)]
+    #[arg(long, default_value_t = 150)]
     pub epochs: usize,
     /// Early-stopping patience, epochs.
-    #[arg(long, default_value_t = 15)]
+    #[arg(long, default_value_t = 20)]
     pub patience: usize,
     /// References per mini-batch (each with all its windows).
     #[arg(long, default_value_t = 1)]
@@ -438,7 +438,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         );
         let pb = progress::bar(cfg.max_epochs as u64, &what);
         let t0 = Instant::now();
-        let out = train(cfg, &train_refs, &val_refs, &mut |r: &EpochReport| {
+        let result = train(cfg, &train_refs, &val_refs, &mut |r: &EpochReport| {
             pb.set_position(r.epoch as u64 + 1);
             pb.set_message(format!(
                 "train {:.4} val {:.4} best {:.4}",
@@ -446,8 +446,16 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 r.val_loss.iter().sum::<f64>() / 3.0,
                 r.best_val_loss.iter().sum::<f64>() / 3.0
             ));
-        })?;
+        });
         pb.finish_and_clear();
+        let out = match result {
+            Ok(o) => o,
+            Err(lbic_policy::PolicyError::InvalidData(m)) if m.contains("diverged") => {
+                eprintln!("{what}: skipped: {m}");
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
         let train_time_s = t0.elapsed().as_secs_f64();
         let val_l1 = evaluate_loss(&out.policy, &val_refs, Loss::L1)?;
         let train_l1 = evaluate_loss(&out.policy, &train_refs, Loss::L1)?;
@@ -478,7 +486,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         histories.push((ci, out.history.clone()));
         candidates.push(c);
         if best.as_ref().is_none_or(|(b, _, _)| mean_l1 < *b) {
-            best = Some((mean_l1, ci, out));
+            best = Some((mean_l1, candidates.len() - 1, out));
         }
     }
     let Some((_, bi, outcome)) = best else {
@@ -492,7 +500,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         "validation_references": val_refs.len(),
         "train_windows": train_windows,
         "validation_windows": val_windows,
-        "config": grid[bi],
+        "config": grid[histories[bi].0],
         "chosen": chosen,
         "selection_metric": "validation mean absolute error of the normalised output, mean over DoF0-2",
     });
