@@ -1,28 +1,33 @@
 //! Configuration of the arm simulator: an immutable, validated parameter set.
 //!
-//! `Default` gives the calibrated values. "Calibrated" means chosen (Nelder-Mead on the
-//! deviation, example `arm_calibrate`) so that `lbic_control::sysid::identify` with its
-//! default configuration finds, around rest, a response that matches the real robot's set A
-//! (FACTS) within 3 dB and 30 deg from 0.2 to 4 Hz, while a full-range swing still reaches
-//! the joint rates logged on the real robot (robot_ball_2022: up to 8.0, 5.1, 7.0, 7.4 rad/s;
-//! target 80 % of DoF1's).
+//! `Default` gives the calibrated values. "Calibrated" means chosen (Nelder-Mead, example
+//! `arm_calibrate`) so that two things hold at once:
+//! - small signals: `lbic_control::sysid::identify` with its default configuration (multisine
+//!   of +-2500 units, +-1620 on DoF1) finds, around rest, a response matching the real robot's
+//!   set A (FACTS) within 3 dB and 30 deg from 0.2 to 4 Hz (measured with the default seed:
+//!   BLA max 2.3 dB / 19.5 deg, 2.2 / 14.1, 2.9 / 28.1, 1.8 / 18.9 for DoF0-3);
+//! - large signals: ILC with set A as the nominal model (Table 1, FACTS limits) tracks the
+//!   paper's interception references (planner defaults, v_hit = 5 m/s: q0 strokes of
+//!   -78..+83 deg at up to 9.8 rad/s) to a few mm (eq. 8) within the pressure limits
+//!   (`arm_ilc`, `lbic ilc`), while the first iteration is poor (about 0.3 m).
 //!
 //! | parameter | DoF0 | DoF1 | DoF2 | DoF3 | source |
 //! |---|---|---|---|---|---|
 //! | pulley radius, m | 0.037 | 0.037 | 0.037 | 0.037 | FACTS |
 //! | pressure lag, s | 0.0159 | 0.0439 | 0.0439 | 0.0439 | FACTS (lab's MuJoCo model) |
-//! | valve delay, ms | 10 | 10 | 0 | 5 | FACTS: 1-3 samples on the robot; DoF2/3 calibrated (set A has nd = 0) |
+//! | valve delay, ms | 5 | 5 | 0 | 5 | FACTS: 1-3 samples on the robot; calibrated (set A has nd = 0) |
 //! | anchors, limits | FACTS | FACTS | FACTS | FACTS | `lbic_arm::PressureLimits` |
-//! | muscle inner radius, mm | 18.35 | 24.3 | 17.35 | 11.4 | calibrated (Festo DMSP-20..40 sizes) |
+//! | muscle inner radius, mm | 16.8 | 23.75 | 17.35 | 11.4 | calibrated (Festo DMSP-20..40 sizes) |
 //! | braid angle, deg | 23 | 23 | 23 | 23 | typical McKibben (20-30 deg) |
-//! | muscle rest length, m | 0.272 | 0.230 | 0.310 | 0.511 | calibrated |
+//! | muscle rest length, m | 0.70 | 0.45 | 0.310 | 0.511 | DoF0/1: chosen (see below); DoF2/3 calibrated |
 //! | mean rest contraction | 0.10 | 0.10 | 0.10 | 0.10 | typical pretension; the split is solved for equilibrium |
-//! | Coulomb c0, N m | 0.30 | 24.3 | 1.02 | 0.005 | calibrated |
-//! | Coulomb smoothing v_s, rad/s | 0.05 | 0.19 | 0.10 | 0.049 | calibrated (DoF1: saturating damping, see below) |
-//! | Coulomb per rope tension | 0.002 | 0.002 | 0.004 | 0 | typical; the largest ratio on DoF2 (FACTS: most rope friction on the elbow), but DoF1's calibrated c0 dominates in absolute terms |
-//! | viscous, N m s/rad | 9.65 | 17.2 | 3.66 | 0.096 | calibrated |
-//! | creep stiffness, N m/rad | 0.01 | 3.45 | 84 | 229 | calibrated |
-//! | creep rate, 1/s | 1.19 | 0.011 | 15.2 | 6.89 | calibrated |
+//! | Coulomb c0, N m | 8.57 | 14.6 | 1.02 | 0.005 | calibrated |
+//! | Coulomb smoothing v_s, rad/s | 0.81 | 0.150 | 0.10 | 0.049 | calibrated (saturating damping, see below) |
+//! | Coulomb per rope tension | 0.002 | 0.002 | 0.004 | 0 | typical; the largest ratio on DoF2 (FACTS: most rope friction on the elbow), but the calibrated c0 of DoF0/1 dominate in absolute terms |
+//! | viscous, N m s/rad | 1.48 | 13.5 | 3.66 | 0.096 | calibrated |
+//! | creep / presliding stiffness, N m/rad | 50.3 | 202 | 84 | 229 | calibrated |
+//! | creep rate, 1/s | 0.378 | 0.551 | 15.2 | 6.89 | calibrated |
+//! | presliding yield, N m | 7.79 | 4.29 | none | none | calibrated (DoF0/1) |
 //! | end stop, N m/rad; N m s/rad | 1000; 5 | 1000; 5 | 1000; 5 | 300; 0.5 | numerical (stiff, resolved at 1 kHz) |
 //! | process noise, N m | 0.02 | 0.02 | 0.02 | 0.002 | typical (small, non-repeatable) |
 //! | encoder quantum, rad | 2 pi / 40000 | same | same | same | typical optical encoder |
@@ -30,14 +35,29 @@
 //!
 //! Hysteresis: play operators of half-width 100, 300, 600 units, weight 0.15 each (loop
 //! width 300 units = 0.06 bar; typical of PAM force-pressure loops). Inertias: FACTS masses
-//! ([`ChainParams`]). The physics behind set A's shape: the muscles are stiff (tens of
-//! N m/rad) but heavily damped around rest, so the slow real pole is stiffness over damping;
-//! on DoF1 gravity's negative stiffness (4.4 N m/rad at rest) lowers it further; the pressure
-//! lag and the creep element (a Maxwell spring-dashpot: stiff for fast motion, relaxed at
-//! rest) shape the band near 2 Hz. Set A's heavy small-signal damping of DoF1 would, as a
-//! viscous term, cap the shoulder at about 1.7 rad/s; a regularised Coulomb term with a wide
-//! transition (v_s = 0.19 rad/s) gives the same damping at identification rates and lets
-//! full strokes reach 4 rad/s.
+//! ([`ChainParams`]).
+//!
+//! The physics behind set A's shape, and why a full stroke is much livelier than the
+//! identification suggests (the paper: "our model is a very coarse approximation"):
+//! - Small signals see a stiff, heavily damped arm: the slow real pole of set A is
+//!   stiffness over damping (on DoF1 gravity's negative stiffness, 4.4 N m/rad at rest,
+//!   lowers it further), the pressure lag and the creep element shape the band near 2 Hz.
+//! - Both are amplitude dependent, as in real PAMs. The damping is mostly a regularised
+//!   Coulomb term (braid and rope friction) with a wide transition `v_s`: it acts as a
+//!   damping `c0 / v_s` at identification rates (DoF0 about 1 rad/s, DoF1 0.2 rad/s) but
+//!   saturates at `c0` in a stroke at 8-10 rad/s (a viscous term of the same small-signal
+//!   damping would cost 100+ N m there, more than the muscles give). Part of the stiffness
+//!   is presliding (Dahl) friction of the braid ([`CreepParams`]): stiff for the small
+//!   strokes of the identification, yielding at `tau_y` in a full stroke.
+//! - The muscles of DoF0 and DoF1 are long (0.70 and 0.45 m; those of the earlier
+//!   calibration were 0.27 and 0.23 m): the robot's +-85 deg range moves the rope by
+//!   +-0.055 m, which a McKibben muscle covers within 0..25 % contraction only if
+//!   `L0 >~ 0.4 m`; and a short muscle's stiffness `~ r^2 / L0` holds DoF0 back at -50 deg
+//!   at the pressure limit where the references ask -78 deg. With the long muscles the
+//!   presliding element supplies the small-signal stiffness set A shows.
+//! - DoF1 can push towards upright (u > 0) only up to +1800 units: its return relies on the
+//!   muscle stiffness, so it keeps a stiff pair (the 202 N m/rad creep element relaxes at
+//!   0.55 1/s).
 
 use lbic_arm::{JointLimits, PressureLimits, REST_Q_RAD};
 use serde::{Deserialize, Serialize};
@@ -66,9 +86,17 @@ pub struct FrictionParams {
     pub viscous_nms: f64,
 }
 
-/// A Maxwell (spring-dashpot) element in parallel with the muscles: the viscoelastic
-/// creep of the rubber bladders and ropes, `tau = -k (q - q_c)`, `q_c' = rate (q - q_c)`.
-/// Stiff for fast motion, relaxed at rest, so it never shifts an equilibrium.
+/// A spring in parallel with the muscles whose anchor `q_c` slides: the viscoelastic creep
+/// and the presliding (braid) friction of the muscles and ropes,
+///
+/// `tau = -k z`, `z = q - q_c`, `z' = q' - rate z - |q'| z k / tau_y`
+///
+/// (a Maxwell spring-dashpot with relaxation `rate`, and a Dahl friction element of
+/// presliding stiffness `k` and yield torque `tau_y`, as in the Maxwell-slip / Dahl models of
+/// PAM hysteresis, Vo-Minh et al. 2011). Small motions see the stiffness `k`; strokes longer
+/// than `tau_y / k` saturate it at `tau_y` (Coulomb-like), so a small-signal identification
+/// finds the arm stiffer than a full stroke does. Relaxed at rest, it never shifts an
+/// equilibrium. `tau_y = 0` switches the yield off (a plain linear Maxwell element).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CreepParams {
@@ -76,6 +104,9 @@ pub struct CreepParams {
     pub stiffness_nm_per_rad: f64,
     /// Relaxation rate `k / c`, 1/s.
     pub rate_per_s: f64,
+    /// Yield torque `tau_y` of the presliding element, N m (0 = no yield).
+    #[serde(default)]
+    pub yield_nm: f64,
 }
 
 /// Parameters of one DoF: its muscle pair, pressure dynamics, friction, end stops, sensor.
@@ -178,7 +209,7 @@ fn default_dofs() -> [DofParams; 4] {
                lag: f64,
                delay: u32,
                fr: [f64; 4],
-               creep: [f64; 2],
+               creep: [f64; 3],
                stop: [f64; 2],
                noise: f64| DofParams {
         agonist_sign: sign,
@@ -200,6 +231,7 @@ fn default_dofs() -> [DofParams; 4] {
         creep: CreepParams {
             stiffness_nm_per_rad: creep[0],
             rate_per_s: creep[1],
+            yield_nm: creep[2],
         },
         stop_stiffness_nm_per_rad: stop[0],
         stop_damping_nms: stop[1],
@@ -210,23 +242,23 @@ fn default_dofs() -> [DofParams; 4] {
     [
         dof(
             -1.0,
-            0.01835,
-            0.2724,
+            0.01679,
+            0.70,
             0.0159,
-            10,
-            [0.298, 0.002, 0.05, 9.65],
-            [0.0107, 1.19],
+            5,
+            [8.573, 0.002, 0.806, 1.478],
+            [50.34, 0.3783, 7.79],
             [1000.0, 5.0],
             0.02,
         ),
         dof(
             -1.0,
-            0.0243,
-            0.2302,
+            0.02375,
+            0.45,
             0.0439,
-            10,
-            [24.27, 0.002, 0.1917, 17.22],
-            [3.448, 0.01096],
+            5,
+            [14.57, 0.002, 0.150, 13.45],
+            [201.6, 0.5507, 4.287],
             [1000.0, 5.0],
             0.02,
         ),
@@ -237,7 +269,7 @@ fn default_dofs() -> [DofParams; 4] {
             0.0439,
             0,
             [1.018, 0.004, 0.1, 3.66],
-            [84.0, 15.23],
+            [84.0, 15.23, 0.0],
             [1000.0, 5.0],
             0.02,
         ),
@@ -248,7 +280,7 @@ fn default_dofs() -> [DofParams; 4] {
             0.0439,
             5,
             [0.00503, 0.0, 0.0486, 0.0959],
-            [229.2, 6.89],
+            [229.2, 6.89, 0.0],
             [300.0, 0.5],
             0.002,
         ),
@@ -367,6 +399,21 @@ impl ArmSimConfig {
                 1e4,
             )?;
             check_range(f("creep.rate_per_s"), d.creep.rate_per_s, 1e-3, 1e3)?;
+            check_range(f("creep.yield_nm"), d.creep.yield_nm, 0.0, 100.0)?;
+            // The presliding element's rate |q'| k / tau_y must stay resolved by the explicit
+            // step up to 20 rad/s: 20 k / tau_y dt <= 1.
+            if d.creep.yield_nm > 0.0
+                && 20.0 * d.creep.stiffness_nm_per_rad / d.creep.yield_nm * dt > 1.0
+            {
+                return Err(SimError::invalid(
+                    f("creep.yield_nm"),
+                    d.creep.yield_nm,
+                    format!(
+                        "too small for the stiffness {} N m/rad at the step {dt} s: need 20 k / tau_y dt <= 1",
+                        d.creep.stiffness_nm_per_rad
+                    ),
+                ));
+            }
             check_range(
                 f("stop_stiffness_nm_per_rad"),
                 d.stop_stiffness_nm_per_rad,

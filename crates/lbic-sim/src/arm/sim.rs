@@ -15,7 +15,8 @@
 //! Joint torques of DoF i (`s` the agonist sign, `r` the pulley radius, `L0` the muscle length):
 //! - contractions `eps_ago = eps_ago0 + s r (q - q_rest) / L0`, `eps_ant = eps_ant0 - s r (q - q_rest) / L0`;
 //! - muscles `tau_m = s r (F(p_eff_ago, eps_ago) - F(p_eff_ant, eps_ant))` (McKibben law, [`super::muscle`]);
-//! - friction `-(c0 + mu r (F_ago + F_ant)) sgn_s(qd / v_s) - d qd`, `sgn_s(x) = x / sqrt(1 + x^2)`; creep `-k (q - q_c)`, `q_c' = rate (q - q_c)`;
+//! - friction `-(c0 + mu r (F_ago + F_ant)) sgn_s(qd / v_s) - d qd`, `sgn_s(x) = x / sqrt(1 + x^2)`;
+//!   creep and presliding friction `-k (q - q_c)`, `q_c' = (rate + |qd| k / tau_y) (q - q_c)`;
 //! - end stops `-k_s (q - q_max) - c_s qd` beyond a limit (never pulling back into the stop).
 //!
 //! The rest contractions `eps_ago0 = e + delta`, `eps_ant0 = e - delta` are solved at
@@ -254,7 +255,12 @@ impl ArmModel {
                 damping[i] += c / f.smoothing_radps + f.viscous_nms;
                 let spring = d.creep.stiffness_nm_per_rad * (q - x.c[i]);
                 t -= spring;
-                creep_rate[i] = d.creep.rate_per_s * (q - x.c[i]);
+                // Anchor rate q_c' = (rate + |q'| k / tau_y) z, so z' = q' - (...) z.
+                let mut relax = d.creep.rate_per_s;
+                if d.creep.yield_nm > 0.0 {
+                    relax += dq.abs() * d.creep.stiffness_nm_per_rad / d.creep.yield_nm;
+                }
+                creep_rate[i] = relax * (q - x.c[i]);
             }
             if en.end_stops {
                 if q > lim.max_rad[i] {
@@ -587,6 +593,54 @@ pub fn bench_workload(cfg: &ArmSimConfig, seconds: f64) -> Result<f64, SimError>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn presliding_element_saturates_at_its_yield_torque() {
+        // At a constant rate v the element's torque k z obeys z' = v - (rate + |v| k / tau_y) z,
+        // so it settles at k v / (rate + |v| k / tau_y) (-> tau_y for a slow relaxation), and
+        // a small stroke dz sees the full stiffness k. Checked through applied_torques.
+        let mut cfg = ArmSimConfig::default();
+        cfg.enable.muscles = false;
+        cfg.enable.end_stops = false;
+        cfg.dofs[0].friction.coulomb_nm = 0.0;
+        cfg.dofs[0].friction.coulomb_per_tension = 0.0;
+        cfg.dofs[0].friction.viscous_nms = 0.0;
+        cfg.dofs[0].creep.stiffness_nm_per_rad = 40.0;
+        cfg.dofs[0].creep.rate_per_s = 0.01;
+        cfg.dofs[0].creep.yield_nm = 4.0;
+        let model = ArmModel::new(cfg).unwrap();
+        let v = 3.0;
+        let mut x = Ode {
+            q: lbic_arm::REST_Q_RAD,
+            dq: [v, 0.0, 0.0, 0.0],
+            c: lbic_arm::REST_Q_RAD,
+        };
+        let p = [[15000.0; 2]; NUM_DOFS];
+        let h = 1e-4;
+        let (mut tau_small, mut t) = (0.0f64, 0.0f64);
+        while t < 1.0 {
+            let (tau, c_rate, _) = model.applied_torques(&x, &p, &[0.0; NUM_DOFS]);
+            if t < 0.5 * h {
+                assert_eq!(tau[0], 0.0);
+            }
+            if (t - 1e-3).abs() < 0.5 * h {
+                tau_small = tau[0];
+            }
+            x.q[0] += h * v;
+            x.c[0] += h * c_rate[0];
+            t += h;
+        }
+        let (tau, _, _) = model.applied_torques(&x, &p, &[0.0; NUM_DOFS]);
+        let k_over_y = 40.0 / 4.0;
+        let expect = 40.0 * v / (0.01 + v * k_over_y);
+        assert!((-tau[0] - expect).abs() < 1e-3, "{} vs {expect}", -tau[0]);
+        assert!(expect < 4.0 && expect > 3.99);
+        // After 1 ms (a 3 mrad stroke) the torque is still close to k dz.
+        assert!(
+            (-tau_small - 40.0 * v * 1e-3).abs() < 0.03 * 40.0 * v * 1e-3,
+            "{tau_small}"
+        );
+    }
 
     #[test]
     fn rest_is_an_equilibrium() {
