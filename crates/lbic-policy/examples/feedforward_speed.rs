@@ -1,11 +1,13 @@
 //! Speed of the batched feedforward: one whole reference (261 samples at 100 Hz), three
-//! networks of the FACTS architecture, for F = 1, 3, 5, 7; median over 200 calls.
+//! networks of the FACTS architecture, for F = 1, 3, 5, 7; median over 200 calls. Then the
+//! time of one training epoch (30 references of 261 samples, one reference per batch, plus
+//! the validation pass over one reference) for F = 5.
 //!
 //! `cargo run --release -p lbic-policy --example feedforward_speed`
 
 use std::time::Instant;
 
-use lbic_policy::{NetConfig, NetWeights, Normalisation, Policy};
+use lbic_policy::{LabelledReference, NetConfig, NetWeights, Normalisation, Policy, TrainConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let q = 261;
@@ -38,5 +40,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             net.num_params()
         );
     }
+    let r = LabelledReference {
+        name: "bench".into(),
+        y_rel_rad: y.clone(),
+        u_star: y
+            .iter()
+            .map(|v| [3000.0 * v[0], -2000.0 * v[1], 2500.0 * v[2]])
+            .collect(),
+    };
+    let refs = vec![r.clone(); 30];
+    let cfg = TrainConfig {
+        net: NetConfig {
+            kernel_height: 5,
+            ..NetConfig::default()
+        },
+        max_epochs: 1,
+        ..TrainConfig::default()
+    };
+    let t0 = Instant::now();
+    lbic_policy::train(&cfg, &refs, std::slice::from_ref(&r), &mut |_| {})?;
+    println!(
+        "train_epoch_s {:.3} (F = 5, 30 references)",
+        t0.elapsed().as_secs_f64()
+    );
     Ok(())
 }
