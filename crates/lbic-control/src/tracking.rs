@@ -45,7 +45,9 @@ pub enum TrackingError {
         value: f64,
     },
     /// Reference and feedforward differ in length, or are empty.
-    #[error("reference has {reference} samples but the feedforward {feedforward} (both must be equal and > 0)")]
+    #[error(
+        "reference has {reference} samples but the feedforward {feedforward} (both must be equal and > 0)"
+    )]
     Length {
         /// Reference samples.
         reference: usize,
@@ -310,14 +312,20 @@ mod tests {
         };
         let ff: Vec<[f64; 4]> = u.iter().map(|r| [r[0], r[1], r[2], 0.0]).collect();
         let open = run_tracking(&mut p, &y_des, &ff, TrackingMode::FeedforwardOnly, &cfg).unwrap();
-        let closed = run_tracking(&mut p, &y_des, &ff, TrackingMode::FeedforwardPlusPid, &cfg).unwrap();
+        let closed =
+            run_tracking(&mut p, &y_des, &ff, TrackingMode::FeedforwardPlusPid, &cfg).unwrap();
         let rep = replay(&mut p, &u, &cfg).unwrap();
         // A noise-free linear plant with its exact inverse tracks exactly; the PID then sees
         // e = 0 (the reference at time k is y_des[k-1], measured after step k-1).
         let noiseless = open.rms_error_rad(&y_des);
         assert!(noiseless.iter().all(|e| *e < 1e-9), "{noiseless:?}");
         assert!(closed.rms_error_rad(&y_des).iter().all(|e| *e < 1e-9));
-        assert!(closed.u_fb.iter().all(|f| f[..3].iter().all(|v| v.abs() < 1e-3)));
+        assert!(
+            closed
+                .u_fb
+                .iter()
+                .all(|f| f[..3].iter().all(|v| v.abs() < 1e-3))
+        );
         assert_eq!(rep.y_rad, open.y_rad);
     }
 
@@ -327,11 +335,24 @@ mod tests {
         let y_des = reference(200);
         let zeros = vec![[0.0; 4]; 200];
         let cfg = TrackingConfig::default();
-        let pid_only = run_tracking(&mut p, &y_des, &zeros, TrackingMode::FeedforwardPlusPid, &cfg).unwrap();
-        let none = run_tracking(&mut p, &y_des, &zeros, TrackingMode::FeedforwardOnly, &cfg).unwrap();
+        let pid_only = run_tracking(
+            &mut p,
+            &y_des,
+            &zeros,
+            TrackingMode::FeedforwardPlusPid,
+            &cfg,
+        )
+        .unwrap();
+        let none =
+            run_tracking(&mut p, &y_des, &zeros, TrackingMode::FeedforwardOnly, &cfg).unwrap();
         let (e_pid, e_none) = (pid_only.rms_error_rad(&y_des), none.rms_error_rad(&y_des));
         for d in 0..3 {
-            assert!(e_pid[d] < 0.8 * e_none[d], "DoF{d}: PID {} vs none {}", e_pid[d], e_none[d]);
+            assert!(
+                e_pid[d] < 0.8 * e_none[d],
+                "DoF{d}: PID {} vs none {}",
+                e_pid[d],
+                e_none[d]
+            );
         }
         assert!(none.u.iter().all(|u| u[..3] == [0.0; 3]));
         // commands stay inside the limits
@@ -340,7 +361,17 @@ mod tests {
                 assert!(u[i] >= cfg.u_min[i] && u[i] <= cfg.u_max[i]);
             }
         }
-        let e = run_tracking(&mut p, &y_des, &zeros[..10], TrackingMode::FeedforwardOnly, &cfg).unwrap_err();
-        assert!(e.to_string().contains("200") && e.to_string().contains("10"), "{e}");
+        let e = run_tracking(
+            &mut p,
+            &y_des,
+            &zeros[..10],
+            TrackingMode::FeedforwardOnly,
+            &cfg,
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("200") && e.to_string().contains("10"),
+            "{e}"
+        );
     }
 }
