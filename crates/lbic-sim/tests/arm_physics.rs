@@ -1,5 +1,6 @@
 //! Physical checks of the arm simulator: energy conservation of the free chain, static
-//! balance of gravity, the hysteresis loop, bit-for-bit determinism, pressure limits.
+//! balance of gravity, the hysteresis loop, bit-for-bit determinism, pressure limits,
+//! large-signal authority.
 
 #![allow(clippy::unwrap_used)] // test code: a panic is a test failure
 
@@ -296,4 +297,29 @@ fn reset_returns_to_rest() {
         assert!((o.q_rad[i] - lbic_arm::REST_Q_RAD[i]).abs() < 1e-3);
     }
     assert_eq!(sim.rest_q_rad(), lbic_arm::REST_Q_RAD);
+}
+
+/// Large-signal authority (the calibration's second goal): a full-pressure swing of DoF0
+/// (0.3 s wind-up at -4500, then +4500, as the references do) passes the follow-through
+/// angles of FACTS (-71 deg) at the joint rates of the 2022 robot logs (8 rad/s), although
+/// the small-signal model (set A) extrapolates a +4500 step from rest to 2.2 rad/s and
+/// -46 deg after 0.6 s.
+#[test]
+fn full_pressure_swing_reaches_robot_rates_and_strokes() {
+    let mut sim = ArmSim::new(quiet()).unwrap();
+    let rest = sim.rest_q_rad();
+    sim.reset().unwrap();
+    let (mut peak, mut reach) = (0.0f64, 0.0f64);
+    for k in 0..90 {
+        let u0 = if k < 30 { -4500.0 } else { 4500.0 };
+        let o = sim.step(&[u0, 0.0, 0.0, 0.0]).unwrap();
+        peak = peak.max(o.dq_radps.unwrap()[0].abs());
+        reach = reach.min(o.q_rad[0] - rest[0]);
+    }
+    assert!(peak > 8.0, "peak rate {peak} rad/s");
+    assert!(
+        reach < -71f64.to_radians(),
+        "reached {} deg",
+        reach.to_degrees()
+    );
 }
