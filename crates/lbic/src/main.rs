@@ -27,6 +27,8 @@ struct Cli {
 enum Command {
     Sysid(cmd::sysid::SysidArgs),
     Ilc(cmd::ilc::IlcArgs),
+    Train(cmd::train::TrainArgs),
+    Evaluate(cmd::evaluate::EvaluateArgs),
     Plan(cmd::plan::PlanArgs),
     Ball(cmd::ball::BallArgs),
     Bench(cmd::bench::BenchArgs),
@@ -47,6 +49,8 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Sysid(a) => cmd::sysid::run(&a),
         Command::Ilc(a) => cmd::ilc::run(&a),
+        Command::Train(a) => cmd::train::run(&a),
+        Command::Evaluate(a) => cmd::evaluate::run(&a),
         Command::Plan(a) => cmd::plan::run(&a),
         Command::Ball(a) => cmd::ball::run(&a),
         Command::Bench(a) => cmd::bench::run(&a),

@@ -177,7 +177,7 @@ fn ball_commands_on_recorded_data() {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in ["sysid", "plan", "ball", "bench"] {
+    for sub in ["sysid", "ilc", "train", "evaluate", "plan", "ball", "bench"] {
         let o = lbic(&[sub, "--help"]);
         assert!(o.status.success(), "{sub}");
         assert!(

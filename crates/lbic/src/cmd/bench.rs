@@ -5,8 +5,9 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 
-/// Measure the speed of the hot paths on this machine and print one JSON object
-/// (keys end in their unit: `_us` microseconds, `_ms` milliseconds, `_s` seconds).
+/// Measure speed figures on this machine and print them as one JSON object.
+///
+/// Times the hot paths (keys end in their unit: `_us` microseconds, `_ms` milliseconds, `_s` seconds).
 /// Build with `--release` for meaningful numbers.
 #[derive(Debug, Args)]
 pub struct BenchArgs {

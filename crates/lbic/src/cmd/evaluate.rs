@@ -16,7 +16,9 @@ use crate::cmd::train::{DataRef, DataSet, load_data};
 use crate::plot::{self, Panel, Series, Style};
 use crate::progress;
 
-/// Evaluate a trained policy: for every reference of the data set, on a fresh plant of the
+/// Evaluate ILC, feedforward only and LBIC (feedforward + PID) on every reference.
+///
+/// For every reference of the data set, on a fresh plant of the
 /// reference's seed, run (a) the ILC input u* replayed open loop, (b) the CNN feedforward
 /// alone and (c) LBIC: CNN feedforward + tracking PID (FACTS gains) at 100 Hz; compute the
 /// eq. (8) error (mean end-effector distance, m). Writes DIR/metrics.json, DIR/per_reference.csv,

@@ -20,11 +20,13 @@ use crate::labels::{self, LabelConfig, LabelEvent, Metrics};
 use crate::plot::{self, Panel, Series, Style};
 use crate::progress;
 
-/// Generate the labelled data set: draw N references from p_ydes (the recorded
+/// Generate the labelled data set with ILC (references, learned inputs, metrics, plots).
+///
+/// Draws N references from p_ydes (the recorded
 /// interceptions of `pamy1_interceptions.csv` when found, else a built-in distribution),
-/// learn each one's feedforward input with ILC (Kalman filter on the repeatable
+/// learns each one's feedforward input with ILC (Kalman filter on the repeatable
 /// disturbance, Table 1 variances, open loop, DoF3 held by its PID) on the plant, and
-/// write DIR/refs/ref_NNN{.csv,_history.csv,.json}, DIR/model.json (the nominal model),
+/// writes DIR/refs/ref_NNN{.csv,_history.csv,.json}, DIR/model.json (the nominal model),
 /// DIR/metrics.json, DIR/manifest.json, DIR/config.json and PNG plots (Fig. 3).
 /// Rerunning with the same options resumes: finished references are kept.
 #[derive(Debug, Args)]

@@ -2,9 +2,11 @@
 
 pub mod ball;
 pub mod bench;
+pub mod evaluate;
 pub mod ilc;
 pub mod plan;
 pub mod sysid;
+pub mod train;
 
 use anyhow::Result;
 use lbic_core::Plant;
@@ -22,6 +24,7 @@ pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
     v.extend(plan::benches(reps)?);
     v.extend(ball::benches(reps)?);
     v.extend(ilc::benches(reps)?);
+    v.extend(train::benches(reps)?);
     v.extend(sim_benches()?);
     Ok(v)
 }

@@ -8,7 +8,9 @@ use lbic_plan::{HitTarget, PlanConfig, Planner};
 
 use crate::plot::{self, Panel, Series, Style};
 
-/// Plan the reference for one interception: from the rest posture to the target at
+/// Plan one interception reference and write it as CSV.
+///
+/// From the rest posture to the target at
 /// t_hit (radial and vertical velocity zero, tangential velocity --speed), back to rest
 /// after 1.5 s, hold 0.2 s. Minimum jerk in the cylinder frame (q0, radius, height) with
 /// the authors' penalties, sampled at 100 Hz through the inverse kinematics and checked

@@ -29,7 +29,9 @@ pub enum PlantKind {
     SetB,
 }
 
-/// Identify the plant: multisine excitation around the rest posture (random phases,
+/// Identify the plant (multisine excitation, FRF, parametric model) and write its report.
+///
+/// Multisine excitation around the rest posture (random phases,
 /// 0.1-4 Hz at 0.1 Hz resolution, several signals and periods per DoF), the best linear
 /// approximation of the FRF with its noise and nonlinearity variances, and a parametric
 /// fit (delay 0-5, orders up to 3, chosen by fit). Writes DIR/model.json (the nominal

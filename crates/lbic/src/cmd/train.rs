@@ -21,7 +21,9 @@ use serde::Serialize;
 use crate::plot::{self, Panel, Series, Style};
 use crate::progress;
 
-/// Train the CNN feedforward policy: one network per DoF 0-2 (FACTS architecture: six
+/// Train the CNN feedforward policy on an ILC data set.
+///
+/// One network per DoF 0-2 (FACTS architecture: six
 /// convolutions over (time, DoF) of the window k-20..k+20 of the reference, then
 /// 3L-256-64-16-1), Adam, early stopping on the validation loss. Every combination of
 /// --kernel-heights x --losses x --learning-rates x --lr-decays is trained; the one with
