@@ -12,50 +12,6 @@ use std::time::Instant;
 
 use lbic_plan::{HitTarget, PlanConfig, PlanError, Planner, Split, load_pamy1_interceptions};
 
-/// Trig-free IK with derivatives (a suggestion for `lbic_arm::cylinder::joint_from_cylinder`):
-/// `cos q2 = (d^2 - l1^2 - l2^2) / (2 l1 l2)`, `k = (l1 + l2 c2, l2 s2)`,
-/// `q1 = atan2(eta k1 - xi k2, xi k1 + eta k2)`, forearm direction
-/// `(s12, c12) = ((eta - l1 s1) / l2, (xi - l1 c1) / l2)`, `J = [[xi, l2 c12], [-eta, -l2 s12]]`,
-/// `dJ = [[dxi, -l2 s12 w], [-deta, -l2 c12 w]]`, `w = dq1 + dq2`.
-fn fast_joint_from_cylinder(l1: f64, l2: f64, c: &lbic_arm::Kin3) -> Option<lbic_arm::Kin3> {
-    let [th, eta, xi] = c.pos;
-    let d2 = eta * eta + xi * xi;
-    let c2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
-    if !(-1.0..=1.0).contains(&c2) {
-        return None;
-    }
-    let s2 = (1.0 - c2 * c2).sqrt();
-    if s2 < 1e-9 {
-        return None;
-    }
-    let (k1, k2) = (l1 + l2 * c2, l2 * s2);
-    let (sy, cx) = (eta * k1 - xi * k2, xi * k1 + eta * k2);
-    let q1 = sy.atan2(cx);
-    let q2 = s2.atan2(c2);
-    let (s1, c1) = (sy / d2, cx / d2);
-    let (s12, c12) = ((eta - l1 * s1) / l2, (xi - l1 * c1) / l2);
-    let j = [[xi, l2 * c12], [-eta, -l2 * s12]];
-    let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-    let solve = |b: [f64; 2]| {
-        [
-            (j[1][1] * b[0] - j[0][1] * b[1]) / det,
-            (-j[1][0] * b[0] + j[0][0] * b[1]) / det,
-        ]
-    };
-    let dq = solve([c.vel[1], c.vel[2]]);
-    let w = dq[0] + dq[1];
-    let jd = [[c.vel[2], -l2 * s12 * w], [-c.vel[1], -l2 * c12 * w]];
-    let ddq = solve([
-        c.acc[1] - (jd[0][0] * dq[0] + jd[0][1] * dq[1]),
-        c.acc[2] - (jd[1][0] * dq[0] + jd[1][1] * dq[1]),
-    ]);
-    Some(lbic_arm::Kin3 {
-        pos: [th, q1, q2],
-        vel: [c.vel[0], dq[0], dq[1]],
-        acc: [c.acc[0], ddq[0], ddq[1]],
-    })
-}
-
 struct Stats {
     n: usize,
     lo: [f64; 3],
@@ -277,30 +233,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         },
         runs,
-    );
-    let (l1, l2) = (cfg.geometry.l1_m, cfg.geometry.l2_m);
-    let mut max_dev = 0.0f64;
-    for c in &states {
-        let a = lbic_arm::cylinder::joint_from_cylinder(&cfg.geometry, c)?;
-        let b = fast_joint_from_cylinder(l1, l2, c).ok_or("fast IK failed")?;
-        for i in 0..3 {
-            max_dev = max_dev
-                .max((a.pos[i] - b.pos[i]).abs())
-                .max((a.vel[i] - b.vel[i]).abs() / a.vel[i].abs().max(1.0))
-                .max((a.acc[i] - b.acc[i]).abs() / a.acc[i].abs().max(1.0));
-        }
-    }
-    let fast_us = median_us(
-        || {
-            for c in &states {
-                black_box(fast_joint_from_cylinder(l1, l2, black_box(c)));
-            }
-        },
-        runs,
-    );
-    println!(
-        "suggested trig-free IK: {fast_us:.2} us for {n} ({:.0} ns each), max deviation from lbic-arm {max_dev:.1e}",
-        fast_us * 1e3 / n as f64
     );
     println!(
         "breakdown: cylinder grid sampling {grid_us:.2} us, lbic_arm::cylinder::joint_from_cylinder x {n} = {ik_us:.2} us ({:.0} ns each)",
