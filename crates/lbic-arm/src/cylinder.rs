@@ -69,17 +69,7 @@ pub fn joint_from_cylinder(geom: &ArmGeometry, c: &Kin3) -> Result<Kin3, ArmErro
     let (l1, l2) = (geom.l1_m, geom.l2_m);
     let [theta, eta, xi] = c.pos;
     let d2 = eta * eta + xi * xi;
-    let d = d2.sqrt();
-    let (min_m, max_m) = ((l1 - l2).abs(), l1 + l2);
-    if !d.is_finite() || d > max_m || d < min_m {
-        let excess_m = if d > max_m { d - max_m } else { min_m - d };
-        return Err(ArmError::Unreachable {
-            distance_m: d,
-            min_m,
-            max_m,
-            excess_m,
-        });
-    }
+    geom.check_reach(d2.sqrt())?;
     let c2 = ((d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
     let s2 = (1.0 - c2 * c2).sqrt();
     let q2 = s2.atan2(c2);

@@ -105,16 +105,7 @@ impl ArmGeometry {
     pub fn planar_ik(&self, eta: f64, xi: f64) -> Result<[f64; 2], ArmError> {
         let (l1, l2) = (self.l1_m, self.l2_m);
         let d = eta.hypot(xi);
-        let (min_m, max_m) = ((l1 - l2).abs(), l1 + l2);
-        if !d.is_finite() || d > max_m || d < min_m {
-            let excess_m = if d > max_m { d - max_m } else { min_m - d };
-            return Err(ArmError::Unreachable {
-                distance_m: d,
-                min_m,
-                max_m,
-                excess_m,
-            });
-        }
+        self.check_reach(d)?;
         let c2 = ((d * d - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
         let q2 = c2.acos();
         let q1 = eta.atan2(xi) - (l2 * q2.sin()).atan2(l1 + l2 * c2);
@@ -158,6 +149,22 @@ impl ArmGeometry {
             [-l1 * s1 * dq1 - l2 * s12 * dq12, -l2 * s12 * dq12],
             [-l1 * c1 * dq1 - l2 * c12 * dq12, -l2 * c12 * dq12],
         ]
+    }
+
+    /// Checks that a distance `d` from the shoulder lies in the annulus of reach
+    /// `|l1 - l2| <= d <= l1 + l2`; the error says by how much it does not.
+    pub(crate) fn check_reach(&self, d: f64) -> Result<(), ArmError> {
+        let (min_m, max_m) = ((self.l1_m - self.l2_m).abs(), self.l1_m + self.l2_m);
+        if d.is_finite() && d <= max_m && d >= min_m {
+            return Ok(());
+        }
+        let excess_m = if d > max_m { d - max_m } else { min_m - d };
+        Err(ArmError::Unreachable {
+            distance_m: d,
+            min_m,
+            max_m,
+            excess_m,
+        })
     }
 
     /// Returns an error if the planar Jacobian is singular at `q2` (`|sin q2| < 1e-9`).

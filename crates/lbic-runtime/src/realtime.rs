@@ -24,9 +24,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::RoundError;
 use crate::feedforward::FeedforwardState;
-use crate::log::{RoundLog, RoundOutcome};
+use crate::log::RoundLog;
 use crate::messages::Bus;
-use crate::round::{LoopComponents, outcome};
+use crate::round::{LoopComponents, finish_log};
 use crate::schedule::{Task, instant_ns};
 use crate::tasks::{ControlTask, FeedforwardTask, PhysicsTask, PlanTask, PredictTask, VisionTask};
 use crate::world::BallWorld;
@@ -339,22 +339,15 @@ pub fn run_round_realtime(
         task: "physics",
         reason: "ball world mutex poisoned".into(),
     })?;
-    let mut log = RoundLog {
-        feedforward_name: ff_name,
-        physics: physics.log,
-        vision: vision.log,
-        predictions: predict.log,
-        plans: plan.log,
-        feedforward: feedforward.log,
-        commands: control.log,
-        outcome: RoundOutcome::default(),
-    };
-    log.outcome = outcome(
-        &log,
+    let log = finish_log(
+        ff_name,
+        physics,
+        vision,
+        predict,
+        plan,
+        feedforward,
+        control,
         &*world,
-        plan.st.version,
-        plan.st.rejected,
-        feedforward.st.failures,
         &cfg,
     );
     Ok(RealtimeRun { log, timing })

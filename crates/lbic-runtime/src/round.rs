@@ -179,6 +179,33 @@ pub fn run_round(
             Task::Actuate => control.actuate(&bus, t),
         }
     }
+    Ok(finish_log(
+        ff_name,
+        physics,
+        vision,
+        predict,
+        plan,
+        feedforward,
+        control,
+        world,
+        cfg,
+    ))
+}
+
+/// Gathers the tasks' records into the round's log and computes its outcome (shared by
+/// the deterministic and the real-time runner).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn finish_log(
+    ff_name: String,
+    physics: PhysicsTask<'_>,
+    vision: VisionTask,
+    predict: PredictTask,
+    plan: PlanTask,
+    feedforward: FeedforwardTask,
+    control: ControlTask,
+    world: &dyn BallWorld,
+    cfg: &RoundConfig,
+) -> RoundLog {
     let mut log = RoundLog {
         feedforward_name: ff_name,
         physics: physics.log,
@@ -197,11 +224,11 @@ pub fn run_round(
         feedforward.st.failures,
         cfg,
     );
-    Ok(log)
+    log
 }
 
 /// The outcome of a finished round from its log and the world's contacts.
-pub(crate) fn outcome(
+fn outcome(
     log: &RoundLog,
     world: &dyn BallWorld,
     plans: u64,

@@ -63,20 +63,12 @@ pub fn input_update(
     lo: f64,
     hi: f64,
 ) -> InputUpdate {
-    let bd_d = lower_toeplitz_mul(bd_col, d_hat);
-    let r: Vec<f64> = y_des.iter().zip(&bd_d).map(|(y, b)| y - b).collect();
+    let r = residual(bd_col, y_des, d_hat);
     let raw = pinv_bu_apply(bu_col, nd, &r);
     let mut clipped = 0;
     let u = raw
         .into_iter()
-        .map(|v| {
-            // NaN (from a degenerate model) goes to 0, the rest command.
-            let c = if v.is_nan() { 0.0 } else { v.clamp(lo, hi) };
-            if c != v {
-                clipped += 1;
-            }
-            c
-        })
+        .map(|v| clip_counted(v, lo, hi, &mut clipped))
         .collect();
     InputUpdate { u, clipped }
 }
@@ -95,10 +87,9 @@ pub fn input_update_causal(
     lo: f64,
     hi: f64,
 ) -> InputUpdate {
-    let bd_d = lower_toeplitz_mul(bd_col, d_hat);
     let q = y_des.len();
     let nd = nd.min(q);
-    let r: Vec<f64> = y_des.iter().zip(&bd_d).map(|(y, b)| y - b).collect();
+    let r = residual(bd_col, y_des, d_hat);
     let col = &bu_col[nd..];
     let rr = &r[nd..];
     let n = rr.len().min(col.len());
@@ -106,14 +97,25 @@ pub fn input_update_causal(
     let mut clipped = 0;
     for i in 0..n {
         let s: f64 = (0..i).map(|j| col[i - j] * u[j]).sum();
-        let v = (rr[i] - s) / col[0];
-        let c = if v.is_nan() { 0.0 } else { v.clamp(lo, hi) };
-        if c != v {
-            clipped += 1;
-        }
-        u[i] = c;
+        u[i] = clip_counted((rr[i] - s) / col[0], lo, hi, &mut clipped);
     }
     InputUpdate { u, clipped }
+}
+
+/// The target of the input update, `y_des - Bd d_hat` (rad, lifted).
+fn residual(bd_col: &[f64], y_des: &[f64], d_hat: &[f64]) -> Vec<f64> {
+    let bd_d = lower_toeplitz_mul(bd_col, d_hat);
+    y_des.iter().zip(&bd_d).map(|(y, b)| y - b).collect()
+}
+
+/// Clips `v` into `[lo, hi]`, counting clipped samples; NaN (from a degenerate model)
+/// goes to 0, the rest command, and counts as clipped.
+fn clip_counted(v: f64, lo: f64, hi: f64, clipped: &mut usize) -> f64 {
+    let c = if v.is_nan() { 0.0 } else { v.clamp(lo, hi) };
+    if c != v {
+        *clipped += 1;
+    }
+    c
 }
 
 #[cfg(test)]
