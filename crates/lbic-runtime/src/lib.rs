@@ -6,7 +6,8 @@
 //! by > 0.01 s or 2 cm), feedforward 10 Hz ([`feedforward`]: any
 //! [`lbic_core::Feedforward`], e.g. the inverse nominal model), control 100 Hz
 //! ([`controller`]: feedforward + FACTS tracking PID). They share only latest values with
-//! the time they are valid for, through lock-free seqlock [`slot`]s on a [`messages::Bus`].
+//! the time they are valid for, through lock-free seqlock [`slot`]s on a [`messages::Bus`]
+//! (or, shared with other processes, on a memory-mapped [`shm`] region).
 //!
 //! Two runners call the same task ticks ([`tasks`]):
 //! - [`round::run_round`]: deterministic, single-threaded, simulated time (integer ns),
@@ -30,6 +31,7 @@ pub mod predictor;
 pub mod realtime;
 pub mod round;
 pub mod schedule;
+pub mod shm;
 pub mod slot;
 pub mod tasks;
 pub mod words;
@@ -45,5 +47,6 @@ pub use predictor::{BallPredictor, PredictorParams, PredictorState};
 pub use realtime::{RealtimeConfig, RealtimeRun, TaskTiming, run_round_realtime};
 pub use round::{LoopComponents, RoundConfig, replay_round, run_round};
 pub use schedule::{Rates, Schedule, Task};
+pub use shm::{LoopSlots, ShmBus, ShmError, ShmLayout, ShmMessage, ShmRegion};
 pub use slot::{Latest, ReadError, Slot, SlotView};
 pub use world::{BallSensor, BallWorld, ContactBallWorld, ReplaySensor, TimedMeasurement};

@@ -21,9 +21,10 @@
 //! reader never blocks a writer, a writer never waits for a reader. Readers retry at
 //! most [`MAX_READ_ATTEMPTS`] times, then report [`ReadError::Contended`].
 //!
-//! Between processes: map a file in `/dev/shm` (e.g. with `memmap2`, not a dependency
-//! here), turn the bytes into words with [`atomic_words`], then [`SlotView::init`] in the
-//! producer and [`SlotView::attach`] (checked length and layout tag) in the consumers.
+//! Between processes: map a file in `/dev/shm`, turn the bytes into words with
+//! [`atomic_words`], then [`SlotView::init`] in the producer and [`SlotView::attach`]
+//! (checked length and layout tag) in the consumers. [`crate::shm`] does exactly this
+//! with `memmap2`, for a named list of slots behind a checked header.
 //!
 //! Staleness: a value carries the time it is valid for; [`Latest::age_ns`] and
 //! [`Slot::read_fresh`] let the consumer decide if it is too old.

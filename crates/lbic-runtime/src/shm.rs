@@ -1,0 +1,881 @@
+//! Latest-value slots shared between processes through a memory-mapped file (by default
+//! in `/dev/shm`), so that a vision or robot process outside this program can publish
+//! or consume the loop's messages.
+//!
+//! A *region* is one file: a header, a slot directory, then the slots (the seqlocks of
+//! [`crate::slot`], unchanged), all in 64-bit little-endian words accessed atomically:
+//! ```text
+//! word 0            magic  b"LBICSHM\0" (stored last, Release: "region ready")
+//! word 1            format version (FORMAT_VERSION)
+//! word 2            layout fingerprint (FNV-1a 64 over version, slot count, directory)
+//! word 3            slot count n
+//! word 4            region length, bytes
+//! words 5..8        reserved (0)
+//! words 8..8+8n     directory, one 8-word entry per slot:
+//!                   [name: 32 bytes NUL-padded, type id, data words, slot tag, offset (words)]
+//! then              the slots, each [seq, valid_for_t_ns, tag, data...] (slot.rs),
+//!                   each starting on a 64-byte (8-word) boundary
+//! ```
+//! The fingerprint covers every slot's name, type id ([`ShmMessage::TYPE_ID`]), word
+//! count and offset, so a consumer built with a different message layout is refused
+//! ([`ShmError::LayoutMismatch`], naming the first slot that differs).
+//!
+//! Use: the producer calls [`ShmRegion::create`] with a [`ShmLayout`] (it initialises
+//! every slot with [`SlotView::init`]); other processes call [`ShmRegion::open`] with
+//! the layout they were built with (it checks the header and attaches, never
+//! re-initialises). [`ShmRegion::bus`] borrows the mapping as a [`ShmBus`], whose typed
+//! [`ShmBus::slot`] views borrow the mapping in turn, so the mapping outlives every view.
+//! Any attached process may write a slot (the seqlock admits several writers); by
+//! convention each slot has one writer. [`ShmLayout::loop_layout`] holds the slots of
+//! [`crate::messages::Bus`] under the same names.
+//!
+//! Re-creation: [`ShmRegion::create`] writes a fresh file next to the target and renames
+//! it over the target, so an opener sees either the old or the new complete region,
+//! never a half-written one; processes still attached to the old file keep reading the
+//! old (no longer written) region and must re-open (their values go stale).
+//!
+//! Memory ordering across processes: the region is accessed only through `AtomicU64`
+//! operations, which are lock-free and address-free on 64-bit targets, so the seqlock's
+//! Acquire/Release protocol holds between processes mapping the same pages exactly as
+//! between threads.
+
+use std::fs::{File, OpenOptions};
+use std::io;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use memmap2::MmapMut;
+
+use crate::messages::{
+    CommandMsg, FeedforwardMsg, Measurement, ObservationMsg, PredictionMsg, ReferenceMsg,
+    VisionWindow,
+};
+use crate::slot::{HEADER_WORDS, LayoutError, SlotView, atomic_words, layout_tag};
+use crate::words::Words;
+
+/// Default directory of shared regions (a tmpfs on Linux).
+pub const DEFAULT_DIR: &str = "/dev/shm";
+
+/// First word of a region: `b"LBICSHM\0"` little-endian.
+pub const MAGIC: u64 = u64::from_le_bytes(*b"LBICSHM\0");
+
+/// Version of the region format described in the module doc.
+pub const FORMAT_VERSION: u64 = 1;
+
+/// Words of the region header before the directory.
+pub const REGION_HEADER_WORDS: usize = 8;
+
+/// Words of one directory entry.
+pub const ENTRY_WORDS: usize = 8;
+
+/// Longest slot name, bytes (UTF-8, no NUL).
+pub const MAX_NAME_BYTES: usize = 32;
+
+/// Slots start on multiples of this many words (64 bytes, one cache line), so writers
+/// of different slots do not share a cache line.
+pub const SLOT_ALIGN_WORDS: usize = 8;
+
+/// Slot names of [`ShmLayout::loop_layout`] (the fields of [`crate::messages::Bus`]).
+pub mod names {
+    /// [`crate::messages::VisionWindow`]: vision -> predictor.
+    pub const VISION: &str = "vision";
+    /// [`crate::messages::PredictionMsg`]: predictor -> planner.
+    pub const PREDICTION: &str = "prediction";
+    /// [`crate::messages::ReferenceMsg`]: planner -> feedforward, controller.
+    pub const REFERENCE: &str = "reference";
+    /// [`crate::messages::FeedforwardMsg`]: feedforward -> controller.
+    pub const FEEDFORWARD: &str = "feedforward";
+    /// [`crate::messages::ObservationMsg`]: plant -> controller.
+    pub const OBSERVATION: &str = "observation";
+    /// [`crate::messages::CommandMsg`]: controller -> actuation.
+    pub const COMMAND: &str = "command";
+}
+
+/// A slot value type that can be named in a shared region's layout.
+///
+/// `TYPE_ID` must differ between types sharing a region; ids below `0x1000` are taken by
+/// this crate's messages. Together with [`Words::WORDS`] it forms the slot tag
+/// ([`layout_tag`]) and enters the layout fingerprint.
+pub trait ShmMessage: Words {
+    /// Type id stored in the directory and the slot tag.
+    const TYPE_ID: u32;
+    /// Type name for error messages.
+    const TYPE_NAME: &'static str;
+}
+
+macro_rules! shm_message {
+    ($($ty:ident = $id:expr),* $(,)?) => {
+        $(impl ShmMessage for $ty {
+            const TYPE_ID: u32 = $id;
+            const TYPE_NAME: &'static str = stringify!($ty);
+        })*
+    };
+}
+
+shm_message!(
+    Measurement = 1,
+    VisionWindow = 2,
+    PredictionMsg = 3,
+    ReferenceMsg = 4,
+    FeedforwardMsg = 5,
+    ObservationMsg = 6,
+    CommandMsg = 7,
+);
+
+/// Why a shared region cannot be created, opened or viewed.
+#[derive(Debug, thiserror::Error)]
+pub enum ShmError {
+    /// A file operation failed.
+    #[error("shared region {}: {op} failed: {source}", .path.display())]
+    Io {
+        /// Region file.
+        path: PathBuf,
+        /// The operation (create, open, set_len, map, rename, ...).
+        op: &'static str,
+        /// The OS error.
+        #[source]
+        source: io::Error,
+    },
+    /// The region file does not exist.
+    #[error("shared region {} does not exist (is the producer running?)", .path.display())]
+    Missing {
+        /// Region file.
+        path: PathBuf,
+    },
+    /// The file is shorter than the header or than the layout.
+    #[error(
+        "shared region {} is {len_bytes} bytes, shorter than the {need_bytes} bytes of {what}",
+        .path.display()
+    )]
+    TooShort {
+        /// Region file.
+        path: PathBuf,
+        /// File length, bytes.
+        len_bytes: u64,
+        /// Length needed, bytes.
+        need_bytes: u64,
+        /// What needs it ("the region header" or "the declared layout").
+        what: &'static str,
+    },
+    /// The first word is not [`MAGIC`].
+    #[error(
+        "shared region {}: magic {found:#018x}, expected {expected:#018x} (not an lbic region)",
+        .path.display()
+    )]
+    BadMagic {
+        /// Region file.
+        path: PathBuf,
+        /// Word found.
+        found: u64,
+        /// [`MAGIC`].
+        expected: u64,
+    },
+    /// The format version differs from [`FORMAT_VERSION`].
+    #[error(
+        "shared region {}: format version {found}, this build reads version {expected}",
+        .path.display()
+    )]
+    Version {
+        /// Region file.
+        path: PathBuf,
+        /// Version found.
+        found: u64,
+        /// [`FORMAT_VERSION`].
+        expected: u64,
+    },
+    /// The region was created with another layout than the consumer's.
+    #[error(
+        "shared region {}: layout fingerprint {found:#018x} differs from the consumer's {expected:#018x}: {detail}",
+        .path.display()
+    )]
+    LayoutMismatch {
+        /// Region file.
+        path: PathBuf,
+        /// Fingerprint in the file.
+        found: u64,
+        /// Fingerprint of the consumer's layout.
+        expected: u64,
+        /// The first difference (slot count, or a slot's name, type id, words or offset).
+        detail: String,
+    },
+    /// No slot of that name.
+    #[error("shared region {}: no slot named '{name}' (slots: {available})", .path.display())]
+    UnknownSlot {
+        /// Region file.
+        path: PathBuf,
+        /// Requested name.
+        name: String,
+        /// Names in the layout, comma-separated.
+        available: String,
+    },
+    /// The slot holds another type than the one requested.
+    #[error(
+        "shared region {}: slot '{name}' holds {found_type} (type id {found_id}, {found_words} words), not the requested {requested_type} (type id {requested_id}, {requested_words} words)",
+        .path.display()
+    )]
+    WrongType {
+        /// Region file.
+        path: PathBuf,
+        /// Slot name.
+        name: String,
+        /// Type of the slot in the layout.
+        found_type: &'static str,
+        /// Its type id.
+        found_id: u32,
+        /// Its data words.
+        found_words: usize,
+        /// Requested type.
+        requested_type: &'static str,
+        /// Its type id.
+        requested_id: u32,
+        /// Its data words.
+        requested_words: usize,
+    },
+    /// The slot's own words do not hold the declared slot (e.g. a wrong tag).
+    #[error("shared region {}: slot '{name}': {source}", .path.display())]
+    Slot {
+        /// Region file.
+        path: PathBuf,
+        /// Slot name.
+        name: String,
+        /// The slot-level error.
+        #[source]
+        source: LayoutError,
+    },
+    /// The layout itself is invalid.
+    #[error("layout slot {index} '{name}': {reason}")]
+    InvalidLayout {
+        /// Position in the layout.
+        index: usize,
+        /// Slot name.
+        name: String,
+        /// What is wrong (empty, too long, NUL byte, duplicate).
+        reason: &'static str,
+    },
+}
+
+type SlotFn = fn(&[AtomicU64], u64) -> Result<(), LayoutError>;
+
+/// One named slot of a [`ShmLayout`].
+#[derive(Debug, Clone)]
+pub struct SlotSpec {
+    name: String,
+    type_name: &'static str,
+    type_id: u32,
+    data_words: usize,
+    tag: u64,
+    init: SlotFn,
+    attach: SlotFn,
+}
+
+impl SlotSpec {
+    /// A slot named `name` holding `T`.
+    pub fn of<T: ShmMessage>(name: impl Into<String>) -> Self {
+        let init: SlotFn = |w, tag| SlotView::<T>::init(w, tag).map(drop);
+        let attach: SlotFn = |w, tag| SlotView::<T>::attach(w, tag).map(drop);
+        Self {
+            name: name.into(),
+            type_name: T::TYPE_NAME,
+            type_id: T::TYPE_ID,
+            data_words: T::WORDS,
+            tag: layout_tag::<T>(T::TYPE_ID),
+            init,
+            attach,
+        }
+    }
+
+    /// Slot name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Name of the value type.
+    pub fn type_name(&self) -> &'static str {
+        self.type_name
+    }
+
+    /// [`ShmMessage::TYPE_ID`] of the value type.
+    pub fn type_id(&self) -> u32 {
+        self.type_id
+    }
+
+    /// [`Words::WORDS`] of the value type.
+    pub fn data_words(&self) -> usize {
+        self.data_words
+    }
+
+    /// The slot tag ([`layout_tag`]).
+    pub fn tag(&self) -> u64 {
+        self.tag
+    }
+
+    /// Words of the slot (seqlock header + data).
+    pub fn slot_words(&self) -> usize {
+        HEADER_WORDS + self.data_words
+    }
+
+    fn name_words(&self) -> [u64; MAX_NAME_BYTES / 8] {
+        let mut bytes = [0u8; MAX_NAME_BYTES];
+        let n = self.name.len().min(MAX_NAME_BYTES);
+        bytes[..n].copy_from_slice(&self.name.as_bytes()[..n]);
+        std::array::from_fn(|i| {
+            let mut w = [0u8; 8];
+            w.copy_from_slice(&bytes[8 * i..8 * i + 8]);
+            u64::from_le_bytes(w)
+        })
+    }
+}
+
+/// The ordered list of named slots of a region.
+#[derive(Debug, Clone, Default)]
+pub struct ShmLayout {
+    slots: Vec<SlotSpec>,
+}
+
+impl ShmLayout {
+    /// An empty layout.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Appends a slot named `name` holding `T`.
+    pub fn with<T: ShmMessage>(mut self, name: impl Into<String>) -> Self {
+        self.slots.push(SlotSpec::of::<T>(name));
+        self
+    }
+
+    /// The slots of [`crate::messages::Bus`] under the names of [`names`]: `vision`
+    /// ([`VisionWindow`]), `prediction` ([`PredictionMsg`]), `reference`
+    /// ([`ReferenceMsg`]), `feedforward` ([`FeedforwardMsg`]), `observation`
+    /// ([`ObservationMsg`]), `command` ([`CommandMsg`]).
+    pub fn loop_layout() -> Self {
+        Self::new()
+            .with::<VisionWindow>(names::VISION)
+            .with::<PredictionMsg>(names::PREDICTION)
+            .with::<ReferenceMsg>(names::REFERENCE)
+            .with::<FeedforwardMsg>(names::FEEDFORWARD)
+            .with::<ObservationMsg>(names::OBSERVATION)
+            .with::<CommandMsg>(names::COMMAND)
+    }
+
+    /// The slots in order.
+    pub fn slots(&self) -> &[SlotSpec] {
+        &self.slots
+    }
+
+    /// Checks every name: non-empty, at most [`MAX_NAME_BYTES`] bytes, no NUL, unique.
+    pub fn validate(&self) -> Result<(), ShmError> {
+        for (index, s) in self.slots.iter().enumerate() {
+            let reason = if s.name.is_empty() {
+                Some("empty name")
+            } else if s.name.len() > MAX_NAME_BYTES {
+                Some("name longer than 32 bytes")
+            } else if s.name.contains('\0') {
+                Some("name contains a NUL byte")
+            } else if self.slots[..index].iter().any(|o| o.name == s.name) {
+                Some("duplicate name")
+            } else {
+                None
+            };
+            if let Some(reason) = reason {
+                return Err(ShmError::InvalidLayout {
+                    index,
+                    name: s.name.clone(),
+                    reason,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Word offset of each slot in the region.
+    pub fn offsets_words(&self) -> Vec<usize> {
+        let mut at = REGION_HEADER_WORDS + ENTRY_WORDS * self.slots.len();
+        self.slots
+            .iter()
+            .map(|s| {
+                at = at.next_multiple_of(SLOT_ALIGN_WORDS);
+                let off = at;
+                at += s.slot_words();
+                off
+            })
+            .collect()
+    }
+
+    /// Length of the region, words.
+    pub fn total_words(&self) -> usize {
+        let header = REGION_HEADER_WORDS + ENTRY_WORDS * self.slots.len();
+        match (self.offsets_words().last(), self.slots.last()) {
+            (Some(off), Some(s)) => off + s.slot_words(),
+            _ => header,
+        }
+    }
+
+    /// Length of the region, bytes.
+    pub fn total_bytes(&self) -> u64 {
+        (self.total_words() * 8) as u64
+    }
+
+    /// The directory words (module doc), entry after entry.
+    pub fn directory_words(&self) -> Vec<u64> {
+        let mut out = Vec::with_capacity(ENTRY_WORDS * self.slots.len());
+        for (s, off) in self.slots.iter().zip(self.offsets_words()) {
+            out.extend_from_slice(&s.name_words());
+            out.extend_from_slice(&[u64::from(s.type_id), s.data_words as u64, s.tag, off as u64]);
+        }
+        out
+    }
+
+    /// FNV-1a 64 over [`FORMAT_VERSION`], the slot count and [`Self::directory_words`].
+    pub fn fingerprint(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut feed = |w: u64| {
+            for b in w.to_le_bytes() {
+                h ^= u64::from(b);
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        feed(FORMAT_VERSION);
+        feed(self.slots.len() as u64);
+        for w in self.directory_words() {
+            feed(w);
+        }
+        h
+    }
+
+    fn index_of(&self, name: &str) -> Option<usize> {
+        self.slots.iter().position(|s| s.name == name)
+    }
+
+    fn names(&self) -> String {
+        let v: Vec<&str> = self.slots.iter().map(|s| s.name.as_str()).collect();
+        v.join(", ")
+    }
+}
+
+fn name_from_words(words: &[u64]) -> String {
+    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+/// The first difference between the region's directory and `layout`'s.
+fn describe_difference(words: &[AtomicU64], layout: &ShmLayout) -> String {
+    let load = |i: usize| words.get(i).map(|w| w.load(Ordering::Relaxed));
+    let file_n = load(3).unwrap_or(0);
+    let mut parts = Vec::new();
+    if file_n != layout.slots.len() as u64 {
+        parts.push(format!(
+            "the file has {file_n} slots, the consumer declares {}",
+            layout.slots.len()
+        ));
+    }
+    let mine = layout.directory_words();
+    let common = (file_n as usize).min(layout.slots.len());
+    for i in 0..common {
+        let base = REGION_HEADER_WORDS + ENTRY_WORDS * i;
+        let theirs: Option<Vec<u64>> = (base..base + ENTRY_WORDS).map(load).collect();
+        let Some(theirs) = theirs else {
+            parts.push(format!(
+                "directory entry {i} lies beyond the end of the file"
+            ));
+            break;
+        };
+        let m = &mine[ENTRY_WORDS * i..ENTRY_WORDS * (i + 1)];
+        if theirs.as_slice() != m {
+            let s = &layout.slots[i];
+            parts.push(format!(
+                "slot {i}: the file has '{}' (type id {}, {} words, offset {}), the consumer expects '{}' ({} type id {}, {} words, offset {})",
+                name_from_words(&theirs[..4]),
+                theirs[4],
+                theirs[5],
+                theirs[7],
+                s.name,
+                s.type_name,
+                s.type_id,
+                s.data_words,
+                m[7],
+            ));
+            break;
+        }
+    }
+    if parts.is_empty() {
+        parts.push("the directories agree (corrupted header?)".to_string());
+    }
+    parts.join("; ")
+}
+
+/// An open shared region: the file's mapping plus its layout. Create it in the producer
+/// ([`Self::create`]) or open it in a consumer ([`Self::open`]), then view its slots
+/// through [`Self::bus`].
+#[derive(Debug)]
+pub struct ShmRegion {
+    path: PathBuf,
+    layout: ShmLayout,
+    map: MmapMut,
+}
+
+fn io_err<'a>(path: &'a Path, op: &'static str) -> impl FnOnce(io::Error) -> ShmError + 'a {
+    move |source| ShmError::Io {
+        path: path.to_path_buf(),
+        op,
+        source,
+    }
+}
+
+/// Maps `file` read-write.
+fn map_file(path: &Path, file: &File) -> Result<MmapMut, ShmError> {
+    // SAFETY: memmap2 requires that the mapped file is not modified or truncated by others
+    // while mapped in ways that break Rust's aliasing rules. This module (and any process
+    // following the region format) accesses the mapped bytes only through `AtomicU64`
+    // operations (`atomic_words`), so concurrent modification by other processes is a
+    // well-defined atomic access, not a data race. The residual risk is another process
+    // truncating the file while it is mapped: accesses past the new end raise SIGBUS.
+    // This module never truncates a mapped file (re-creation writes a new file and renames
+    // it over the old one); other programs must not truncate it either.
+    unsafe { MmapMut::map_mut(file) }.map_err(io_err(path, "map"))
+}
+
+impl ShmRegion {
+    /// `DEFAULT_DIR/name`, e.g. `/dev/shm/lbic-loop`.
+    pub fn default_path(name: &str) -> PathBuf {
+        Path::new(DEFAULT_DIR).join(name)
+    }
+
+    /// Creates (or replaces) the region at `path` with `layout`: writes a new file next to
+    /// `path`, initialises every slot ([`SlotView::init`], empty), stores the magic last
+    /// and renames the file over `path`.
+    pub fn create(path: impl AsRef<Path>, layout: &ShmLayout) -> Result<Self, ShmError> {
+        let path = path.as_ref().to_path_buf();
+        layout.validate()?;
+        let file_name = path.file_name().ok_or_else(|| ShmError::Io {
+            path: path.clone(),
+            op: "create",
+            source: io::Error::new(io::ErrorKind::InvalidInput, "path has no file name"),
+        })?;
+        let mut tmp_name = std::ffi::OsString::from(".");
+        tmp_name.push(file_name);
+        tmp_name.push(format!(".{}.tmp", std::process::id()));
+        let tmp = path.with_file_name(tmp_name);
+        let result = Self::create_at(&tmp, layout).and_then(|map| {
+            std::fs::rename(&tmp, &path).map_err(io_err(&path, "rename"))?;
+            Ok(map)
+        });
+        match result {
+            Ok(map) => Ok(Self {
+                path,
+                layout: layout.clone(),
+                map,
+            }),
+            Err(e) => {
+                // Best effort: the temporary file is useless after a failure.
+                let _ = std::fs::remove_file(&tmp);
+                Err(e)
+            }
+        }
+    }
+
+    fn create_at(tmp: &Path, layout: &ShmLayout) -> Result<MmapMut, ShmError> {
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(tmp)
+            .map_err(io_err(tmp, "create"))?;
+        file.set_len(layout.total_bytes())
+            .map_err(io_err(tmp, "set_len"))?;
+        let mut map = map_file(tmp, &file)?;
+        let words = atomic_words(&mut map).map_err(|source| ShmError::Slot {
+            path: tmp.to_path_buf(),
+            name: "(whole region)".to_string(),
+            source,
+        })?;
+        let dir = layout.directory_words();
+        for (w, v) in words[REGION_HEADER_WORDS..].iter().zip(&dir) {
+            w.store(*v, Ordering::Relaxed);
+        }
+        words[1].store(FORMAT_VERSION, Ordering::Relaxed);
+        words[2].store(layout.fingerprint(), Ordering::Relaxed);
+        words[3].store(layout.slots.len() as u64, Ordering::Relaxed);
+        words[4].store(layout.total_bytes(), Ordering::Relaxed);
+        for (s, off) in layout.slots.iter().zip(layout.offsets_words()) {
+            (s.init)(&words[off..off + s.slot_words()], s.tag).map_err(|source| {
+                ShmError::Slot {
+                    path: tmp.to_path_buf(),
+                    name: s.name.clone(),
+                    source,
+                }
+            })?;
+        }
+        words[0].store(MAGIC, Ordering::Release);
+        Ok(map)
+    }
+
+    /// Opens the existing region at `path`, checks its header against `layout` (length,
+    /// magic, version, fingerprint) and every slot's tag ([`SlotView::attach`]). Never
+    /// writes: values published before stay.
+    pub fn open(path: impl AsRef<Path>, layout: &ShmLayout) -> Result<Self, ShmError> {
+        let path = path.as_ref().to_path_buf();
+        layout.validate()?;
+        let file = match OpenOptions::new().read(true).write(true).open(&path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => {
+                return Err(ShmError::Missing { path });
+            }
+            Err(e) => return Err(io_err(&path, "open")(e)),
+        };
+        let len_bytes = file.metadata().map_err(io_err(&path, "metadata"))?.len();
+        let header_bytes = (REGION_HEADER_WORDS * 8) as u64;
+        if len_bytes < header_bytes {
+            return Err(ShmError::TooShort {
+                path,
+                len_bytes,
+                need_bytes: header_bytes,
+                what: "the region header",
+            });
+        }
+        let mut map = map_file(&path, &file)?;
+        let words = atomic_words(&mut map).map_err(|source| ShmError::Slot {
+            path: path.clone(),
+            name: "(whole region)".to_string(),
+            source,
+        })?;
+        // Acquire pairs with the producer's Release store of the magic: the directory and
+        // the initialised slots are visible once the magic is.
+        let magic = words[0].load(Ordering::Acquire);
+        if magic != MAGIC {
+            return Err(ShmError::BadMagic {
+                path,
+                found: magic,
+                expected: MAGIC,
+            });
+        }
+        let version = words[1].load(Ordering::Relaxed);
+        if version != FORMAT_VERSION {
+            return Err(ShmError::Version {
+                path,
+                found: version,
+                expected: FORMAT_VERSION,
+            });
+        }
+        let found = words[2].load(Ordering::Relaxed);
+        let expected = layout.fingerprint();
+        if found != expected || words[3].load(Ordering::Relaxed) != layout.slots.len() as u64 {
+            return Err(ShmError::LayoutMismatch {
+                detail: describe_difference(words, layout),
+                path,
+                found,
+                expected,
+            });
+        }
+        if len_bytes < layout.total_bytes() {
+            return Err(ShmError::TooShort {
+                path,
+                len_bytes,
+                need_bytes: layout.total_bytes(),
+                what: "the declared layout",
+            });
+        }
+        for (s, off) in layout.slots.iter().zip(layout.offsets_words()) {
+            (s.attach)(&words[off..off + s.slot_words()], s.tag).map_err(|source| {
+                ShmError::Slot {
+                    path: path.clone(),
+                    name: s.name.clone(),
+                    source,
+                }
+            })?;
+        }
+        Ok(Self {
+            path,
+            layout: layout.clone(),
+            map,
+        })
+    }
+
+    /// The region file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The layout the region was created or opened with.
+    pub fn layout(&self) -> &ShmLayout {
+        &self.layout
+    }
+
+    /// The slots, borrowing the mapping (views cannot outlive it). The bus is `Copy` and
+    /// `Sync`: hand it (or its views) to scoped threads.
+    pub fn bus(&mut self) -> Result<ShmBus<'_>, ShmError> {
+        let words = atomic_words(&mut self.map).map_err(|source| ShmError::Slot {
+            path: self.path.clone(),
+            name: "(whole region)".to_string(),
+            source,
+        })?;
+        Ok(ShmBus {
+            path: &self.path,
+            layout: &self.layout,
+            words,
+        })
+    }
+}
+
+/// The slots of a mapped [`ShmRegion`], viewed as atomic words.
+#[derive(Clone, Copy)]
+pub struct ShmBus<'a> {
+    path: &'a Path,
+    layout: &'a ShmLayout,
+    words: &'a [AtomicU64],
+}
+
+impl std::fmt::Debug for ShmBus<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ShmBus")
+            .field("path", &self.path)
+            .field("slots", &self.layout.names())
+            .finish()
+    }
+}
+
+impl<'a> ShmBus<'a> {
+    /// The typed view of the slot `name`; errors if no slot has that name or it holds
+    /// another type (type id or word count differ from `T`'s).
+    pub fn slot<T: ShmMessage>(&self, name: &str) -> Result<SlotView<'a, T>, ShmError> {
+        let i = self
+            .layout
+            .index_of(name)
+            .ok_or_else(|| ShmError::UnknownSlot {
+                path: self.path.to_path_buf(),
+                name: name.to_string(),
+                available: self.layout.names(),
+            })?;
+        let s = &self.layout.slots[i];
+        if s.type_id != T::TYPE_ID || s.data_words != T::WORDS {
+            return Err(ShmError::WrongType {
+                path: self.path.to_path_buf(),
+                name: name.to_string(),
+                found_type: s.type_name,
+                found_id: s.type_id,
+                found_words: s.data_words,
+                requested_type: T::TYPE_NAME,
+                requested_id: T::TYPE_ID,
+                requested_words: T::WORDS,
+            });
+        }
+        let off = self.layout.offsets_words()[i];
+        let slot_err = |source| ShmError::Slot {
+            path: self.path.to_path_buf(),
+            name: name.to_string(),
+            source,
+        };
+        let words = self
+            .words
+            .get(off..off + s.slot_words())
+            .ok_or(LayoutError::TooShort {
+                need: off + s.slot_words(),
+                have: self.words.len(),
+            })
+            .map_err(slot_err)?;
+        SlotView::attach(words, layout_tag::<T>(T::TYPE_ID)).map_err(slot_err)
+    }
+
+    /// The typed views of [`ShmLayout::loop_layout`]'s slots (the region must have been
+    /// opened with that layout).
+    pub fn loop_slots(&self) -> Result<LoopSlots<'a>, ShmError> {
+        Ok(LoopSlots {
+            vision: self.slot(names::VISION)?,
+            prediction: self.slot(names::PREDICTION)?,
+            reference: self.slot(names::REFERENCE)?,
+            feedforward: self.slot(names::FEEDFORWARD)?,
+            observation: self.slot(names::OBSERVATION)?,
+            command: self.slot(names::COMMAND)?,
+        })
+    }
+}
+
+/// The loop's slots in a shared region (the shared-memory counterpart of
+/// [`crate::messages::Bus`]).
+pub struct LoopSlots<'a> {
+    /// Vision -> predictor.
+    pub vision: SlotView<'a, VisionWindow>,
+    /// Predictor -> planner.
+    pub prediction: SlotView<'a, PredictionMsg>,
+    /// Planner -> feedforward, controller.
+    pub reference: SlotView<'a, ReferenceMsg>,
+    /// Feedforward -> controller.
+    pub feedforward: SlotView<'a, FeedforwardMsg>,
+    /// Plant -> controller.
+    pub observation: SlotView<'a, ObservationMsg>,
+    /// Controller -> actuation / plant.
+    pub command: SlotView<'a, CommandMsg>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_offsets_are_aligned_and_disjoint() {
+        let l = ShmLayout::loop_layout();
+        l.validate().unwrap();
+        let offs = l.offsets_words();
+        assert_eq!(offs[0], REGION_HEADER_WORDS + ENTRY_WORDS * 6);
+        for (i, (s, off)) in l.slots().iter().zip(&offs).enumerate() {
+            assert_eq!(off % SLOT_ALIGN_WORDS, 0);
+            if let Some(next) = offs.get(i + 1) {
+                assert!(off + s.slot_words() <= *next);
+            }
+        }
+        assert_eq!(
+            l.total_words(),
+            offs[5] + l.slots()[5].slot_words(),
+            "region ends with the last slot"
+        );
+        assert_eq!(name_from_words(&l.slots()[3].name_words()), "feedforward");
+    }
+
+    #[test]
+    fn fingerprint_covers_names_types_and_order() {
+        let a = ShmLayout::new()
+            .with::<Measurement>("m")
+            .with::<CommandMsg>("c");
+        let renamed = ShmLayout::new()
+            .with::<Measurement>("n")
+            .with::<CommandMsg>("c");
+        let retyped = ShmLayout::new()
+            .with::<ObservationMsg>("m")
+            .with::<CommandMsg>("c");
+        let swapped = ShmLayout::new()
+            .with::<CommandMsg>("c")
+            .with::<Measurement>("m");
+        let f = a.fingerprint();
+        assert_eq!(f, a.clone().fingerprint());
+        for other in [&renamed, &retyped, &swapped] {
+            assert_ne!(f, other.fingerprint());
+        }
+    }
+
+    #[test]
+    fn invalid_names_are_refused() {
+        let long = "x".repeat(MAX_NAME_BYTES + 1);
+        for (layout, reason) in [
+            (ShmLayout::new().with::<Measurement>(""), "empty name"),
+            (ShmLayout::new().with::<Measurement>(long), "name longer"),
+            (ShmLayout::new().with::<Measurement>("a\0b"), "NUL"),
+            (
+                ShmLayout::new()
+                    .with::<Measurement>("a")
+                    .with::<CommandMsg>("a"),
+                "duplicate",
+            ),
+        ] {
+            let e = layout.validate().unwrap_err();
+            assert!(e.to_string().contains(reason), "{e}");
+        }
+        assert!(
+            ShmLayout::new()
+                .with::<Measurement>("x".repeat(MAX_NAME_BYTES))
+                .validate()
+                .is_ok()
+        );
+    }
+}
