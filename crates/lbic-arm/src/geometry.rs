@@ -55,18 +55,18 @@ impl ArmGeometry {
         self.l1_m + self.l2_m
     }
 
-    /// Maps a point from the shoulder frame S to the world frame W:
-    /// `p_W = o + (-y_S, x_S, z_S)`.
+    /// Maps a point from the shoulder frame S to the world frame W (parallel axes):
+    /// `p_W = o + p_S`.
     pub fn world_from_shoulder(&self, p_s: &[f64; 3]) -> [f64; 3] {
         let o = self.shoulder_in_world_m;
-        [o[0] - p_s[1], o[1] + p_s[0], o[2] + p_s[2]]
+        [o[0] + p_s[0], o[1] + p_s[1], o[2] + p_s[2]]
     }
 
     /// Maps a point from the world frame W to the shoulder frame S (inverse of
     /// [`Self::world_from_shoulder`]).
     pub fn shoulder_from_world(&self, p_w: &[f64; 3]) -> [f64; 3] {
         let o = self.shoulder_in_world_m;
-        [p_w[1] - o[1], -(p_w[0] - o[0]), p_w[2] - o[2]]
+        [p_w[0] - o[0], p_w[1] - o[1], p_w[2] - o[2]]
     }
 
     /// Planar forward kinematics: `(eta, xi) = (l1 sin q1 + l2 sin(q1+q2), l1 cos q1 + l2 cos(q1+q2))`,
@@ -201,13 +201,13 @@ mod tests {
         let [r, xi] = g.planar_fk(REST_Q_RAD[1], REST_Q_RAD[2]);
         assert!((r - 0.5224).abs() < 1e-4, "radius {r}");
         assert!((xi - 0.5443).abs() < 1e-4, "height {xi}");
-        // q0 = 0 points along +y of the world.
+        // q0 = 0 points along +x of the world.
         let p = g.fk_world(&[0.0, REST_Q_RAD[1], REST_Q_RAD[2]]);
-        assert!(p[0].abs() < 1e-12 && (p[1] - r).abs() < 1e-12);
+        assert!(p[1].abs() < 1e-12 && (p[0] - r).abs() < 1e-12);
         assert!((p[2] - (1.21 + xi)).abs() < 1e-12);
-        // positive q0 turns towards -x.
+        // positive q0 turns towards +y (the net).
         let p = g.fk_world(&[0.3, REST_Q_RAD[1], REST_Q_RAD[2]]);
-        assert!(p[0] < 0.0);
+        assert!(p[1] > 0.0);
     }
 
     #[test]

@@ -3,9 +3,14 @@
 //! muscle pressure limits and the pressure-difference mapping.
 //!
 //! # Frames and angles
-//! World frame W (the lab's): z up, shoulder at (0, 0, 1.21) m, q0 = 0 pointing
-//! along +y towards the table. Shoulder frame S: origin at the shoulder,
-//! x_S = +y_W, y_S = -x_W, z_S = +z_W. Angles q1 (shoulder pitch) and q2 (elbow
+//! World frame W (the lab's): z up, shoulder at (0, 0, 1.21) m, the table's long
+//! axis along y (the ball flies towards -y, the opponent is at +y). Shoulder frame S:
+//! origin at the shoulder, axes parallel to W's, so q0 = 0 points along +x_W (across
+//! the table) and positive q0 turns towards +y_W (towards the net). This is what the
+//! robot_ball_2022 logs show: the ball position at each recorded hit minus the FK of the
+//! logged joint angles puts the shoulder at (-0.03, 0.02) m in x, y with a 3 cm spread
+//! over 48 hits, and the racket moves towards +y at the hit with dq0 > 0 (a frame with
+//! q0 = 0 along +y scatters the implied shoulder by 8-13 cm). Angles q1 (shoulder pitch) and q2 (elbow
 //! pitch) are measured from the upright arm, positive tilting outwards:
 //!
 //! r = l1 sin q1 + l2 sin(q1 + q2),

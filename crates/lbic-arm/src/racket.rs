@@ -2,9 +2,11 @@
 //!
 //! The blade centre lies on the forearm axis `centre_from_elbow_m` past the elbow
 //! (FACTS: 0.34-0.37 m). At q3 = 0 the blade normal is the tangential direction of
-//! the DoF0 rotation, `t_S = (-sin q0, cos q0, 0)` (the direction the end effector
-//! moves for a positive q0 rate); q3 rolls the normal about the forearm axis `a`:
-//! `n = cos q3 t + sin q3 (a x t)`.
+//! the DoF0 rotation, `t = (-sin q0, cos q0, 0)` (FACTS: "the forearm's local y"; the
+//! direction the end effector moves for a positive q0 rate, i.e. towards the net at
+//! |q0| < 90 deg); q3 rolls the normal about the forearm axis `a`:
+//! `n = cos q3 t + sin q3 (a x t)`; with the forearm pointing outwards `a x t` points
+//! up, so a positive q3 opens the blade face upwards.
 
 use serde::{Deserialize, Serialize};
 
@@ -54,12 +56,11 @@ impl Racket {
         let (s3, c3) = q[3].sin_cos();
         let n_s = [0, 1, 2].map(|i| c3 * t_s[i] + s3 * b_s[i]);
         let elbow = geom.elbow_world(&[q[0], q[1], q[2]]);
-        let rot = |v: [f64; 3]| [-v[1], v[0], v[2]];
-        let axis = rot(axis_s);
+        // The shoulder frame's axes are the world's (lib.rs): no rotation.
         BladePose {
-            centre_m: [0, 1, 2].map(|i| elbow[i] + self.centre_from_elbow_m * axis[i]),
-            normal: rot(n_s),
-            axis,
+            centre_m: [0, 1, 2].map(|i| elbow[i] + self.centre_from_elbow_m * axis_s[i]),
+            normal: n_s,
+            axis: axis_s,
         }
     }
 }
@@ -97,8 +98,11 @@ mod tests {
         for i in 0..3 {
             assert!((c[i] - ee[i]).abs() < 1e-12);
         }
-        // at q0 = 0, q3 = 0 the normal is the tangential direction -x of the world
+        // at q0 = 0, q3 = 0 the normal is the tangential direction +y of the world
         let p0 = r.pose(&g, &REST_Q_RAD);
-        assert!((p0.normal[0] + 1.0).abs() < 1e-12);
+        assert!((p0.normal[1] - 1.0).abs() < 1e-12);
+        // a positive roll opens the face upwards
+        let up = r.pose(&g, &[0.0, REST_Q_RAD[1], REST_Q_RAD[2], 0.3]).normal;
+        assert!(up[2] > 0.0);
     }
 }

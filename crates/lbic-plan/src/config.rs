@@ -47,17 +47,20 @@ impl AlphaTable {
 
 /// Which way the racket sweeps through the interception point (sign of `dtheta/dt` at T1).
 ///
-/// `theta = q0` is positive towards world `-x` (the robot's left when it faces the table
-/// along `+y`). The tangential velocity at the hit is `eta * dtheta/dt = sign * v_hit`.
+/// `theta = q0` is positive from world `+x` towards `+y` (lbic-arm). The racket's velocity
+/// at the hit is `eta dtheta/dt (-sin theta, cos theta, 0) = sign v_hit (-sin theta, cos theta, 0)`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum SwingDirection {
-    /// Sweep towards the centre line `theta = 0`: `sign = +1` for `theta_hit <= 0` (ball on the
-    /// right, `x >= 0`) and `-1` for `theta_hit > 0` (ball on the left). The world-frame racket
-    /// velocity `eta dtheta (-cos theta, -sin theta)` then has a positive `y` component, i.e.
-    /// towards the table. This is the authors' rule.
+    /// `sign = +1` for every target: the racket moves towards `+y`, the net, at every
+    /// `|theta| < 90 deg` (the paper: `eta(T1) dtheta(T1) = 5 m/s`, positive; the
+    /// robot_ball_2022 logs: `dq0 > 0` at every hit).
     #[default]
+    TowardsNet,
+    /// Sweep towards the centre line `theta = 0`: `sign = +1` for `theta_hit <= 0` and `-1`
+    /// for `theta_hit > 0` (a side-dependent rule; with our frame it moves the racket away
+    /// from the net for `theta_hit > 0`).
     TowardsCentre,
-    /// The opposite sign (sweep away from the centre line).
+    /// The opposite of [`SwingDirection::TowardsCentre`].
     AwayFromCentre,
 }
 
@@ -66,6 +69,7 @@ impl SwingDirection {
     pub fn sign(self, theta_hit_rad: f64) -> f64 {
         let towards = if theta_hit_rad <= 0.0 { 1.0 } else { -1.0 };
         match self {
+            SwingDirection::TowardsNet => 1.0,
             SwingDirection::TowardsCentre => towards,
             SwingDirection::AwayFromCentre => -towards,
         }
@@ -105,7 +109,7 @@ impl Default for PlanConfig {
     fn default() -> Self {
         Self {
             v_hit_mps: 5.0,
-            swing: SwingDirection::TowardsCentre,
+            swing: SwingDirection::TowardsNet,
             t_back_s: 1.5,
             t_hold_s: 0.2,
             alpha: AlphaTable::default(),
@@ -248,5 +252,8 @@ mod tests {
         assert_eq!(s.sign(-0.3), 1.0);
         assert_eq!(s.sign(0.0), 1.0);
         assert_eq!(SwingDirection::AwayFromCentre.sign(0.3), 1.0);
+        assert_eq!(SwingDirection::TowardsNet.sign(0.3), 1.0);
+        assert_eq!(SwingDirection::TowardsNet.sign(-0.3), 1.0);
+        assert_eq!(SwingDirection::default(), SwingDirection::TowardsNet);
     }
 }

@@ -15,13 +15,13 @@
 //!   [`ReferenceSampler`].
 //!
 //! Frames and angles follow `lbic-arm`: world z up, shoulder at (0, 0, 1.21) m, q0 = 0
-//! along +y; cylinder coordinates `(theta = q0, eta = radius, xi = height above the
+//! along +x (across the table), positive towards +y (the net); cylinder coordinates `(theta = q0, eta = radius, xi = height above the
 //! shoulder)`. Times in s from the launch; angles in rad; lengths in m.
 //!
 //! ```
 //! use lbic_plan::{HitTarget, PlanConfig, Planner};
 //! let planner = Planner::new(PlanConfig::default())?;
-//! let plan = planner.plan(&HitTarget { point_world_m: [0.2, 0.6, 1.07], t_hit_s: 0.9 })?;
+//! let plan = planner.plan(&HitTarget { point_world_m: [0.6, 0.2, 1.07], t_hit_s: 0.9 })?;
 //! assert_eq!(plan.reference.len(), 261); // 0 ..= 2.6 s at 100 Hz
 //! let again = planner.replan(&plan.cylinder, 0.3, None)?; // from t = 0.3 s, same target
 //! assert!((again.cylinder.state(0.3).vel[0] - plan.cylinder.state(0.3).vel[0]).abs() < 1e-9);

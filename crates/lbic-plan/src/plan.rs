@@ -574,7 +574,7 @@ mod tests {
             let go = plan.segments()[0];
             let back = plan.segments()[1];
             assert_eq!((go.kind, back.kind), (SegmentKind::Go, SegmentKind::Back));
-            let sign = if c[0] <= 0.0 { 1.0 } else { -1.0 };
+            let sign = 1.0; // SwingDirection::TowardsNet
             for (seg, lt) in [(go, go.t1_s - go.t0_s), (back, 0.0)] {
                 let k: [Kin1; 3] = std::array::from_fn(|i| seg.coords[i].state(lt));
                 for i in 0..3 {
@@ -654,7 +654,11 @@ mod tests {
         let rows: Vec<&str> = lines.collect();
         assert_eq!(rows.len(), 264);
         assert!(rows.iter().all(|l| l.split(',').count() == 13));
-        assert!(rows[0].starts_with("0.000000000,0.000000000,0.514884000,0.513349000,"));
+        assert!(
+            rows[0].starts_with("0.000000000,0.000000000,0.514884000,0.513349000,"),
+            "{}",
+            rows[0]
+        );
     }
 
     #[test]
@@ -731,19 +735,20 @@ mod tests {
     fn unreachable_and_limit_errors_say_by_how_much() {
         let p = planner();
         let far = HitTarget {
-            point_world_m: [0.0, 0.9, 1.0],
+            point_world_m: [0.9, 0.0, 1.0],
             t_hit_s: 0.9,
         };
         let e = p.plan(&far).unwrap_err();
         assert!(matches!(e, PlanError::Unreachable { .. }), "{e}");
         assert!(e.to_string().contains("out of reach"), "{e}");
         let axis = HitTarget {
-            point_world_m: [0.0, 0.05, 0.6],
+            point_world_m: [0.05, 0.0, 0.6],
             t_hit_s: 0.9,
         };
         assert!(p.plan(&axis).unwrap_err().to_string().contains("min_eta_m"));
-        // A far-left target: the pre-swing of theta exceeds +85 deg.
-        let left = target_cyl(&p, [0.7, 0.6, -0.15], 0.9);
+        // A far-right target: the back-swing of theta (to arrive moving towards +theta)
+        // exceeds -85 deg.
+        let left = target_cyl(&p, [-0.7, 0.6, -0.15], 0.9);
         match p.plan(&left).unwrap_err() {
             PlanError::JointLimit {
                 dof,
@@ -754,7 +759,8 @@ mod tests {
                 ..
             } => {
                 assert_eq!(dof, 0);
-                close(value_rad - bound_rad, excess_rad, 1e-12, "excess");
+                close((value_rad - bound_rad).abs(), excess_rad, 1e-12, "excess");
+                assert!(value_rad < bound_rad, "below the lower bound");
                 assert!(excess_rad > 0.0 && t_s > 0.0 && t_s < 2.6);
             }
             e => panic!("unexpected {e}"),

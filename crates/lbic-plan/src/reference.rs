@@ -61,6 +61,8 @@ impl JointReference {
                 .chain(&r.ddq_radps2)
                 .chain(&r.cyl)
             {
+                // Values that round to zero are written as 0 (no "-0.000000000").
+                let v = if v.abs() < 5e-10 { 0.0 } else { *v };
                 let _ = write!(s, ",{v:.9}");
             }
             s.push('\n');

@@ -292,14 +292,16 @@ pub const PAMY1_SHIFT_M: [f64; 3] = [-1.72413, -0.23625, -0.36014];
 /// the origin, z up, and (planning with negative q1, q2, so `r < 0`) the arm's forward
 /// direction q0 = 0 along `-x_A`. Indeed the shifted mean is (-0.702, 0.000, -0.142):
 /// 0.702 m straight ahead, 0.142 m below the shoulder. A frame with forward `-x_A` and
-/// z up maps into ours (forward `+y_W`) by the proper rotation `x_W = y_A`, `y_W = -x_A`,
-/// `z_W = z_A`, plus the shoulder position:
+/// z up maps into ours (forward `+x_W`, lbic-arm) by the proper rotation of 180 deg about
+/// z, `x_W = -x_A`, `y_W = -y_A`, `z_W = z_A`, plus the shoulder position:
 ///
-/// `p_W = shoulder + (p_A.y, -p_A.x, p_A.z)`, `p_A = p_v + PAMY1_SHIFT_M`.
+/// `p_W = shoulder + (-p_A.x, -p_A.y, p_A.z)`, `p_A = p_v + PAMY1_SHIFT_M`.
 ///
 /// Check: with this map the IK of the 43 train/validation points spans q0 -33.3..30.0 deg,
 /// q1 58.4..99.2 deg, q2 4.5..92.0 deg, exactly FACTS.md's ranges (the mirror image would
-/// give q0 -30.0..33.3).
+/// give q0 -30.0..33.3). The points then lie 0.53-0.76 m in front of the shoulder along
+/// `+x` and -0.41..+0.34 m along the flight direction `y`, as the hits of the
+/// robot_ball_2022 logs do (x 0.6-0.7 m, y 0.2-0.35 m).
 pub fn pamy1_world_from_vision(geom: &ArmGeometry, p_v: &[f64; 3]) -> [f64; 3] {
     let a = [
         p_v[0] + PAMY1_SHIFT_M[0],
@@ -307,7 +309,7 @@ pub fn pamy1_world_from_vision(geom: &ArmGeometry, p_v: &[f64; 3]) -> [f64; 3] {
         p_v[2] + PAMY1_SHIFT_M[2],
     ];
     let o = geom.shoulder_in_world_m;
-    [o[0] + a[1], o[1] - a[0], o[2] + a[2]]
+    [o[0] - a[0], o[1] - a[1], o[2] + a[2]]
 }
 
 impl RecordedInterception {
@@ -665,11 +667,11 @@ mod tests {
     #[test]
     fn interception_set_counts_discards() {
         let planner = Planner::new(PlanConfig::default()).unwrap();
-        // Reachable: bounce near y = 1.43, apex at y = 0.63, 0.24 m below the shoulder.
-        let good = ballistic([0.15, 3.0, 1.0], [-0.1, -6.0, 0.5], 1.0 / 180.0, 0.8, None).0;
+        // Reachable: bounce near y = 0.83, apex at (0.6, 0.03), 0.24 m below the shoulder.
+        let good = ballistic([0.65, 2.4, 1.0], [-0.1, -6.0, 0.5], 1.0 / 180.0, 0.8, None).0;
         // Out of reach: far to the side.
-        let far = ballistic([2.0, 3.0, 1.0], [0.0, -6.0, 0.5], 1.0 / 180.0, 0.8, None).0;
-        let short = ballistic([0.15, 3.0, 1.0], [-0.1, -6.0, 0.5], 1.0 / 180.0, 0.2, None).0;
+        let far = ballistic([2.0, 2.4, 1.0], [0.0, -6.0, 0.5], 1.0 / 180.0, 0.8, None).0;
+        let short = ballistic([0.65, 2.4, 1.0], [-0.1, -6.0, 0.5], 1.0 / 180.0, 0.2, None).0;
         let set = InterceptionSet::from_ball_trajectories(
             &planner,
             &[good, far, short],
@@ -684,7 +686,7 @@ mod tests {
     fn sampler_is_seeded_and_deterministic() {
         let planner = Planner::new(PlanConfig::default()).unwrap();
         let g = planner.config().geometry;
-        let pool: Vec<Interception> = [[-0.1, 0.65, 1.05], [0.15, 0.6, 1.08], [0.0, 0.7, 1.1]]
+        let pool: Vec<Interception> = [[0.65, 0.1, 1.05], [0.6, -0.15, 1.08], [0.7, 0.0, 1.1]]
             .iter()
             .map(|p| Interception {
                 point_world_m: *p,

@@ -199,6 +199,11 @@ fn main() {
                 .map(|p| p.map(|v| (v * 1000.0).round() / 1000.0)),
             o.planned_t_hit_s.map(|t| (t * 1000.0).round() / 1000.0),
         );
+        println!(
+            "  landing {:?}",
+            o.landing
+                .map(|l| l.ball_m.map(|v| (v * 100.0).round() / 100.0))
+        );
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let wall = t_wall.elapsed().as_secs_f64();

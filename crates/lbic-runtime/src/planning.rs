@@ -354,7 +354,7 @@ mod tests {
     fn first_plan_then_replans_only_beyond_the_thresholds() {
         let c = PlanningComponent::new(PlanningParams::default()).unwrap();
         let mut st = PlanningState::default();
-        let p0 = [0.2, 0.6, 1.07];
+        let p0 = [0.6, 0.2, 1.07];
         // Not enough measurements yet: waiting.
         let mut early = pred(p0, 900_000_000, 50_000_000);
         early.value.accepted = 3;
@@ -371,11 +371,11 @@ mod tests {
         assert!(first[0].iter().all(|v| v.abs() < 1e-12), "starts at rest");
         // A move of 1 cm and 5 ms: kept.
         let t2 = 200_000_000;
-        let small = pred([0.21, 0.6, 1.07], 905_000_000, t2);
+        let small = pred([0.61, 0.2, 1.07], 905_000_000, t2);
         assert_eq!(c.step(&mut st, Some(&small), t2).event, PlanEvent::Kept);
         // 3 cm: re-planned from t2; the samples before t2 are unchanged, the new ones
         // continue continuously.
-        let big = pred([0.23, 0.6, 1.07], 905_000_000, t2);
+        let big = pred([0.63, 0.2, 1.07], 905_000_000, t2);
         let out = c.step(&mut st, Some(&big), t2);
         assert!(
             matches!(out.event, PlanEvent::Replanned { .. }),
@@ -394,7 +394,7 @@ mod tests {
         assert_eq!(st.version, 2);
         // A 20 ms later hit also re-plans; a missing prediction keeps the plan.
         let t3 = 300_000_000;
-        let later = pred([0.23, 0.6, 1.07], 925_000_000, t3);
+        let later = pred([0.63, 0.2, 1.07], 925_000_000, t3);
         assert!(matches!(
             c.step(&mut st, Some(&later), t3).event,
             PlanEvent::Replanned { .. }

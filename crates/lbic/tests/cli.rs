@@ -103,7 +103,7 @@ fn sysid_rejects_a_bad_config_naming_the_field() {
 
 #[test]
 fn plan_writes_the_reference_and_refuses_unreachable_targets() {
-    let o = lbic(&["plan", "--target", "0.25,0.65,1.07", "--t-hit", "0.9"]);
+    let o = lbic(&["plan", "--target", "0.65,0.25,1.07", "--t-hit", "0.9"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = String::from_utf8(o.stdout).unwrap();
     let mut lines = csv.lines();
@@ -122,7 +122,7 @@ fn plan_writes_the_reference_and_refuses_unreachable_targets() {
     assert!((hit[0] - 0.9).abs() < 1e-9);
     let eta = hit[11];
     assert!((eta * hit[4]).abs() - 5.0 < 1e-6 && (eta * hit[4]).abs() > 5.0 - 1e-6);
-    let o = lbic(&["plan", "--target", "0,1.5,1.2", "--t-hit", "0.9"]);
+    let o = lbic(&["plan", "--target", "1.5,0,1.2", "--t-hit", "0.9"]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(

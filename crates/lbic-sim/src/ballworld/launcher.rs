@@ -3,11 +3,15 @@
 //! `p0 ~ N(position_m, diag(position_sd_m^2))`, `v0 ~ N(velocity_mps, diag(velocity_sd_mps^2))`,
 //! `w0 ~ N(spin_radps, diag(spin_sd_radps^2))`, world frame, launch at t = 0.
 //!
-//! Nominal setting (world frame: launcher beyond the far end, (0, 3.3, 0.7) m, shooting
-//! towards -y) chosen so that with the lab's ball model the bounce lands on the
-//! robot's half and the apex after it comes 0.85-0.96 s after launch, 0.09-0.19 m
-//! below the shoulder (0, 0, 1.21) and 0.5-0.9 m from it (checked by the tests of
-//! this module). The spreads are those of the recorded launchers, from the
+//! Nominal setting (world frame: launcher just beyond the far end of the table,
+//! (0.66, 3.0, 0.85) m, shooting towards -y at (0, -4.8, 2.7) m/s) chosen so that with
+//! the lab's ball model the bounce lands on the robot's half (y about 0.5 m) and the
+//! apex after it comes 0.83-0.97 s after launch (10-90 %, median 0.90), 0.05-0.16 m below the
+//! shoulder (0, 0, 1.21), 0.54-0.75 m from it, in front of the arm (q0 = 0 points along
+//! +x) at q0 -20..+29 deg: where the paper's 43 interception points are (FACTS: T1
+//! 0.85-0.96 s, 0.09-0.19 m below the shoulder, 0.5-0.9 m from it, q0 -33..+30 deg) and
+//! where the robot_ball_2022 logs show the hits (x 0.6-0.7 m, y 0.2-0.35 m). Checked by
+//! the tests of this module. The spreads are those of the recorded launchers, from the
 //! `launcher_spread` example of lbic-ball (a drag-model arc fitted to the first
 //! 0.1 s of every trajectory in /work/shared/data; within-set standard deviations
 //! of the fitted initial velocity, m/s): launcher_2019 ball_gun_pos_1..3
@@ -49,9 +53,9 @@ pub struct LauncherParams {
 impl Default for LauncherParams {
     fn default() -> Self {
         Self {
-            position_m: [0.0, 3.3, 0.70],
+            position_m: [0.66, 3.0, 0.85],
             position_sd_m: [0.01, 0.01, 0.01],
-            velocity_mps: [0.0, -4.2, 3.1],
+            velocity_mps: [0.0, -4.8, 2.7],
             velocity_sd_mps: [0.07, 0.15, 0.13],
             spin_radps: [-80.0, 0.0, 0.0],
             spin_sd_radps: [16.0, 5.0, 5.0],
@@ -61,12 +65,13 @@ impl Default for LauncherParams {
 }
 
 impl LauncherParams {
-    /// A launcher re-aimed between shots (yaw sd 0.07 rad) so that the apex points
-    /// spread over q0 of about -30..+30 deg as the paper's 43 interception points;
-    /// the other spreads are the recorded ones.
+    /// A launcher re-aimed between shots (yaw sd 0.03 rad) so that the apex points
+    /// spread over a wider area (q0 of about -30..+30 deg, as the paper's 43
+    /// interception points, and more distances from the shoulder); the other spreads
+    /// are the recorded ones.
     pub fn paper_spread() -> Self {
         Self {
-            aim_yaw_sd_rad: 0.07,
+            aim_yaw_sd_rad: 0.03,
             ..Self::default()
         }
     }

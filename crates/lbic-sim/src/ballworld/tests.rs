@@ -34,7 +34,7 @@ pub(crate) fn apex_stats(
         let (t, s) = truth.apex_after_first_bounce().unwrap();
         let speed = s.v.norm();
         let rel = s.p - nalgebra::Vector3::new(0.0, 0.0, 1.21);
-        let q0 = (-rel.x).atan2(rel.y).to_degrees();
+        let q0 = rel.y.atan2(rel.x).to_degrees();
         out.push((t, [s.p.x, s.p.y, s.p.z], speed, q0));
     }
     out

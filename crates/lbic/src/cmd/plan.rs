@@ -20,7 +20,7 @@ use crate::plot::{self, Panel, Series, Style};
 /// prints the reason and exits with status 1.
 #[derive(Debug, Args)]
 pub struct PlanArgs {
-    /// Interception point X,Y,Z in the world frame, m (shoulder at 0,0,1.21; +y towards the table).
+    /// Interception point X,Y,Z in the world frame, m (shoulder at 0,0,1.21; the arm faces +x at q0 = 0; the ball flies along -y; e.g. 0.65,0.1,1.07).
     #[arg(
         long,
         required = true,
