@@ -492,7 +492,10 @@ pub fn run(args: &IlcArgs) -> Result<()> {
     };
     let plant_kind = args.plant;
     let master = prep.cfg.seed;
-    let plant_for = move |i: usize| make_plant(plant_kind, labels::plant_seed(master, i));
+    let plant_for = move |i: usize| {
+        make_plant(plant_kind, labels::plant_seed(master, i))
+            .map(|p| p as Box<dyn lbic_core::Plant>)
+    };
     let summaries = labels::generate(
         out, &prep.cfg, &prep.hash, &models, &prep.refs, &plant_for, jobs, None, &events,
     )?;

@@ -4,7 +4,9 @@ pub mod ball;
 pub mod bench;
 pub mod evaluate;
 pub mod ilc;
+pub mod intercept;
 pub mod plan;
+pub mod reproduce;
 pub mod sysid;
 pub mod train;
 
@@ -12,7 +14,7 @@ use anyhow::Result;
 use lbic_core::Plant;
 
 /// The physical PAM arm simulator with its calibrated defaults, seeded from the master seed.
-pub fn sim_plant(seed: u64) -> Result<Box<dyn Plant>> {
+pub fn sim_plant(seed: u64) -> Result<Box<dyn Plant + Send>> {
     let sim = lbic_sim::arm::ArmSim::with_seed(lbic_core::derive_seed(seed, "sim-arm"))?;
     Ok(Box::new(sim))
 }

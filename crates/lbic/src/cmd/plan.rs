@@ -135,11 +135,11 @@ pub fn run(args: &PlanArgs) -> Result<()> {
 pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
     let planner = Planner::new(PlanConfig::default())?;
     let target = HitTarget {
-        point_world_m: [0.25, 0.65, 1.07],
+        point_world_m: [0.65, 0.25, 1.07],
         t_hit_s: 0.9,
     };
     let moved = HitTarget {
-        point_world_m: [0.27, 0.67, 1.06],
+        point_world_m: [0.67, 0.27, 1.06],
         t_hit_s: 0.91,
     };
     let plan = planner.plan(&target)?;

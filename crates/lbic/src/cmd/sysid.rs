@@ -66,7 +66,7 @@ struct ResolvedConfig<'a> {
 }
 
 /// Builds the plant of `kind` with the master seed.
-pub fn make_plant(kind: PlantKind, seed: u64) -> Result<Box<dyn Plant>> {
+pub fn make_plant(kind: PlantKind, seed: u64) -> Result<Box<dyn Plant + Send>> {
     let (lo, hi) = lbic_arm::PressureLimits::default().u_ranges();
     let cfg = TfPlantConfig {
         rest_q_rad: lbic_arm::REST_Q_RAD,

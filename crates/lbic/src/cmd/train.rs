@@ -577,7 +577,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
 fn bench_reference() -> Result<Vec<[f64; 3]>> {
     let planner = lbic_plan::Planner::new(lbic_plan::PlanConfig::default())?;
     let plan = planner.plan(&lbic_plan::HitTarget {
-        point_world_m: [0.25, 0.65, 1.07],
+        point_world_m: [0.65, 0.25, 1.07],
         t_hit_s: 0.9,
     })?;
     Ok(plan.reference.samples.iter().map(|s| s.q_rel_rad).collect())
