@@ -177,7 +177,17 @@ fn ball_commands_on_recorded_data() {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in ["sysid", "ilc", "train", "evaluate", "plan", "ball", "bench"] {
+    for sub in [
+        "sysid",
+        "ilc",
+        "train",
+        "evaluate",
+        "intercept",
+        "reproduce",
+        "plan",
+        "ball",
+        "bench",
+    ] {
         let o = lbic(&[sub, "--help"]);
         assert!(o.status.success(), "{sub}");
         assert!(
@@ -185,4 +195,92 @@ fn every_subcommand_has_help() {
             "{sub} help too short"
         );
     }
+}
+
+#[test]
+fn intercept_is_deterministic_resumes_and_refuses_another_configuration() {
+    let a = tmp("intercept-a");
+    let b = tmp("intercept-b");
+    let run = |out: &Path, trials: &str, seed: &str| {
+        lbic(&[
+            "intercept",
+            "--feedforward",
+            "inverse",
+            "--trials",
+            trials,
+            "--seed",
+            seed,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let o = run(&a, "3", "4");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = json(&a.join("metrics.json"));
+    assert_eq!(m["trials"], 3);
+    let intercepted = m["intercepted"].as_u64().unwrap();
+    let returned = m["returned"].as_u64().unwrap();
+    assert!(returned <= intercepted && intercepted <= 3, "{m}");
+    for f in ["trials.csv", "fig9_distance_errors.png", "config.json"] {
+        assert!(a.join(f).is_file(), "{f} missing");
+    }
+    // 2 trials, then resume to 3: the same rows as one run of 3 (deterministic per seed)
+    assert!(run(&b, "2", "4").status.success());
+    assert!(run(&b, "3", "4").status.success());
+    let rows = |d: &Path| std::fs::read_to_string(d.join("trials.csv")).unwrap();
+    assert_eq!(rows(&a), rows(&b));
+    assert_eq!(rows(&a).lines().count(), 4);
+    // the same folder with another seed is refused, naming the way out
+    let o = run(&a, "3", "5");
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("different configuration") && err.contains("--fresh"),
+        "{err}"
+    );
+    // the CNN needs a policy folder
+    let o = lbic(&["intercept", "--trials", "1", "--out", a.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--policy"));
+}
+
+#[test]
+fn reproduce_quick_runs_every_stage_and_resumes() {
+    let out = tmp("reproduce");
+    let o = lbic(&["reproduce", "--quick", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = json(&out.join("metrics.json"));
+    assert_eq!(m["intercept"]["trials"], 5);
+    assert!(m["intercept"]["intercepted"].as_u64().unwrap() <= 5);
+    assert!(m["robot_time"]["total_h"].as_f64().unwrap() > 0.0);
+    let lbic_val = m["evaluate"]["lbic_validation_m"].as_f64().unwrap();
+    assert!(lbic_val.is_finite() && lbic_val > 0.0, "{m}");
+    assert_eq!(m["stage_wall_s"].as_object().unwrap().len(), 6);
+    assert_eq!(m["realtime"]["per_component"].as_array().unwrap().len(), 6);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("<table") && html.contains("107 / 107"));
+    assert!(html.matches("data:image/png;base64,").count() >= 8);
+    // a second run finds every stage done and rewrites the same numbers
+    let o = lbic(&["reproduce", "--quick", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout)
+            .matches("done earlier")
+            .count(),
+        6
+    );
+    let m2 = json(&out.join("metrics.json"));
+    assert_eq!(m["intercept"], m2["intercept"]);
+    assert_eq!(m["evaluate"], m2["evaluate"]);
+    // other options on the same folder are refused
+    let o = lbic(&[
+        "reproduce",
+        "--quick",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--fresh"));
 }
