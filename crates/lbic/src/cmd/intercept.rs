@@ -65,9 +65,10 @@ pub struct InterceptArgs {
     /// Feedforward in the loop.
     #[arg(long, value_enum, default_value_t = FeedforwardKind::Cnn)]
     pub feedforward: FeedforwardKind,
-    /// Launcher: `paper` (re-aimed between shots, interception points over q0 of about
-    /// -25..+35 deg) or `fixed` (one setting, the recorded launchers' spread only).
-    #[arg(long, value_enum, default_value_t = LauncherKind::Paper)]
+    /// Launcher: `fixed` (one setting with the recorded launchers' shot-to-shot spread;
+    /// interception points over q0 of about -20..+30 deg, all within reach) or `spread`
+    /// (also re-aimed between shots: a wider area, some balls out of reach).
+    #[arg(long, value_enum, default_value_t = LauncherKind::Fixed)]
     pub launcher: LauncherKind,
     /// Plant (the simulator by default).
     #[arg(long, value_enum, default_value_t = PlantKind::Sim)]
@@ -96,10 +97,10 @@ pub enum FeedforwardKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum LauncherKind {
-    /// Re-aimed between shots ([`LauncherParams::paper_spread`]).
-    Paper,
     /// One setting ([`LauncherParams::default`]).
     Fixed,
+    /// Re-aimed between shots ([`LauncherParams::paper_spread`]).
+    Spread,
 }
 
 /// The resolved configuration of a run (written to config.json; a resume needs it equal).
@@ -180,7 +181,7 @@ pub struct InterceptMetrics {
 
 fn launcher(kind: LauncherKind) -> LauncherParams {
     match kind {
-        LauncherKind::Paper => LauncherParams::paper_spread(),
+        LauncherKind::Spread => LauncherParams::paper_spread(),
         LauncherKind::Fixed => LauncherParams::default(),
     }
 }

@@ -147,7 +147,7 @@ fn run_stage(name: &str, out: &Path, o: &Options) -> Result<()> {
                 seed: o.seed,
                 realtime,
                 feedforward: FeedforwardKind::Cnn,
-                launcher: LauncherKind::Paper,
+                launcher: LauncherKind::Fixed,
                 plant: PlantKind::Sim,
                 fig_trial: None,
                 fresh: false,
