@@ -18,7 +18,7 @@ use lbic_runtime::shm::{ShmError, ShmLayout, ShmRegion};
 const PERIOD_NS: i64 = 1_000_000_000 / 180;
 
 fn producer(path: &PathBuf, n: i64) {
-    let mut region = ShmRegion::create(path, &ShmLayout::loop_layout()).unwrap();
+    let region = ShmRegion::create(path, &ShmLayout::loop_layout()).unwrap();
     let vision = region.bus().unwrap().loop_slots().unwrap().vision;
     println!("producer: created {}", path.display());
     let mut window = VisionWindow::default();
@@ -41,7 +41,7 @@ fn producer(path: &PathBuf, n: i64) {
 fn consumer(path: &PathBuf) {
     let layout = ShmLayout::loop_layout();
     let t_open = Instant::now();
-    let mut region = loop {
+    let region = loop {
         match ShmRegion::open(path, &layout) {
             Ok(r) => break r,
             Err(ShmError::Missing { .. }) if t_open.elapsed() < Duration::from_secs(5) => {

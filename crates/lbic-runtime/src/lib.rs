@@ -6,8 +6,10 @@
 //! by > 0.01 s or 2 cm), feedforward 10 Hz ([`feedforward`]: any
 //! [`lbic_core::Feedforward`], e.g. the inverse nominal model), control 100 Hz
 //! ([`controller`]: feedforward + FACTS tracking PID). They share only latest values with
-//! the time they are valid for, through lock-free seqlock [`slot`]s on a [`messages::Bus`]
-//! (or, shared with other processes, on a memory-mapped [`shm`] region).
+//! the time they are valid for, through lock-free seqlock [`slot`]s on a [`messages::Bus`].
+//! The bus lives on the heap ([`messages::Bus::new`]) or in a memory-mapped [`shm`]
+//! region shared with other processes (`Bus::create_shm(ShmRegion::default_path(name))`
+//! for `/dev/shm/name`); the task code is the same for both.
 //!
 //! Two runners call the same task ticks ([`tasks`]):
 //! - [`round::run_round`]: deterministic, single-threaded, simulated time (integer ns),
@@ -15,6 +17,12 @@
 //!   [`round::replay_round`] reproduces a logged round's outputs exactly;
 //! - [`realtime::run_round_realtime`]: one thread per task on wall-clock deadlines, with
 //!   per-task jitter and deadline-miss statistics.
+//!
+//! Both take a bus in their `_on` form ([`round::run_round_on`],
+//! [`realtime::run_round_realtime_on`]); over a shared-memory bus an external vision or
+//! robot process opens the region (`ShmRegion::open(ShmRegion::default_path(name),
+//! &ShmLayout::loop_layout())`, then `region.bus()?.loop_slots()?`) and reads or writes
+//! the loop's slots while it runs.
 //!
 //! The runtime never depends on the simulator: the ball side is the [`world::BallSensor`] /
 //! [`world::BallWorld`] seam; [`world::ContactBallWorld`] is a simulated ball built from
@@ -44,8 +52,10 @@ pub use log::{RoundLog, RoundOutcome};
 pub use messages::Bus;
 pub use planning::{PlanEvent, PlanningComponent, PlanningParams, PlanningState};
 pub use predictor::{BallPredictor, PredictorParams, PredictorState};
-pub use realtime::{RealtimeConfig, RealtimeRun, TaskTiming, run_round_realtime};
-pub use round::{LoopComponents, RoundConfig, replay_round, run_round};
+pub use realtime::{
+    RealtimeConfig, RealtimeRun, TaskTiming, run_round_realtime, run_round_realtime_on,
+};
+pub use round::{LoopComponents, RoundConfig, replay_round, run_round, run_round_on};
 pub use schedule::{Rates, Schedule, Task};
 pub use shm::{LoopSlots, ShmBus, ShmError, ShmLayout, ShmMessage, ShmRegion};
 pub use slot::{Latest, ReadError, Slot, SlotView};

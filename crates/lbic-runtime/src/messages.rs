@@ -1,9 +1,18 @@
 //! The plain-data messages that the tasks exchange through latest-value slots, and
 //! the [`Bus`] of slots shared by the runners.
+//!
+//! A bus lives either on the heap ([`Bus::new`], one process) or in a memory-mapped
+//! shared region ([`Bus::create_shm`], [`Bus::open_shm`], [`Bus::from_shm`]; the
+//! region's layout is [`ShmLayout::loop_layout`]). The tasks cannot tell the two apart:
+//! the same [`Slot`] type reads and writes either storage through the same seqlock.
+
+use std::path::Path;
+use std::sync::Arc;
 
 use lbic_core::{NUM_DOFS, TimeNs};
 
 use crate::impl_words;
+use crate::shm::{ShmError, ShmLayout, ShmRegion, names};
 use crate::slot::Slot;
 
 /// Longest reference (and feedforward) a slot carries: 400 samples = 4 s at 100 Hz.
@@ -219,9 +228,46 @@ pub struct Bus {
 }
 
 impl Bus {
-    /// Empty slots.
+    /// Empty slots on the heap (in-process only).
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The six slots of a shared region made with [`ShmLayout::loop_layout`] (each field
+    /// is the region's slot of the same name, see [`crate::shm::names`]): every task
+    /// reads and writes straight into the mapped file, so other processes that map it
+    /// see (and may feed) the loop. The bus (and its clones) keep the region mapped.
+    /// Errors when the region lacks one of the slots or holds another type under its
+    /// name (it was made with another layout).
+    pub fn from_shm(region: Arc<ShmRegion>) -> Result<Self, ShmError> {
+        Ok(Self {
+            vision: Slot::from_shm(&region, names::VISION)?,
+            prediction: Slot::from_shm(&region, names::PREDICTION)?,
+            reference: Slot::from_shm(&region, names::REFERENCE)?,
+            feedforward: Slot::from_shm(&region, names::FEEDFORWARD)?,
+            observation: Slot::from_shm(&region, names::OBSERVATION)?,
+            command: Slot::from_shm(&region, names::COMMAND)?,
+        })
+    }
+
+    /// Creates (or replaces, see [`ShmRegion::create`]) the region at `path` with
+    /// [`ShmLayout::loop_layout`], every slot empty, and returns its bus. E.g.
+    /// `Bus::create_shm(ShmRegion::default_path("lbic-loop"))` for `/dev/shm/lbic-loop`.
+    pub fn create_shm(path: impl AsRef<Path>) -> Result<Self, ShmError> {
+        let region = ShmRegion::create(path, &ShmLayout::loop_layout())?;
+        Self::from_shm(Arc::new(region))
+    }
+
+    /// Opens the existing region at `path` (made with [`ShmLayout::loop_layout`] by
+    /// another process; values published before stay) and returns its bus.
+    pub fn open_shm(path: impl AsRef<Path>) -> Result<Self, ShmError> {
+        let region = ShmRegion::open(path, &ShmLayout::loop_layout())?;
+        Self::from_shm(Arc::new(region))
+    }
+
+    /// The shared region behind the bus (`None`: heap slots from [`Self::new`]).
+    pub fn shm_region(&self) -> Option<&Arc<ShmRegion>> {
+        self.command.shm_region()
     }
 }
 

@@ -198,7 +198,8 @@ fn periodic(
     Ok(())
 }
 
-/// Runs one round in real time (module doc). The round ends, as in the deterministic
+/// Runs one round in real time (module doc) over a fresh heap [`Bus`]
+/// (`run_round_realtime_on(&Bus::new(), ..)`). The round ends, as in the deterministic
 /// runner, when the reference is over or after `max_duration_s` without a plan (checked
 /// by the physics thread), or at `until_ns` if given.
 pub fn run_round_realtime(
@@ -209,9 +210,25 @@ pub fn run_round_realtime(
     ff: Box<dyn Feedforward + Send>,
     until_ns: Option<TimeNs>,
 ) -> Result<RealtimeRun, RoundError> {
+    run_round_realtime_on(&Bus::new(), parts, rt, plant, world, ff, until_ns)
+}
+
+/// [`run_round_realtime`] over the slots of `bus`, e.g. a shared-memory bus
+/// ([`Bus::create_shm`]) that other processes map while the round runs: a vision
+/// process may publish the `vision` slot (give the runner a world whose sensor stays
+/// silent, so that it is the only writer), a robot process may consume `command`.
+/// Start from an empty bus (see [`crate::round::run_round_on`]).
+pub fn run_round_realtime_on(
+    bus: &Bus,
+    parts: &LoopComponents,
+    rt: &RealtimeConfig,
+    plant: &mut (dyn Plant + Send),
+    world: &mut (dyn BallWorld + Send),
+    ff: Box<dyn Feedforward + Send>,
+    until_ns: Option<TimeNs>,
+) -> Result<RealtimeRun, RoundError> {
     let cfg = parts.config;
     let rates = cfg.rates;
-    let bus = Bus::new();
     let ff_name = ff.name();
     let stop = AtomicBool::new(false);
     let world = Mutex::new(world);
@@ -236,7 +253,7 @@ pub fn run_round_realtime(
         let (r_pred, rest) = rest.split_at_mut(1);
         let (r_plan, rest) = rest.split_at_mut(1);
         let (r_ff, r_ctl) = rest.split_at_mut(1);
-        let (bus, stop, world) = (&bus, &stop, &world);
+        let (stop, world) = (&stop, &world);
         let ph = &rt.phase_ns;
         let lock_err = |task| RoundError::Thread {
             task,

@@ -5,6 +5,11 @@
 //! `max_duration_s` if no plan was made. The same inputs give bit-identical logs: there is
 //! no wall clock and no thread; every random number comes from the plant and world the
 //! caller seeded.
+//!
+//! The slots: [`run_round`] uses a fresh heap [`Bus`]; [`run_round_on`] takes one, e.g. a
+//! shared-memory bus in `/dev/shm` (`Bus::create_shm(ShmRegion::default_path(name))`,
+//! see [`crate::shm`]) that other processes map to watch the round (the log is the
+//! same bit for bit: the slots only change where the words live).
 
 use lbic_arm::{ArmGeometry, Racket};
 use lbic_core::time::{ns_to_s, s_to_ns};
@@ -141,8 +146,9 @@ impl LoopComponents {
 }
 
 /// Runs one round on the deterministic scheduler (module doc): `plant` (reset at t = 0),
-/// `world` (launch at t = 0) and the feedforward `ff`. Returns the round's log with its
-/// outcome. `until_ns` forces the end (replay); `None`: the rule of the module doc.
+/// `world` (launch at t = 0) and the feedforward `ff`, over a fresh heap [`Bus`]
+/// (`run_round_on(&Bus::new(), ..)`). Returns the round's log with its outcome.
+/// `until_ns` forces the end (replay); `None`: the rule of the module doc.
 pub fn run_round(
     parts: &LoopComponents,
     plant: &mut (dyn Plant + Send),
@@ -150,8 +156,23 @@ pub fn run_round(
     ff: Box<dyn Feedforward + Send>,
     until_ns: Option<TimeNs>,
 ) -> Result<RoundLog, RoundError> {
+    run_round_on(&Bus::new(), parts, plant, world, ff, until_ns)
+}
+
+/// [`run_round`] over the slots of `bus`, e.g. a shared-memory bus
+/// ([`Bus::create_shm`]) that other processes map to watch the loop. The tasks read
+/// whatever the slots hold, so start from an empty bus (a new [`Bus::new`] or a freshly
+/// created region) for a round that matches [`run_round`] bit for bit; a bus left by an
+/// earlier round would hand its old vision window and reference to the new one.
+pub fn run_round_on(
+    bus: &Bus,
+    parts: &LoopComponents,
+    plant: &mut (dyn Plant + Send),
+    world: &mut dyn BallWorld,
+    ff: Box<dyn Feedforward + Send>,
+    until_ns: Option<TimeNs>,
+) -> Result<RoundLog, RoundError> {
     let cfg = &parts.config;
-    let bus = Bus::new();
     let ff_name = ff.name();
     let mut physics = PhysicsTask::new(plant, cfg.geometry(), cfg.racket);
     let mut vision = VisionTask::default();
@@ -163,20 +184,20 @@ pub fn run_round(
     let mut schedule = Schedule::new(cfg.rates, until_ns.unwrap_or(max_ns));
     while let Some((t, task)) = schedule.next() {
         match task {
-            Task::Physics => physics.tick(world, &bus, t)?,
-            Task::Vision => vision.tick(world, &bus, t),
-            Task::Predict => predict.tick(&bus, t),
+            Task::Physics => physics.tick(world, bus, t)?,
+            Task::Vision => vision.tick(world, bus, t),
+            Task::Predict => predict.tick(bus, t),
             Task::Plan => {
-                plan.tick(&bus, t);
+                plan.tick(bus, t);
                 if until_ns.is_none()
                     && let Some(end) = plan.reference_end_ns()
                 {
                     schedule.set_until(end.max(t));
                 }
             }
-            Task::Feedforward => feedforward.tick(&bus, t),
-            Task::Control => control.control(&bus, t),
-            Task::Actuate => control.actuate(&bus, t),
+            Task::Feedforward => feedforward.tick(bus, t),
+            Task::Control => control.control(bus, t),
+            Task::Actuate => control.actuate(bus, t),
         }
     }
     Ok(finish_log(

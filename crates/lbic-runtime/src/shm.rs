@@ -25,14 +25,31 @@
 //! the layout they were built with (it checks the header and attaches, never
 //! re-initialises). [`ShmRegion::bus`] borrows the mapping as a [`ShmBus`], whose typed
 //! [`ShmBus::slot`] views borrow the mapping in turn, so the mapping outlives every view.
-//! Any attached process may write a slot (the seqlock admits several writers); by
-//! convention each slot has one writer. [`ShmLayout::loop_layout`] holds the slots of
-//! [`crate::messages::Bus`] under the same names.
+//! Owned slots instead: [`crate::slot::Slot::from_shm`] over an `Arc<ShmRegion>` (the
+//! slot keeps the mapping alive). Any attached process may write a slot (the seqlock
+//! admits several writers); by convention each slot has one writer.
+//!
+//! The loop over `/dev/shm`: [`ShmLayout::loop_layout`] holds the slots of
+//! [`crate::messages::Bus`] under the same names ([`names`]). The program running the
+//! loop makes the region and its bus with
+//! `Bus::create_shm(ShmRegion::default_path(name))` (or [`crate::messages::Bus::from_shm`]
+//! on a region it created) and passes the bus to [`crate::round::run_round_on`] or
+//! [`crate::realtime::run_round_realtime_on`]; every task then reads and writes the
+//! mapped file. An external process (vision, robot, a monitor) opens the same file:
+//! ```text
+//! let region = ShmRegion::open(ShmRegion::default_path(name), &ShmLayout::loop_layout())?;
+//! let slots = region.bus()?.loop_slots()?;
+//! slots.command.read()          // the loop's latest command (robot / monitor)
+//! slots.vision.write(&window, t_ns) // measurements (vision; the loop's sensor stays silent)
+//! ```
+//! Its reads and writes are the loop's, with no copy and no lock on either side.
 //!
 //! Re-creation: [`ShmRegion::create`] writes a fresh file next to the target and renames
 //! it over the target, so an opener sees either the old or the new complete region,
 //! never a half-written one; processes still attached to the old file keep reading the
-//! old (no longer written) region and must re-open (their values go stale).
+//! old (no longer written) region and must re-open (their values go stale). A program
+//! running several rounds over `/dev/shm` creates the region afresh for each round
+//! (`Bus::create_shm`): a round must start from empty slots to behave as on the heap.
 //!
 //! Memory ordering across processes: the region is accessed only through `AtomicU64`
 //! operations, which are lock-free and address-free on 64-bit targets, so the seqlock's
@@ -42,6 +59,7 @@
 use std::fs::{File, OpenOptions};
 use std::io;
 use std::path::{Path, PathBuf};
+use std::ptr::NonNull;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use memmap2::MmapMut;
@@ -512,7 +530,51 @@ fn describe_difference(words: &[AtomicU64], layout: &ShmLayout) -> String {
 pub struct ShmRegion {
     path: PathBuf,
     layout: ShmLayout,
-    map: MmapMut,
+    map: Mapping,
+}
+
+/// A read-write mapping and its bytes as atomic words. The word pointer is taken once,
+/// when the mapping is made; afterwards the mapped bytes are reached only through it
+/// (never through the `MmapMut`'s byte slices), so every access is a 64-bit atomic one
+/// and the words can be shared by `&self` between threads.
+#[derive(Debug)]
+struct Mapping {
+    /// Owns the mapping (unmapped on drop); its bytes are not touched through it.
+    _map: MmapMut,
+    base: NonNull<AtomicU64>,
+    len_words: usize,
+}
+
+// SAFETY: `base` points into the mapping owned by `_map` (which is itself Send + Sync)
+// and lives exactly as long as it; the memory is only accessed through `&AtomicU64`,
+// i.e. atomically, which is sound from any thread.
+unsafe impl Send for Mapping {}
+// SAFETY: as for Send: shared access hands out only `&[AtomicU64]`.
+unsafe impl Sync for Mapping {}
+
+impl Mapping {
+    /// Checks that the mapping is 8-byte aligned (page-aligned mappings are) and takes
+    /// its word pointer.
+    fn new(mut map: MmapMut) -> Result<Self, LayoutError> {
+        let words = atomic_words(&mut map)?;
+        let len_words = words.len();
+        let base = NonNull::from(words).cast::<AtomicU64>();
+        Ok(Self {
+            _map: map,
+            base,
+            len_words,
+        })
+    }
+
+    /// The mapped bytes as atomic words.
+    #[inline]
+    fn words(&self) -> &[AtomicU64] {
+        // SAFETY: `base` is aligned and points to `len_words` words inside the mapping
+        // owned by `self._map` (checked by `atomic_words` in `new`; moving the `MmapMut`
+        // does not move the mapped memory), which stays mapped while `self` lives. The
+        // words are only accessed atomically (see `map_file` for other processes).
+        unsafe { std::slice::from_raw_parts(self.base.as_ptr().cast_const(), self.len_words) }
+    }
 }
 
 fn io_err<'a>(path: &'a Path, op: &'static str) -> impl FnOnce(io::Error) -> ShmError + 'a {
@@ -575,7 +637,7 @@ impl ShmRegion {
         }
     }
 
-    fn create_at(tmp: &Path, layout: &ShmLayout) -> Result<MmapMut, ShmError> {
+    fn create_at(tmp: &Path, layout: &ShmLayout) -> Result<Mapping, ShmError> {
         let file = OpenOptions::new()
             .read(true)
             .write(true)
@@ -585,12 +647,12 @@ impl ShmRegion {
             .map_err(io_err(tmp, "create"))?;
         file.set_len(layout.total_bytes())
             .map_err(io_err(tmp, "set_len"))?;
-        let mut map = map_file(tmp, &file)?;
-        let words = atomic_words(&mut map).map_err(|source| ShmError::Slot {
+        let map = Mapping::new(map_file(tmp, &file)?).map_err(|source| ShmError::Slot {
             path: tmp.to_path_buf(),
             name: "(whole region)".to_string(),
             source,
         })?;
+        let words = map.words();
         let dir = layout.directory_words();
         for (w, v) in words[REGION_HEADER_WORDS..].iter().zip(&dir) {
             w.store(*v, Ordering::Relaxed);
@@ -635,12 +697,12 @@ impl ShmRegion {
                 what: "the region header",
             });
         }
-        let mut map = map_file(&path, &file)?;
-        let words = atomic_words(&mut map).map_err(|source| ShmError::Slot {
+        let map = Mapping::new(map_file(&path, &file)?).map_err(|source| ShmError::Slot {
             path: path.clone(),
             name: "(whole region)".to_string(),
             source,
         })?;
+        let words = map.words();
         // Acquire pairs with the producer's Release store of the magic: the directory and
         // the initialised slots are visible once the magic is.
         let magic = words[0].load(Ordering::Acquire);
@@ -703,19 +765,23 @@ impl ShmRegion {
         &self.layout
     }
 
-    /// The slots, borrowing the mapping (views cannot outlive it). The bus is `Copy` and
-    /// `Sync`: hand it (or its views) to scoped threads.
-    pub fn bus(&mut self) -> Result<ShmBus<'_>, ShmError> {
-        let words = atomic_words(&mut self.map).map_err(|source| ShmError::Slot {
-            path: self.path.clone(),
-            name: "(whole region)".to_string(),
-            source,
-        })?;
+    /// The slots, borrowing the region (views cannot outlive the mapping). The bus is
+    /// `Copy` and `Sync`: hand it (or its views) to scoped threads. To own the slots
+    /// instead (threads that are not scoped, the loop's [`crate::messages::Bus`]), put the
+    /// region in an `Arc` and use [`crate::messages::Bus::from_shm`] or
+    /// [`crate::slot::Slot::from_shm`]. (Never fails; the `Result` is kept for callers.)
+    pub fn bus(&self) -> Result<ShmBus<'_>, ShmError> {
         Ok(ShmBus {
             path: &self.path,
             layout: &self.layout,
-            words,
+            words: self.map.words(),
         })
+    }
+
+    /// The mapped region as atomic words (the whole file).
+    #[inline]
+    pub(crate) fn words(&self) -> &[AtomicU64] {
+        self.map.words()
     }
 }
 
@@ -740,6 +806,22 @@ impl<'a> ShmBus<'a> {
     /// The typed view of the slot `name`; errors if no slot has that name or it holds
     /// another type (type id or word count differ from `T`'s).
     pub fn slot<T: ShmMessage>(&self, name: &str) -> Result<SlotView<'a, T>, ShmError> {
+        let range = self.slot_range::<T>(name)?;
+        SlotView::attach(&self.words[range], layout_tag::<T>(T::TYPE_ID)).map_err(|source| {
+            ShmError::Slot {
+                path: self.path.to_path_buf(),
+                name: name.to_string(),
+                source,
+            }
+        })
+    }
+
+    /// The word range of the slot `name` holding `T` in the region, checked like
+    /// [`Self::slot`] (name, type, bounds and the slot's tag).
+    pub(crate) fn slot_range<T: ShmMessage>(
+        &self,
+        name: &str,
+    ) -> Result<std::ops::Range<usize>, ShmError> {
         let i = self
             .layout
             .index_of(name)
@@ -767,15 +849,17 @@ impl<'a> ShmBus<'a> {
             name: name.to_string(),
             source,
         };
+        let range = off..off + s.slot_words();
         let words = self
             .words
-            .get(off..off + s.slot_words())
+            .get(range.clone())
             .ok_or(LayoutError::TooShort {
-                need: off + s.slot_words(),
+                need: range.end,
                 have: self.words.len(),
             })
             .map_err(slot_err)?;
-        SlotView::attach(words, layout_tag::<T>(T::TYPE_ID)).map_err(slot_err)
+        SlotView::<T>::attach(words, layout_tag::<T>(T::TYPE_ID)).map_err(slot_err)?;
+        Ok(range)
     }
 
     /// The typed views of [`ShmLayout::loop_layout`]'s slots (the region must have been

@@ -21,20 +21,30 @@
 //! reader never blocks a writer, a writer never waits for a reader. Readers retry at
 //! most [`MAX_READ_ATTEMPTS`] times, then report [`ReadError::Contended`].
 //!
+//! Storage: a [`Slot`] owns its words, either on the heap ([`Slot::new`], one process)
+//! or as a window of a mapped shared region ([`Slot::from_shm`], kept mapped by an
+//! `Arc<ShmRegion>`); a [`SlotView`] borrows words from anywhere. Every access of a
+//! `Slot` builds a `SlotView` over its words (one branch on the storage kind and a
+//! bounds-checked sub-slice, no allocation, no lock), so both storages run the same
+//! seqlock code and the loop's tasks cannot tell them apart.
+//!
 //! Between processes: map a file in `/dev/shm`, turn the bytes into words with
 //! [`atomic_words`], then [`SlotView::init`] in the producer and [`SlotView::attach`]
 //! (checked length and layout tag) in the consumers. [`crate::shm`] does exactly this
-//! with `memmap2`, for a named list of slots behind a checked header.
+//! with `memmap2`, for a named list of slots behind a checked header; the loop runs
+//! over such a region through [`crate::messages::Bus::create_shm`].
 //!
 //! Staleness: a value carries the time it is valid for; [`Latest::age_ns`] and
 //! [`Slot::read_fresh`] let the consumer decide if it is too old.
 
 use std::marker::PhantomData;
+use std::ops::Range;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering, fence};
 
 use lbic_core::TimeNs;
 
+use crate::shm::{ShmError, ShmMessage, ShmRegion};
 use crate::words::{WordReader, WordWriter, Words};
 
 /// Header words before the data: `seq`, `valid_for_t_ns`, `tag`.
@@ -268,16 +278,42 @@ impl<'a, T: Words> SlotView<'a, T> {
     }
 }
 
-/// An owned, cloneable (shared) slot: the words live in an `Arc`; clones share them.
+/// An owned, cloneable (shared) slot; clones share the same words. The words are
+/// either the slot's own heap allocation ([`Slot::new`], the default) or a window of a
+/// mapped shared region ([`Slot::from_shm`]) that the slot keeps mapped through an
+/// `Arc`. Both go through the same [`SlotView`] seqlock code: each access builds the
+/// view over the storage's words (a pointer and a length; no allocation, no lock).
 pub struct Slot<T> {
-    words: Arc<[AtomicU64]>,
+    storage: Storage,
     _t: PhantomData<fn() -> T>,
+}
+
+/// Where a [`Slot`]'s words live.
+#[derive(Clone)]
+enum Storage {
+    /// The slot's own words.
+    Heap(Arc<[AtomicU64]>),
+    /// `range` of the words of a mapped region (checked when the slot was made).
+    Shm {
+        region: Arc<ShmRegion>,
+        range: Range<usize>,
+    },
+}
+
+impl Storage {
+    #[inline]
+    fn words(&self) -> &[AtomicU64] {
+        match self {
+            Storage::Heap(w) => w,
+            Storage::Shm { region, range } => &region.words()[range.clone()],
+        }
+    }
 }
 
 impl<T> Clone for Slot<T> {
     fn clone(&self) -> Self {
         Self {
-            words: Arc::clone(&self.words),
+            storage: self.storage.clone(),
             _t: PhantomData,
         }
     }
@@ -289,19 +325,48 @@ impl<T: Words> Default for Slot<T> {
     }
 }
 
+impl<T: ShmMessage> Slot<T> {
+    /// The slot `name` of a mapped shared region (created or opened by this process),
+    /// holding `T`: reads and writes go straight to the mapped file, so every process
+    /// mapping it sees them. The slot keeps the region mapped while it (or a clone)
+    /// lives. Errors as [`crate::shm::ShmBus::slot`]: unknown name, another type, or a
+    /// slot whose tag does not match.
+    pub fn from_shm(region: &Arc<ShmRegion>, name: &str) -> Result<Self, ShmError> {
+        let range = region.bus()?.slot_range::<T>(name)?;
+        Ok(Self {
+            storage: Storage::Shm {
+                region: Arc::clone(region),
+                range,
+            },
+            _t: PhantomData,
+        })
+    }
+}
+
+impl<T> Slot<T> {
+    /// The shared region the slot lives in (`None`: heap storage).
+    pub fn shm_region(&self) -> Option<&Arc<ShmRegion>> {
+        match &self.storage {
+            Storage::Heap(_) => None,
+            Storage::Shm { region, .. } => Some(region),
+        }
+    }
+}
+
 impl<T: Words> Slot<T> {
-    /// An empty slot (tag 0).
+    /// An empty slot on the heap (tag 0).
     pub fn new() -> Self {
         let words: Arc<[AtomicU64]> = (0..slot_words::<T>()).map(|_| AtomicU64::new(0)).collect();
         Self {
-            words,
+            storage: Storage::Heap(words),
             _t: PhantomData,
         }
     }
 
+    #[inline]
     fn view(&self) -> SlotView<'_, T> {
         SlotView {
-            words: &self.words,
+            words: self.storage.words(),
             _t: PhantomData,
         }
     }

@@ -95,14 +95,14 @@ impl ShmMessage for OldCommand {
 fn round_trip_between_two_mappings() {
     let tmp = TempRegion::new("round_trip");
     let layout = ShmLayout::loop_layout();
-    let mut producer = ShmRegion::create(tmp.path(), &layout).unwrap();
+    let producer = ShmRegion::create(tmp.path(), &layout).unwrap();
     let pbus = producer.bus().unwrap();
     let vision_w = pbus.slot::<VisionWindow>(names::VISION).unwrap();
     let w = window(40);
     assert_eq!(vision_w.write(&window(3), 5), 1);
     assert_eq!(vision_w.write(&w, 39_000_000), 2);
 
-    let mut consumer = ShmRegion::open(tmp.path(), &layout).unwrap();
+    let consumer = ShmRegion::open(tmp.path(), &layout).unwrap();
     let slots = consumer.bus().unwrap().loop_slots().unwrap();
     let l = slots.vision.read().unwrap();
     assert_eq!(l.value, w);
@@ -132,8 +132,8 @@ fn round_trip_between_two_mappings() {
 fn concurrent_writer_and_readers_on_separate_mappings_see_no_torn_values() {
     let tmp = TempRegion::new("concurrent");
     let layout = ShmLayout::new().with::<Checked>("checked");
-    let mut writer_region = ShmRegion::create(tmp.path(), &layout).unwrap();
-    let mut reader_region = ShmRegion::open(tmp.path(), &layout).unwrap();
+    let writer_region = ShmRegion::create(tmp.path(), &layout).unwrap();
+    let reader_region = ShmRegion::open(tmp.path(), &layout).unwrap();
     let w = writer_region
         .bus()
         .unwrap()
@@ -189,7 +189,7 @@ fn concurrent_writer_and_readers_on_separate_mappings_see_no_torn_values() {
 fn attaching_keeps_the_values_written_before() {
     let tmp = TempRegion::new("attach_keeps");
     let layout = ShmLayout::loop_layout();
-    let mut producer = ShmRegion::create(tmp.path(), &layout).unwrap();
+    let producer = ShmRegion::create(tmp.path(), &layout).unwrap();
     let obs = ObservationMsg {
         t_ns: 123,
         q_rad: [0.0, 0.514884, 0.513349, 0.0],
@@ -203,7 +203,7 @@ fn attaching_keeps_the_values_written_before() {
         assert_eq!(pv.write(&obs, 100 + k), k as u64);
     }
     for _ in 0..3 {
-        let mut consumer = ShmRegion::open(tmp.path(), &layout).unwrap();
+        let consumer = ShmRegion::open(tmp.path(), &layout).unwrap();
         let l = consumer
             .bus()
             .unwrap()
@@ -221,14 +221,14 @@ fn attaching_keeps_the_values_written_before() {
 fn recreating_replaces_the_file_without_disturbing_attached_readers() {
     let tmp = TempRegion::new("recreate");
     let layout = ShmLayout::new().with::<Checked>("checked");
-    let mut first = ShmRegion::create(tmp.path(), &layout).unwrap();
+    let first = ShmRegion::create(tmp.path(), &layout).unwrap();
     first
         .bus()
         .unwrap()
         .slot::<Checked>("checked")
         .unwrap()
         .write(&Checked::new(9), 9);
-    let mut old_reader = ShmRegion::open(tmp.path(), &layout).unwrap();
+    let old_reader = ShmRegion::open(tmp.path(), &layout).unwrap();
     let _second = ShmRegion::create(tmp.path(), &layout).unwrap();
     let old = old_reader
         .bus()
@@ -240,7 +240,7 @@ fn recreating_replaces_the_file_without_disturbing_attached_readers() {
         Checked::new(9),
         "old region intact"
     );
-    let mut new_reader = ShmRegion::open(tmp.path(), &layout).unwrap();
+    let new_reader = ShmRegion::open(tmp.path(), &layout).unwrap();
     let new = new_reader
         .bus()
         .unwrap()
@@ -355,7 +355,7 @@ fn header_errors_are_distinct_and_named() {
     );
 
     // Typed access.
-    let mut region = ShmRegion::open(path, &layout).unwrap();
+    let region = ShmRegion::open(path, &layout).unwrap();
     let bus = region.bus().unwrap();
     let e = bus.slot::<VisionWindow>("camera").err().unwrap();
     assert!(matches!(e, ShmError::UnknownSlot { .. }), "{e}");
@@ -389,7 +389,7 @@ fn cross_process_child() {
     let Some(path) = std::env::var_os(CHILD_ENV) else {
         return;
     };
-    let mut region = ShmRegion::open(&path, &ShmLayout::loop_layout()).unwrap();
+    let region = ShmRegion::open(&path, &ShmLayout::loop_layout()).unwrap();
     let slots = region.bus().unwrap().loop_slots().unwrap();
     let l = slots.vision.read().unwrap();
     assert_eq!((l.value, l.valid_for_t_ns, l.sequence), (window(35), 34, 1));
@@ -409,7 +409,7 @@ fn cross_process_round_trip() {
         return;
     }
     let tmp = TempRegion::new("cross_process");
-    let mut region = ShmRegion::create(tmp.path(), &ShmLayout::loop_layout()).unwrap();
+    let region = ShmRegion::create(tmp.path(), &ShmLayout::loop_layout()).unwrap();
     let slots = region.bus().unwrap().loop_slots().unwrap();
     slots.vision.write(&window(35), 34);
     let out = std::process::Command::new(std::env::current_exe().unwrap())

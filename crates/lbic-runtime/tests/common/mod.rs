@@ -7,13 +7,24 @@ use lbic_core::time::s_to_ns;
 use lbic_runtime::messages::Measurement;
 use lbic_runtime::{ContactBallWorld, InverseModelFeedforward, TimedMeasurement};
 use lbic_sim::arm::ArmSim;
-use lbic_sim::ballworld::{BallWorldParams, simulate_ball};
+use lbic_sim::ballworld::{BallWorldParams, SimulatedBall, simulate_ball};
 
 /// The simulated ball number `index` under `seed` as a runtime ball world.
 pub fn ball_world(seed: u64, index: u64) -> ContactBallWorld {
     let ball = simulate_ball(&BallWorldParams::default(), seed, index, None).unwrap();
-    let meas = ball
-        .measurements
+    let meas = timed(&ball);
+    let t = &ball.truth;
+    ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas).unwrap()
+}
+
+/// The vision samples of the simulated ball number `index` under `seed` (those
+/// [`ball_world`] delivers), with the times they become available.
+pub fn measurements(seed: u64, index: u64) -> Vec<TimedMeasurement> {
+    timed(&simulate_ball(&BallWorldParams::default(), seed, index, None).unwrap())
+}
+
+fn timed(ball: &SimulatedBall) -> Vec<TimedMeasurement> {
+    ball.measurements
         .iter()
         .map(|s| TimedMeasurement {
             m: Measurement {
@@ -22,9 +33,7 @@ pub fn ball_world(seed: u64, index: u64) -> ContactBallWorld {
             },
             available_ns: s_to_ns(s.available_s),
         })
-        .collect();
-    let t = &ball.truth;
-    ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas).unwrap()
+        .collect()
 }
 
 /// The default simulated arm with `seed`.
