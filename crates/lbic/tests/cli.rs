@@ -284,3 +284,36 @@ fn reproduce_quick_runs_every_stage_and_resumes() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--fresh"));
 }
+
+#[test]
+fn intercept_over_shared_memory_leaves_the_last_values_for_other_processes() {
+    let out = tmp("intercept-shm");
+    let name = format!("lbic-cli-test-{}", std::process::id());
+    let o = lbic(&[
+        "intercept",
+        "--feedforward",
+        "inverse",
+        "--trials",
+        "1",
+        "--shm",
+        &name,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let path = lbic_runtime::ShmRegion::default_path(&name);
+    let region =
+        lbic_runtime::ShmRegion::open(&path, &lbic_runtime::ShmLayout::loop_layout()).unwrap();
+    let slots = region.bus().unwrap().loop_slots().unwrap();
+    // one command per control tick of the round, the last one readable from outside
+    let log: (u64, serde_json::Value) =
+        serde_json::from_str(&std::fs::read_to_string(out.join("round_log.json")).unwrap())
+            .unwrap();
+    let commands = log.1["commands"].as_array().unwrap().len() as u64;
+    assert!(commands > 100);
+    assert_eq!(slots.command.sequence(), commands);
+    assert!(slots.command.read().is_ok());
+    drop(slots);
+    drop(region);
+    let _ = std::fs::remove_file(&path);
+}

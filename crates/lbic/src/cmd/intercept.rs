@@ -18,8 +18,8 @@ use lbic_core::{Feedforward, ZeroFeedforward, derive_seed};
 use lbic_policy::Policy;
 use lbic_runtime::messages::Measurement;
 use lbic_runtime::{
-    ContactBallWorld, InverseModelFeedforward, LoopComponents, RealtimeConfig, RoundConfig,
-    RoundLog, TaskTiming, TimedMeasurement, run_round, run_round_realtime,
+    Bus, ContactBallWorld, InverseModelFeedforward, LoopComponents, RealtimeConfig, RoundConfig,
+    RoundLog, ShmRegion, TaskTiming, TimedMeasurement, run_round_on, run_round_realtime_on,
 };
 use lbic_sim::ballworld::{BallWorldParams, LauncherParams, simulate_ball};
 use serde::{Deserialize, Serialize};
@@ -79,6 +79,11 @@ pub struct InterceptArgs {
     /// Ignore earlier results in DIR and start again.
     #[arg(long)]
     pub fresh: bool,
+    /// Run the loop's latest-value slots in the shared-memory file /dev/shm/NAME (re-created
+    /// for every trial), so that another process can watch or feed the loop: it opens the
+    /// file with `ShmRegion::open(path, &ShmLayout::loop_layout())` (lbic-runtime).
+    #[arg(long)]
+    pub shm: Option<String>,
 }
 
 /// Feedforward used in the loop.
@@ -427,8 +432,17 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
         let mut plant = make_plant(args.plant, derive_seed(args.seed, &format!("arm{i}")))?;
         let ff = make_feedforward(args.feedforward, policy.as_ref())?;
         let plant_ref = plant.as_mut();
+        // A fresh bus per trial: the tasks read whatever the slots hold.
+        let bus = match &args.shm {
+            Some(name) => {
+                let path = ShmRegion::default_path(name);
+                Bus::create_shm(&path).map_err(|e| anyhow::anyhow!("--shm {name}: {e}"))?
+            }
+            None => Bus::new(),
+        };
         let (log, timing) = if args.realtime {
-            let r = run_round_realtime(
+            let r = run_round_realtime_on(
+                &bus,
                 &parts,
                 &RealtimeConfig::default(),
                 plant_ref,
@@ -440,7 +454,7 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
             (r.log, Some(r.timing))
         } else {
             (
-                run_round(&parts, plant_ref, &mut world, ff, None)
+                run_round_on(&bus, &parts, plant_ref, &mut world, ff, None)
                     .with_context(|| format!("trial {i}"))?,
                 None,
             )
