@@ -313,7 +313,6 @@ fn intercept_over_shared_memory_leaves_the_last_values_for_other_processes() {
     assert!(commands > 100);
     assert_eq!(slots.command.sequence(), commands);
     assert!(slots.command.read().is_ok());
-    drop(slots);
     drop(region);
     let _ = std::fs::remove_file(&path);
 }
