@@ -21,7 +21,15 @@ fn main() {
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let inverse = args.get(3).is_none_or(|s| s != "zero");
     let spread = args.get(4).is_none_or(|s| s != "one");
-    let parts = LoopComponents::new(RoundConfig::default()).unwrap();
+    // Sweep knobs (development): ROLL = DoF3 hold roll (rad), VHIT = hit speed (m/s).
+    let mut cfg = RoundConfig::default();
+    if let Some(v) = std::env::var("ROLL").ok().and_then(|v| v.parse().ok()) {
+        cfg.controller.racket_roll_rad = v;
+    }
+    if let Some(v) = std::env::var("VHIT").ok().and_then(|v| v.parse().ok()) {
+        cfg.planning.plan.v_hit_mps = v;
+    }
+    let parts = LoopComponents::new(cfg).unwrap();
     let bw = BallWorldParams {
         launcher: if spread {
             LauncherParams::paper_spread()

@@ -2,7 +2,8 @@
 //! plant (the paper's Fig. 2b).
 //!
 //! At tick `t` with the observation `q(t)`, the reference sample `k = (t - t0) / 10 ms`
-//! (`r = q_rest + q_rel[k]` for DoF0-2 while `0 <= k < len`, else rest; DoF3 always rest)
+//! (`r = q_rest + q_rel[k]` for DoF0-2 while `0 <= k < len`, else rest; DoF3 always held at
+//! `q_rest[3] + racket_roll_rad`, the blade's tilt for the return)
 //! and the feedforward row `u_ff[k]` (0 outside it, or if it belongs to another origin):
 //!
 //! ```text
@@ -29,6 +30,10 @@ pub struct ControllerParams {
     pub limits: PressureLimits,
     /// Rest posture, rad (absolute).
     pub rest_q_rad: [f64; NUM_DOFS],
+    /// DoF3 (racket roll about the forearm) is held at `rest_q_rad[3] + racket_roll_rad`,
+    /// rad: a positive roll opens the blade face upwards (lbic-arm's racket pose) and
+    /// gives the returned ball the lift to clear the net.
+    pub racket_roll_rad: f64,
 }
 
 impl Default for ControllerParams {
@@ -37,9 +42,13 @@ impl Default for ControllerParams {
             pid: PidConfig::default(),
             limits: PressureLimits::default(),
             rest_q_rad: REST_Q_RAD,
+            racket_roll_rad: DEFAULT_RACKET_ROLL_RAD,
         }
     }
 }
+
+/// Default DoF3 hold roll, rad (see [`ControllerParams::racket_roll_rad`]).
+pub const DEFAULT_RACKET_ROLL_RAD: f64 = 0.05;
 
 impl ControllerParams {
     /// Checks the gains, the limits and that the rest posture is finite.
@@ -56,6 +65,13 @@ impl ControllerParams {
                 field: format!("controller.rest_q_rad[{i}]"),
                 value: v,
                 reason: "must be finite",
+            }));
+        }
+        if !(self.racket_roll_rad.is_finite() && self.racket_roll_rad.abs() <= 1.0) {
+            return Err(ConfigError::Control(ControlError::InvalidParameter {
+                field: "controller.racket_roll_rad".into(),
+                value: self.racket_roll_rad,
+                reason: "must be finite and within +-1 rad",
             }));
         }
         Ok(())
@@ -97,6 +113,7 @@ impl Controller {
         t_ns: TimeNs,
     ) -> CommandMsg {
         let mut r = self.params.rest_q_rad;
+        r[3] += self.params.racket_roll_rad;
         let mut u_ff = [0.0; NUM_DOFS];
         if reference.version > 0 && t_ns >= reference.t0_ns {
             let k = ((t_ns - reference.t0_ns) / CONTROL_PERIOD_NS) as usize;
@@ -119,6 +136,45 @@ impl Controller {
             u,
             u_ff,
             r_rad: r,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dof3_is_held_at_the_racket_roll_and_a_bad_roll_is_refused() {
+        let params = ControllerParams {
+            racket_roll_rad: 0.3,
+            ..ControllerParams::default()
+        };
+        let c = Controller::new(params).unwrap();
+        let mut st = ControllerState::default();
+        let obs = ObservationMsg {
+            t_ns: 0,
+            q_rad: REST_Q_RAD,
+        };
+        let cmd = c.step(
+            &mut st,
+            &obs,
+            &ReferenceMsg::default(),
+            &FeedforwardMsg::default(),
+            0,
+        );
+        assert_eq!(cmd.r_rad[3], REST_Q_RAD[3] + 0.3);
+        assert_eq!(cmd.r_rad[..3], REST_Q_RAD[..3]);
+        // at rest but 0.3 rad short of the roll: the DoF3 PID pushes, the others do not
+        assert!(cmd.u[3] != 0.0);
+        assert!(cmd.u[..3].iter().all(|u| *u == 0.0), "{:?}", cmd.u);
+        for bad in [f64::NAN, 1.5] {
+            let p = ControllerParams {
+                racket_roll_rad: bad,
+                ..ControllerParams::default()
+            };
+            let e = Controller::new(p).unwrap_err().to_string();
+            assert!(e.contains("racket_roll_rad"), "{e}");
         }
     }
 }

@@ -35,6 +35,10 @@ pub struct PlanningParams {
     pub max_apex_sd_m: f64,
     /// Oldest prediction used, s (0.1).
     pub max_prediction_age_s: f64,
+    /// No re-plan within this time before the planned hit, s (0: re-plan until the hit).
+    /// The feedforward follows a new reference only at its next 10 Hz tick, so a late
+    /// re-plan is tracked with the feedforward of the previous reference.
+    pub freeze_before_hit_s: f64,
 }
 
 impl Default for PlanningParams {
@@ -46,6 +50,7 @@ impl Default for PlanningParams {
             min_accepted: 10,
             max_apex_sd_m: 1.0,
             max_prediction_age_s: 0.1,
+            freeze_before_hit_s: 0.0,
         }
     }
 }
@@ -86,6 +91,14 @@ impl PlanningParams {
         pos("replan_dist_m", self.replan_dist_m)?;
         pos("max_apex_sd_m", self.max_apex_sd_m)?;
         pos("max_prediction_age_s", self.max_prediction_age_s)?;
+        if !(self.freeze_before_hit_s.is_finite() && (0.0..1.0).contains(&self.freeze_before_hit_s))
+        {
+            return Err(PlanningError::Invalid {
+                field: "freeze_before_hit_s",
+                value: self.freeze_before_hit_s,
+                bound: "in [0, 1) s",
+            });
+        }
         if (self.plan.dt_s - 0.01).abs() > 1e-12 {
             return Err(PlanningError::Invalid {
                 field: "plan.dt_s",
@@ -226,7 +239,10 @@ impl PlanningComponent {
                     return kept(PlanEvent::Kept);
                 }
                 let tau_now = ns_to_s(t_ns - t0);
-                if prev.t_hit_s().is_none_or(|th| tau_now >= th) {
+                if prev
+                    .t_hit_s()
+                    .is_none_or(|th| tau_now >= th - self.params.freeze_before_hit_s)
+                {
                     return kept(PlanEvent::Kept);
                 }
                 let target = HitTarget {
@@ -410,5 +426,39 @@ mod tests {
             c.reference_end_ns(&st),
             Some(110_000_000 + (st.q_rel_rad.len() as i64 - 1) * 10_000_000)
         );
+    }
+
+    #[test]
+    fn no_replan_within_the_freeze_window_before_the_hit() {
+        let params = PlanningParams {
+            freeze_before_hit_s: 0.2,
+            ..PlanningParams::default()
+        };
+        let c = PlanningComponent::new(params).unwrap();
+        let mut st = PlanningState::default();
+        let t1 = 103_333_333;
+        let p0 = [0.6, 0.2, 1.07];
+        assert_eq!(
+            c.step(&mut st, Some(&pred(p0, 900_000_000, t1)), t1).event,
+            PlanEvent::First
+        );
+        // 5 cm away, 0.25 s before the planned hit: re-planned.
+        let t2 = 650_000_000;
+        let moved = pred([0.65, 0.2, 1.07], 900_000_000, t2);
+        assert!(matches!(
+            c.step(&mut st, Some(&moved), t2).event,
+            PlanEvent::Replanned { .. }
+        ));
+        // Another 5 cm, 0.15 s before the hit: inside the window, kept.
+        let t3 = 750_000_000;
+        let again = pred([0.6, 0.2, 1.07], 900_000_000, t3);
+        assert_eq!(c.step(&mut st, Some(&again), t3).event, PlanEvent::Kept);
+        assert_eq!(st.version, 2);
+        // The window is validated.
+        let bad = PlanningParams {
+            freeze_before_hit_s: f64::NAN,
+            ..PlanningParams::default()
+        };
+        assert!(PlanningComponent::new(bad).is_err());
     }
 }

@@ -73,8 +73,13 @@ fn quick_round_runs_and_logs_consistently() {
             for d in 0..3 {
                 assert_eq!(c.r_rad[d], rest[d] + q[k][d]);
             }
+            // DoF3 is held at its roll.
+            let roll = RoundConfig::default().controller.racket_roll_rad;
+            assert_eq!(c.r_rad[3], rest[3] + roll);
         } else if c.t_ns < t0 {
-            assert_eq!(c.r_rad, rest);
+            let roll = RoundConfig::default().controller.racket_roll_rad;
+            assert_eq!(c.r_rad[..3], rest[..3]);
+            assert_eq!(c.r_rad[3], rest[3] + roll);
             assert_eq!(c.u_ff, [0.0; 4]);
         }
     }

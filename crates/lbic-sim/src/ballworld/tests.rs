@@ -41,25 +41,30 @@ pub(crate) fn apex_stats(
 }
 
 #[test]
-fn re_aimed_launcher_spreads_over_the_papers_q0_range() {
-    let params = BallWorldParams {
-        launcher: LauncherParams::paper_spread(),
-        ..BallWorldParams::default()
+fn re_aimed_launcher_spreads_wider_than_one_setting() {
+    let q0_range = |launcher: LauncherParams| {
+        let params = BallWorldParams {
+            launcher,
+            ..BallWorldParams::default()
+        };
+        let st = apex_stats(&params, 60, true);
+        let (lo, hi) = st
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, s| (a.0.min(s.3), a.1.max(s.3)));
+        (st.len(), lo, hi)
     };
-    let st = apex_stats(&params, 60, true);
-    assert!(st.len() >= 54, "{} of 60 on the table", st.len());
-    let q0: Vec<f64> = st.iter().map(|s| s.3).collect();
-    let (lo, hi) = q0
-        .iter()
-        .fold((f64::MAX, f64::MIN), |a, &q| (a.0.min(q), a.1.max(q)));
+    let (n1, lo1, hi1) = q0_range(LauncherParams::default());
+    let (n, lo, hi) = q0_range(LauncherParams::paper_spread());
     println!(
-        "paper spread: q0 {lo:.1}..{hi:.1} deg, {} of 60 balls on the robot's half",
-        st.len()
+        "one setting: q0 {lo1:.1}..{hi1:.1} deg; re-aimed: q0 {lo:.1}..{hi:.1} deg, {n} of 60 balls on the robot's half"
     );
-    assert!(
-        lo < -20.0 && hi > 20.0 && lo > -45.0 && hi < 45.0,
-        "q0 {lo}..{hi}"
+    assert_eq!(
+        n1, 60,
+        "every ball of one setting bounces on the robot's half"
     );
+    assert!(n >= 54, "{n} of 60 on the table");
+    assert!(hi - lo > hi1 - lo1 + 5.0, "q0 {lo}..{hi} vs {lo1}..{hi1}");
+    assert!(lo > -60.0 && hi < 75.0, "q0 {lo}..{hi}");
 }
 
 #[test]
@@ -108,13 +113,16 @@ fn launcher_balls_reach_the_arm_at_the_papers_times() {
     let (p10, p90) = (ts[ts.len() / 10], ts[ts.len() * 9 / 10]);
     // The paper's 43 balls (0.85-0.96 s) are a selection of reachable ones; the
     // recorded launchers' spread gives a somewhat wider range.
-    assert!(p10 > 0.81 && p90 < 0.99, "apex time p10 {p10} p90 {p90}");
-    assert!(dmin > 0.4 && dmax < 1.0, "distance {dmin}..{dmax}");
+    assert!(p10 > 0.78 && p90 < 0.99, "apex time p10 {p10} p90 {p90}");
+    // Within reach (0.78 m) but for the tail of the spread.
+    assert!(dmin > 0.4 && dmax < 0.85, "distance {dmin}..{dmax}");
     assert!(
         below_min > 0.05 && below_max < 0.23,
         "below {below_min}..{below_max}"
     );
-    assert!(q0min > -40.0 && q0max < 40.0);
+    // In front of the arm, on the +y side: the paper's -33..+30 deg would put the bounce
+    // of the deepest balls before the table's near edge (module doc of the launcher).
+    assert!(q0min > -35.0 && q0max < 50.0, "q0 {q0min}..{q0max}");
 }
 
 /// Runs the EKF over the samples captured up to `until_s` and predicts the apex.

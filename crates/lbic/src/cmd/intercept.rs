@@ -66,7 +66,7 @@ pub struct InterceptArgs {
     #[arg(long, value_enum, default_value_t = FeedforwardKind::Cnn)]
     pub feedforward: FeedforwardKind,
     /// Launcher: `fixed` (one setting with the recorded launchers' shot-to-shot spread;
-    /// interception points over q0 of about -20..+30 deg, all within reach) or `spread`
+    /// interception points over q0 of about -20..+45 deg, nearly all within reach) or `spread`
     /// (also re-aimed between shots: a wider area, some balls out of reach).
     #[arg(long, value_enum, default_value_t = LauncherKind::Fixed)]
     pub launcher: LauncherKind,
@@ -79,6 +79,11 @@ pub struct InterceptArgs {
     /// Ignore earlier results in DIR and start again.
     #[arg(long)]
     pub fresh: bool,
+    /// Loop configuration as TOML (fields of `RoundConfig`: rates, predictor, planning,
+    /// controller, racket, max_duration_s, net_y_m; missing ones take the defaults), e.g.
+    /// `[controller]\nracket_roll_rad = 0.05` or `[planning.plan]\nv_hit_mps = 4.0`.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Run the loop's latest-value slots in the shared-memory file /dev/shm/NAME (re-created
     /// for every trial), so that another process can watch or feed the loop: it opens the
     /// file with `ShmRegion::open(path, &ShmLayout::loop_layout())` (lbic-runtime).
@@ -382,7 +387,15 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
         }
         _ => None,
     };
-    let round_cfg = RoundConfig::default();
+    let round_cfg = match &args.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading loop config {}", p.display()))?;
+            toml::from_str::<RoundConfig>(&text)
+                .with_context(|| format!("parsing loop config {}", p.display()))?
+        }
+        None => RoundConfig::default(),
+    };
     let parts = LoopComponents::new(round_cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
     let bw = BallWorldParams {
         launcher: launcher(args.launcher),

@@ -151,6 +151,7 @@ fn run_stage(name: &str, out: &Path, o: &Options) -> Result<()> {
                 plant: PlantKind::Sim,
                 fig_trial: None,
                 fresh: false,
+                config: None,
                 shm: None,
             })
             .map(|_| ())
