@@ -4,18 +4,19 @@
 //! `w0 ~ N(spin_radps, diag(spin_sd_radps^2))`, world frame, launch at t = 0.
 //!
 //! Nominal setting (world frame: launcher just beyond the far end of the table,
-//! (0.58, 3.0, 0.85) m, shooting towards -y at (0, -4.6, 2.6) m/s) chosen so that with
-//! the lab's ball model every ball bounces on the robot's half (y 0.25-0.91 m over 200
-//! balls, at least 5 cm from the near edge) and the apex after it comes 0.82-0.94 s after
-//! launch (10-90 %, median 0.88), 0.07-0.18 m below the shoulder (0, 0, 1.21), 0.37-0.81 m
-//! from it (99 % within 0.79), in front of the arm (q0 = 0 points along +x) at q0 about
-//! -20..+46 deg, mean (0.55, 0.21, 1.09) m. FACTS gives T1 0.85-0.96 s, 0.09-0.19 m
-//! below the shoulder, 0.5-0.9 m from it and q0 -33..+30 deg for the paper's 43 balls,
-//! and the robot_ball_2022 logs show the hits at x 0.6-0.7 m, y 0.2-0.35 m (q0 +10..+25
-//! deg). Centring q0 on 0 as the paper's points are would put the apex at y about 0 and
-//! the bounce of the deepest balls of the recorded spread before the table's near edge
-//! (y = 0.2; 5 of 200 balls with the apex at y 0.03): the setting trades the paper's q0
-//! range for balls that all land on the table, as the logged hits do. Checked by
+//! (0.6, 3.0, 0.85) m, shooting towards -y at (0, -4.7, 2.6) m/s) chosen so that with
+//! the lab's ball model the balls bounce on the robot's half (298 of 300; the recorded
+//! spread puts the last ones before the near edge) and the apex after the bounce comes
+//! 0.82-0.94 s after launch (10-90 %, median 0.88), 0.06-0.19 m below the shoulder
+//! (0, 0, 1.21), 0.38-0.83 m from it (99 % within 0.80), in front of the arm (q0 = 0
+//! points along +x) at q0 -22..+42 deg, mean (0.57, 0.15, 1.09) m; 79 % of the balls come
+//! within q0 -8..+30 deg and 0.74 m, where a return along the racket's swing lands on the
+//! table. FACTS gives T1 0.85-0.96 s, 0.09-0.19 m below the shoulder, 0.5-0.9 m from it
+//! and q0 -33..+30 deg for the paper's 43 balls, and the robot_ball_2022 logs show the
+//! hits at x 0.6-0.7 m, y 0.2-0.35 m (q0 +10..+25 deg). Centring q0 on 0 as the paper's
+//! points are would put the apex at y about 0 and the bounce of many balls of the recorded
+//! spread before the table's near edge (y = 0.2): the setting trades the paper's q0 range
+//! for balls that land on the table, as the logged hits do. Checked by
 //! the tests of this module. The spreads are those of the recorded launchers, from the
 //! `launcher_spread` example of lbic-ball (a drag-model arc fitted to the first
 //! 0.1 s of every trajectory in /work/shared/data; within-set standard deviations
@@ -58,9 +59,9 @@ pub struct LauncherParams {
 impl Default for LauncherParams {
     fn default() -> Self {
         Self {
-            position_m: [0.58, 3.0, 0.85],
+            position_m: [0.6, 3.0, 0.85],
             position_sd_m: [0.01, 0.01, 0.01],
-            velocity_mps: [0.0, -4.6, 2.6],
+            velocity_mps: [0.0, -4.7, 2.6],
             velocity_sd_mps: [0.07, 0.15, 0.13],
             spin_radps: [-80.0, 0.0, 0.0],
             spin_sd_radps: [16.0, 5.0, 5.0],

@@ -66,7 +66,7 @@ pub struct InterceptArgs {
     #[arg(long, value_enum, default_value_t = FeedforwardKind::Cnn)]
     pub feedforward: FeedforwardKind,
     /// Launcher: `fixed` (one setting with the recorded launchers' shot-to-shot spread;
-    /// interception points over q0 of about -20..+45 deg, nearly all within reach) or `spread`
+    /// interception points over q0 of about -20..+40 deg, nearly all within reach) or `spread`
     /// (also re-aimed between shots: a wider area, some balls out of reach).
     #[arg(long, value_enum, default_value_t = LauncherKind::Fixed)]
     pub launcher: LauncherKind,
