@@ -80,6 +80,9 @@ pub struct PredictionMsg {
     pub apex_m: [f64; 3],
     /// Predicted interception time (launch clock), ns.
     pub t_apex_ns: TimeNs,
+    /// Ball velocity at the apex, world, m/s (vz = 0).
+    #[serde(default)]
+    pub apex_v_mps: [f64; 3],
     /// Square root of the trace of the apex covariance, m.
     pub apex_sd_m: f64,
     /// Standard deviation of the apex time, s.
@@ -93,6 +96,7 @@ impl_words!(PredictionMsg {
     valid: bool,
     apex_m: [f64; 3],
     t_apex_ns: i64,
+    apex_v_mps: [f64; 3],
     apex_sd_m: f64,
     t_apex_sd_s: f64,
     accepted: u64,

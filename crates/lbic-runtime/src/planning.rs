@@ -35,6 +35,14 @@ pub struct PlanningParams {
     pub max_apex_sd_m: f64,
     /// Oldest prediction used, s (0.1).
     pub max_prediction_age_s: f64,
+    /// Return window of the hit in q0, rad ([-4, +24] deg): the ball leaves along the
+    /// racket's swing `(-sin q0, cos q0)`, so a hit outside it sends the return off the
+    /// table's sides (`lbic intercept` measurements). An apex outside the window is hit
+    /// earlier or later along its flight, by at most `max_hit_shift_s`.
+    pub q0_window_rad: [f64; 2],
+    /// Largest shift of the hit from the apex along the predicted flight, s (0.1; 0: hit
+    /// at the apex, as the paper).
+    pub max_hit_shift_s: f64,
     /// No re-plan within this time before the planned hit, s (0: re-plan until the hit).
     /// The feedforward follows a new reference only at its next 10 Hz tick, so a late
     /// re-plan is tracked with the feedforward of the previous reference.
@@ -51,6 +59,8 @@ impl Default for PlanningParams {
             max_apex_sd_m: 1.0,
             max_prediction_age_s: 0.1,
             freeze_before_hit_s: 0.0,
+            q0_window_rad: [-4f64.to_radians(), 24f64.to_radians()],
+            max_hit_shift_s: 0.1,
         }
     }
 }
@@ -91,6 +101,21 @@ impl PlanningParams {
         pos("replan_dist_m", self.replan_dist_m)?;
         pos("max_apex_sd_m", self.max_apex_sd_m)?;
         pos("max_prediction_age_s", self.max_prediction_age_s)?;
+        let [lo, hi] = self.q0_window_rad;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi && lo > -1.6 && hi < 1.6) {
+            return Err(PlanningError::Invalid {
+                field: "q0_window_rad",
+                value: if lo.is_finite() { hi } else { lo },
+                bound: "finite, lower < upper, within +-1.6 rad",
+            });
+        }
+        if !(self.max_hit_shift_s.is_finite() && (0.0..=0.3).contains(&self.max_hit_shift_s)) {
+            return Err(PlanningError::Invalid {
+                field: "max_hit_shift_s",
+                value: self.max_hit_shift_s,
+                bound: "in [0, 0.3] s",
+            });
+        }
         if !(self.freeze_before_hit_s.is_finite() && (0.0..1.0).contains(&self.freeze_before_hit_s))
         {
             return Err(PlanningError::Invalid {
@@ -231,10 +256,11 @@ impl PlanningComponent {
             }
             None => return kept(PlanEvent::Kept),
         };
+        let (hit_point_m, t_hit_ns) = self.hit_on_flight(&pred);
         match (st.t0_ns, st.cylinder) {
             (Some(t0), Some(prev)) => {
-                let dt_s = ns_to_s(pred.t_apex_ns - st.target_t_hit_ns);
-                let dist_m = dist(&pred.apex_m, &st.target_point_m);
+                let dt_s = ns_to_s(t_hit_ns - st.target_t_hit_ns);
+                let dist_m = dist(&hit_point_m, &st.target_point_m);
                 if dt_s.abs() <= self.params.replan_dt_s && dist_m <= self.params.replan_dist_m {
                     return kept(PlanEvent::Kept);
                 }
@@ -246,8 +272,8 @@ impl PlanningComponent {
                     return kept(PlanEvent::Kept);
                 }
                 let target = HitTarget {
-                    point_world_m: pred.apex_m,
-                    t_hit_s: ns_to_s(pred.t_apex_ns - t0),
+                    point_world_m: hit_point_m,
+                    t_hit_s: ns_to_s(t_hit_ns - t0),
                 };
                 match self.planner.replan(&prev, tau_now, Some(&target)) {
                     Ok(plan) => {
@@ -267,8 +293,8 @@ impl PlanningComponent {
                         st.q_rel_rad
                             .extend(plan.reference.samples.iter().map(|s| s.q_rel_rad));
                         st.cylinder = Some(plan.cylinder);
-                        st.target_t_hit_ns = pred.t_apex_ns;
-                        st.target_point_m = pred.apex_m;
+                        st.target_t_hit_ns = t_hit_ns;
+                        st.target_point_m = hit_point_m;
                         st.version += 1;
                         PlanningOutput {
                             event: PlanEvent::Replanned { dt_s, dist_m },
@@ -289,16 +315,16 @@ impl PlanningComponent {
                         CONTROL_PERIOD_NS
                     };
                 let target = HitTarget {
-                    point_world_m: pred.apex_m,
-                    t_hit_s: ns_to_s(pred.t_apex_ns - t0),
+                    point_world_m: hit_point_m,
+                    t_hit_s: ns_to_s(t_hit_ns - t0),
                 };
                 match self.planner.plan(&target) {
                     Ok(plan) if plan.reference.samples.len() <= MAX_REF_SAMPLES => {
                         st.t0_ns = Some(t0);
                         st.cylinder = Some(plan.cylinder);
                         st.q_rel_rad = plan.reference.samples.iter().map(|s| s.q_rel_rad).collect();
-                        st.target_t_hit_ns = pred.t_apex_ns;
-                        st.target_point_m = pred.apex_m;
+                        st.target_t_hit_ns = t_hit_ns;
+                        st.target_point_m = hit_point_m;
                         st.version += 1;
                         PlanningOutput {
                             event: PlanEvent::First,
@@ -319,6 +345,58 @@ impl PlanningComponent {
                 }
             }
         }
+    }
+
+    /// The interception point and time for a prediction: the apex, or, when the apex lies
+    /// outside `q0_window_rad`, the point of the flight through it nearest to the window
+    /// within `max_hit_shift_s`:
+    ///
+    /// `p(d) = apex + v_apex d - (0, 0, g d^2 / 2)`, `q0(d) = atan2(p_y - s_y, p_x - s_x)`
+    /// (s: the shoulder), `d` found by bisection on `[0, max]` or `[-max, 0]` (drag over
+    /// 0.1 s at the apex speed of about 1.5 m/s moves the ball by under 1 mm).
+    /// Returns (point, world m; time, ns).
+    pub fn hit_on_flight(&self, pred: &PredictionMsg) -> ([f64; 3], TimeNs) {
+        const G: f64 = 9.802;
+        let (a, v) = (pred.apex_m, pred.apex_v_mps);
+        let s = self.params.plan.geometry.shoulder_in_world_m;
+        let at = |d: f64| [a[0] + v[0] * d, a[1] + v[1] * d, a[2] - 0.5 * G * d * d];
+        let q0 = |p: &[f64; 3]| (p[1] - s[1]).atan2(p[0] - s[0]);
+        let [lo, hi] = self.params.q0_window_rad;
+        let q = q0(&a);
+        let max = self.params.max_hit_shift_s;
+        let goal = if q > hi {
+            hi
+        } else if q < lo {
+            lo
+        } else {
+            return (a, pred.t_apex_ns);
+        };
+        if max <= 0.0 {
+            return (a, pred.t_apex_ns);
+        }
+        // Which sign of d moves q0 towards the goal (the flight's angular rate about the shoulder).
+        let rate = q0(&at(1e-3)) - q;
+        if rate == 0.0 || !rate.is_finite() {
+            return (a, pred.t_apex_ns);
+        }
+        let dir = if (goal - q) * rate > 0.0 { 1.0 } else { -1.0 };
+        let end = dir * max;
+        let reaches = (q0(&at(end)) - goal) * (q - goal) <= 0.0;
+        let d = if reaches {
+            let (mut x0, mut x1) = (0.0, end);
+            for _ in 0..40 {
+                let m = 0.5 * (x0 + x1);
+                if (q0(&at(m)) - goal) * (q - goal) > 0.0 {
+                    x0 = m;
+                } else {
+                    x1 = m;
+                }
+            }
+            x1
+        } else {
+            end
+        };
+        (at(d), pred.t_apex_ns + s_to_ns(d))
     }
 
     /// The reference message of the current state (version 0 and empty before the first plan).
@@ -356,6 +434,7 @@ mod tests {
                 valid: true,
                 apex_m: point,
                 t_apex_ns,
+                apex_v_mps: [0.0, -1.5, 0.0],
                 apex_sd_m: 0.2,
                 t_apex_sd_s: 0.01,
                 accepted: 20,
@@ -460,5 +539,47 @@ mod tests {
             ..PlanningParams::default()
         };
         assert!(PlanningComponent::new(bad).is_err());
+    }
+
+    #[test]
+    fn an_apex_outside_the_return_window_is_hit_along_its_flight() {
+        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let [lo, hi] = c.params().q0_window_rad;
+        let q0 = |p: &[f64; 3]| p[1].atan2(p[0]);
+        // Inside the window: the apex itself.
+        let inside = pred([0.6, 0.1, 1.07], 900_000_000, 0).value;
+        assert_eq!(c.hit_on_flight(&inside), (inside.apex_m, inside.t_apex_ns));
+        // At q0 = 30 deg, flying towards -y at 1.5 m/s: hit later, on the window's edge,
+        // lower by g d^2 / 2.
+        let r = 0.6;
+        let a = [
+            r * 30f64.to_radians().cos(),
+            r * 30f64.to_radians().sin(),
+            1.07,
+        ];
+        let short = pred(a, 900_000_000, 0).value;
+        let (p, t) = c.hit_on_flight(&short);
+        let d = (t - short.t_apex_ns) as f64 * 1e-9;
+        assert!(d > 0.0 && d <= 0.1 + 1e-9, "shift {d}");
+        assert!((q0(&p) - hi).abs() < 1e-6, "q0 {}", q0(&p).to_degrees());
+        assert!((p[1] - (a[1] - 1.5 * d)).abs() < 1e-6 && (p[0] - a[0]).abs() < 1e-12);
+        assert!((p[2] - (1.07 - 0.5 * 9.802 * d * d)).abs() < 1e-9);
+        // Deep ball at q0 = -30 deg: hit earlier, but at most 0.1 s.
+        let b = [
+            r * (-30f64).to_radians().cos(),
+            r * (-30f64).to_radians().sin(),
+            1.07,
+        ];
+        let deep = pred(b, 900_000_000, 0).value;
+        let (p, t) = c.hit_on_flight(&deep);
+        assert_eq!(t, deep.t_apex_ns - 100_000_000);
+        assert!(q0(&p) < lo && q0(&p) > (-30f64).to_radians());
+        // Disabled: the apex.
+        let off = PlanningComponent::new(PlanningParams {
+            max_hit_shift_s: 0.0,
+            ..PlanningParams::default()
+        })
+        .unwrap();
+        assert_eq!(off.hit_on_flight(&short), (short.apex_m, short.t_apex_ns));
     }
 }

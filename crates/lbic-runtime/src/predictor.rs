@@ -141,6 +141,7 @@ impl BallPredictor {
                         valid: true,
                         apex_m: a.apex_m,
                         t_apex_ns: s_to_ns(a.t_apex_s),
+                        apex_v_mps: a.apex_v_mps,
                         apex_sd_m: (c[0][0] + c[1][1] + c[2][2]).max(0.0).sqrt(),
                         t_apex_sd_s: a.t_apex_sd_s,
                         accepted,
