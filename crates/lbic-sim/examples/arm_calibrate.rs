@@ -5,7 +5,8 @@
 //!   config) and prints, per DoF, the deviation of the BLA and of the identified model from
 //!   set A (gain dB, phase deg) over 0.2-4 Hz.
 //! `... -- dump` prints the configuration as JSON; `ARM_CFG=file.json` (all modes) replaces
-//!   the default configuration by that file.
+//!   the default configuration by that file, `CAL_SET="d:name=value ..."` (all modes) then
+//!   overrides fields (see `cli`).
 //! `... -- opt <dof> [evals]` runs a Nelder-Mead search over that DoF's muscle size,
 //!   muscle length, viscous and Coulomb friction (and its smoothing), creep element and
 //!   presliding yield, printing the best and writing it as JSON (`CAL_OUT`, default
@@ -16,6 +17,24 @@
 //!   shortfall of a full-range swing's peak rate. `CAL_FIX=l0,r0,visc,c0,vs` keeps those
 //!   fields at their `ARM_CFG` values, `CAL_L0_MIN` bounds the muscle length from below,
 //!   `CAL_FRIC=rate,max` penalises Coulomb + viscous + yield torque above `max` at `rate`.
+//! `... -- cli <seeds> [d:name=value ...]` replays `lbic sysid --seed S` exactly (plant
+//!   seed `derive_seed(S, "sim-arm")`, sysid seed `derive_seed(S, "sysid")`, all four DoFs
+//!   in order, peaks capped as the CLI does) for each seed of the comma-separated list (two
+//!   at a time) and prints, per DoF, the identified model's largest deviation from set A
+//!   over 0.2-4 Hz with its frequency, as report.json does. `d:name=value` overrides a field
+//!   of DoF `d` (names in [`set_field`]: r0 l0 braid eps visc c0 mu vs ck crate cy lag delay J).
+//! `... -- fast <dof> <seeds> [d:name=value ...]` the same for one DoF, with the signals of
+//!   the DoFs before it replaced by a cheap stand-in plant (same multisine phases; the noise
+//!   streams differ slightly from the CLI's).
+//! `... -- ilcsys <seed>` as `lbic ilc --seed S` with its default nominal (`sysid`): identifies
+//!   the simulator (plant seed `derive_seed(derive_seed(S, "ilc-sysid"), "sim-arm")`), then
+//!   runs the ILC of `CAL_REFS` (`CAL_REFS_N`, `CAL_ILC_IT`) with the identified models and
+//!   prints the final eq. (8) error and each DoF's identified model.
+//! `... -- optn <dof> <seeds> <evals> name,name,... [d:name=value ...]` Nelder-Mead over the
+//!   named fields (log scale) with the cost of `fast` (worst seed, 2.7 dB / 28 deg scale) plus
+//!   the swing-rate and `CAL_REFS` ILC terms of `opt` and a steep penalty on identified models
+//!   with a zero of modulus above 0.99 (a non-minimum-phase nominal model breaks `lbic ilc`'s
+//!   default `--nominal sysid`); prints the best overrides.
 
 use lbic_control::presets::set_a;
 use lbic_control::sysid::{SysidConfig, identify};
@@ -148,6 +167,11 @@ thread_local! {
 /// Large-signal term: mean final eq. (8) error (m) of a short ILC (set A nominal, default
 /// limits) on the references of `lbic ilc` in `CAL_REFS` (first `CAL_REFS_N`, default 2).
 fn ilc_error_m(cfg: &ArmSimConfig) -> Option<f64> {
+    ilc_error_with(cfg, &set_a())
+}
+
+/// [`ilc_error_m`] with `models` as the nominal models.
+fn ilc_error_with(cfg: &ArmSimConfig, models: &[lbic_control::TransferFunction]) -> Option<f64> {
     use lbic_control::{Ilc, IlcConfig};
     use lbic_core::Plant;
     let dir = std::env::var("CAL_REFS").ok()?;
@@ -184,7 +208,7 @@ fn ilc_error_m(cfg: &ArmSimConfig) -> Option<f64> {
                 y[d].push(v.get(idx[d])?.parse::<f64>().ok()?);
             }
         }
-        let ilc = Ilc::new(&ic, &set_a(), &y).ok()?;
+        let ilc = Ilc::new(&ic, models, &y).ok()?;
         let mut sim = ArmSim::new(cfg.clone()).ok()?;
         let rest = sim.rest_q_rad();
         let run = ilc.run(&mut sim, &mut |_| {}).ok()?;
@@ -335,6 +359,238 @@ fn nelder_mead(f: &mut dyn FnMut(&[f64]) -> f64, x0: Vec<f64>, evals: usize) -> 
     (pts[b].clone(), vals[b])
 }
 
+/// Sets the field `name` of DoF `dof` (`J` adds forearm armature, kg m^2); unknown names are an error.
+fn set_field(cfg: &mut ArmSimConfig, dof: usize, name: &str, v: f64) -> Result<(), String> {
+    let d = &mut cfg.dofs[dof];
+    match name {
+        "r0" => d.muscle.inner_radius_m = v,
+        "l0" => d.muscle.rest_length_m = v,
+        "braid" => d.muscle.braid_angle_deg = v,
+        "eps" => d.muscle.rest_mean_contraction = v,
+        "visc" => d.friction.viscous_nms = v,
+        "c0" => d.friction.coulomb_nm = v,
+        "mu" => d.friction.coulomb_per_tension = v,
+        "vs" => d.friction.smoothing_radps = v,
+        "ck" => d.creep.stiffness_nm_per_rad = v,
+        "crate" => d.creep.rate_per_s = v,
+        "cy" => d.creep.yield_nm = v,
+        "lag" => d.pressure_lag_s = v,
+        "delay" => d.valve_delay_substeps = v.round().max(0.0) as u32,
+        "J" => cfg.chain.armature_kgm2[dof] = v,
+        _ => return Err(format!("unknown field {name}")),
+    }
+    Ok(())
+}
+
+fn get_field(cfg: &ArmSimConfig, dof: usize, name: &str) -> f64 {
+    let d = &cfg.dofs[dof];
+    match name {
+        "r0" => d.muscle.inner_radius_m,
+        "l0" => d.muscle.rest_length_m,
+        "braid" => d.muscle.braid_angle_deg,
+        "eps" => d.muscle.rest_mean_contraction,
+        "visc" => d.friction.viscous_nms,
+        "c0" => d.friction.coulomb_nm,
+        "mu" => d.friction.coulomb_per_tension,
+        "vs" => d.friction.smoothing_radps,
+        "ck" => d.creep.stiffness_nm_per_rad,
+        "crate" => d.creep.rate_per_s,
+        "cy" => d.creep.yield_nm,
+        "lag" => d.pressure_lag_s,
+        "delay" => f64::from(d.valve_delay_substeps),
+        "J" => cfg.chain.armature_kgm2[dof],
+        _ => f64::NAN,
+    }
+}
+
+/// Applies `d:name=value` overrides.
+fn apply_overrides(cfg: &mut ArmSimConfig, args: &[String]) -> Result<(), String> {
+    for a in args {
+        let (dn, v) = a.split_once('=').ok_or(format!("bad override {a}"))?;
+        let (d, n) = dn.split_once(':').ok_or(format!("bad override {a}"))?;
+        let d: usize = d.parse().map_err(|_| format!("bad dof in {a}"))?;
+        let v: f64 = v.parse().map_err(|_| format!("bad value in {a}"))?;
+        set_field(cfg, d, n, v)?;
+    }
+    Ok(())
+}
+
+fn parse_seeds(s: &str) -> Vec<u64> {
+    s.split(',').filter_map(|x| x.parse().ok()).collect()
+}
+
+/// Per identified DoF: (dof, max dB, f of max dB, max deg, f of max deg) of the model vs set A,
+/// and the largest modulus of the model's zeros (>= 1: non-minimum phase, which the lifted
+/// inverse of the ILC cannot use; set A is minimum phase).
+type CliDev = Vec<(usize, f64, f64, f64, f64, f64)>;
+
+/// Largest modulus of the roots of `b0 z^n + b1 z^(n-1) + ...` (n <= 2; 0 for n = 0).
+fn max_zero_modulus(b: &[f64]) -> f64 {
+    match b {
+        [b0, b1] => (b1 / b0).abs(),
+        [b0, b1, b2] => {
+            let disc = b1 * b1 - 4.0 * b0 * b2;
+            if disc < 0.0 {
+                (b2 / b0).abs().sqrt()
+            } else {
+                let s = disc.sqrt();
+                ((-b1 + s) / (2.0 * b0))
+                    .abs()
+                    .max(((-b1 - s) / (2.0 * b0)).abs())
+            }
+        }
+        _ => 0.0,
+    }
+}
+
+/// Stand-in plant: a first-order lag around rest for the DoFs identified before `from_dof`
+/// (their signals only advance the multisine generator), the simulator afterwards.
+struct Skip {
+    sim: ArmSim,
+    resets: usize,
+    skip_resets: usize,
+    y: [f64; 4],
+}
+
+impl lbic_core::Plant for Skip {
+    fn reset(&mut self) -> Result<lbic_core::Observation, lbic_core::PlantError> {
+        self.resets += 1;
+        self.y = [0.0; 4];
+        self.sim.reset()
+    }
+    fn step(&mut self, u: &[f64; 4]) -> Result<lbic_core::Observation, lbic_core::PlantError> {
+        if self.resets <= self.skip_resets {
+            let rest = self.sim.rest_q_rad();
+            for d in 0..4 {
+                self.y[d] = 0.9 * self.y[d] + 1e-6 * u[d];
+            }
+            return Ok(lbic_core::Observation {
+                t_ns: 0,
+                q_rad: std::array::from_fn(|d| rest[d] + self.y[d]),
+                dq_radps: None,
+                pressures: None,
+            });
+        }
+        self.sim.step(u)
+    }
+    fn rest_q_rad(&self) -> [f64; 4] {
+        self.sim.rest_q_rad()
+    }
+    fn stats(&self) -> lbic_core::PlantStats {
+        self.sim.stats()
+    }
+    fn name(&self) -> String {
+        self.sim.name()
+    }
+}
+
+/// `lbic sysid --seed seed` on `cfg` (the CLI's seeds and peaks); `only`: identify DoFs up to
+/// this one with the stand-in for the earlier ones, report only it.
+fn cli_dev(cfg: &ArmSimConfig, seed: u64, only: Option<usize>) -> Result<CliDev, String> {
+    use lbic_core::derive_seed;
+    let mut c = cfg.clone();
+    c.seed = derive_seed(seed, "sim-arm");
+    let sim = ArmSim::new(c).map_err(|e| e.to_string())?;
+    let mut sc = SysidConfig::default();
+    let limits = lbic_arm::PressureLimits::default();
+    for d in 0..4 {
+        let (lo, hi) = limits.u_range(d);
+        sc.peak_u[d] = sc.peak_u[d].min(0.9 * lo.abs().min(hi));
+    }
+    sc.seed = derive_seed(seed, "sysid");
+    let mut plant = Skip {
+        sim,
+        resets: 0,
+        skip_resets: 0,
+        y: [0.0; 4],
+    };
+    if let Some(d) = only {
+        sc.dofs = (0..=d).collect();
+        plant.skip_resets = d * sc.signals;
+    }
+    let rep = identify(&mut plant, &sc, &mut |_| {}).map_err(|e| e.to_string())?;
+    let a = set_a();
+    let mut out = Vec::new();
+    for r in &rep.dofs {
+        if only.is_some_and(|d| d != r.dof) {
+            continue;
+        }
+        if std::env::var("CAL_ROWS").is_ok() {
+            println!(
+                "  DoF{} model b {:?} a {:?} nd {}",
+                r.dof,
+                r.model.num(),
+                r.model.den(),
+                r.model.delay()
+            );
+        }
+        let (mut db, mut fdb, mut deg, mut fdeg) = (0.0, 0.0, 0.0, 0.0);
+        for p in r
+            .frf
+            .iter()
+            .filter(|p| p.f_hz >= 0.2 - 1e-9 && p.f_hz <= 4.0 + 1e-9)
+        {
+            let (g, ga) = (
+                r.model.freq_response(p.f_hz),
+                a[r.dof].freq_response(p.f_hz),
+            );
+            let e_db = (g.mag_db() - ga.mag_db()).abs();
+            let e_deg = lbic_control::complex::wrap_angle(g.arg() - ga.arg())
+                .abs()
+                .to_degrees();
+            if std::env::var("CAL_ROWS").is_ok() {
+                let bla = lbic_control::C64::new(p.bla_re, p.bla_im);
+                println!(
+                    "  DoF{} f {:.1}: model {:+.2} dB {:+.1} deg  BLA {:+.2} dB {:+.1} deg",
+                    r.dof,
+                    p.f_hz,
+                    g.mag_db() - ga.mag_db(),
+                    lbic_control::complex::wrap_angle(g.arg() - ga.arg()).to_degrees(),
+                    bla.mag_db() - ga.mag_db(),
+                    lbic_control::complex::wrap_angle(bla.arg() - ga.arg()).to_degrees()
+                );
+            }
+            if e_db > db {
+                (db, fdb) = (e_db, p.f_hz);
+            }
+            if e_deg > deg {
+                (deg, fdeg) = (e_deg, p.f_hz);
+            }
+        }
+        out.push((r.dof, db, fdb, deg, fdeg, max_zero_modulus(r.model.num())));
+    }
+    Ok(out)
+}
+
+/// `cli_dev` for several seeds, two threads.
+fn cli_devs(cfg: &ArmSimConfig, seeds: &[u64], only: Option<usize>) -> Vec<(u64, CliDev)> {
+    let mut out = Vec::new();
+    for pair in seeds.chunks(2) {
+        std::thread::scope(|s| {
+            let h: Vec<_> = pair
+                .iter()
+                .map(|&sd| s.spawn(move || (sd, cli_dev(cfg, sd, only))))
+                .collect();
+            for j in h {
+                if let Ok((sd, Ok(d))) = j.join() {
+                    out.push((sd, d));
+                }
+            }
+        });
+    }
+    out
+}
+
+fn print_devs(devs: &[(u64, CliDev)]) {
+    for (sd, d) in devs {
+        for (dof, db, fdb, deg, fdeg, zmax) in d {
+            println!(
+                "seed {sd} DoF{dof}: {db:.2} dB at {fdb:.1} Hz, {deg:.1} deg at {fdeg:.1} Hz; max |zero| {zmax:.3}"
+            );
+        }
+    }
+}
+
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().collect();
     let mode = args.get(1).map(String::as_str).unwrap_or("check");
@@ -348,7 +604,108 @@ fn main() -> Result<(), String> {
     if let Some(seed) = std::env::var("SIM_SEED").ok().and_then(|s| s.parse().ok()) {
         cfg.seed = seed;
     }
+    if let Ok(set) = std::env::var("CAL_SET") {
+        let ov: Vec<String> = set.split_whitespace().map(str::to_string).collect();
+        apply_overrides(&mut cfg, &ov)?;
+    }
     match mode {
+        "cli" | "fast" => {
+            let (only, at) = if mode == "fast" {
+                (args.get(2).and_then(|s| s.parse().ok()), 3)
+            } else {
+                (None, 2)
+            };
+            let seeds = parse_seeds(args.get(at).map_or("0", String::as_str));
+            apply_overrides(&mut cfg, args.get(at + 1..).unwrap_or(&[]))?;
+            print_devs(&cli_devs(&cfg, &seeds, only));
+        }
+        "ilcsys" => {
+            use lbic_core::derive_seed;
+            let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0);
+            let mut c = cfg.clone();
+            c.seed = derive_seed(derive_seed(seed, "ilc-sysid"), "sim-arm");
+            let mut sim = ArmSim::new(c).map_err(|e| e.to_string())?;
+            let mut sc = SysidConfig::default();
+            let limits = lbic_arm::PressureLimits::default();
+            for d in 0..4 {
+                let (lo, hi) = limits.u_range(d);
+                sc.peak_u[d] = sc.peak_u[d].min(0.9 * lo.abs().min(hi));
+            }
+            sc.seed = derive_seed(seed, "sysid");
+            let rep = identify(&mut sim, &sc, &mut |_| {}).map_err(|e| e.to_string())?;
+            let models = rep.model_set().dofs;
+            for (d, m) in models.iter().enumerate() {
+                println!("DoF{d}: b {:?} a {:?} nd {}", m.num(), m.den(), m.delay());
+            }
+            match ilc_error_with(&cfg, &models) {
+                Some(e) => println!("ILC (sysid nominal) final error {:.1} mm", 1e3 * e),
+                None => println!("ILC failed (CAL_REFS unset or unreadable?)"),
+            }
+        }
+        "optn" => {
+            let dof: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(2);
+            let seeds = parse_seeds(args.get(3).map_or("0", String::as_str));
+            let evals: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(60);
+            let names: Vec<String> = args
+                .get(5)
+                .map_or("", String::as_str)
+                .split(',')
+                .map(str::to_string)
+                .collect();
+            apply_overrides(&mut cfg, args.get(6..).unwrap_or(&[]))?;
+            let x0: Vec<f64> = names.iter().map(|n| get_field(&cfg, dof, n).ln()).collect();
+            let base = cfg.clone();
+            let make = |x: &[f64]| -> Result<ArmSimConfig, String> {
+                let mut c = base.clone();
+                for (n, v) in names.iter().zip(x) {
+                    set_field(&mut c, dof, n, v.exp())?;
+                }
+                c.validate().map_err(|e| e.to_string())?;
+                Ok(c)
+            };
+            let mut f = |x: &[f64]| -> f64 {
+                let Ok(c) = make(x) else { return 1e9 };
+                let devs = cli_devs(&c, &seeds, Some(dof));
+                if devs.len() != seeds.len() {
+                    return 1e9;
+                }
+                let worst = devs
+                    .iter()
+                    .flat_map(|(_, d)| d.iter().map(|e| (e.1 / 2.7).max(e.3 / 28.0)))
+                    .fold(0.0, f64::max);
+                let mean = devs
+                    .iter()
+                    .flat_map(|(_, d)| d.iter().map(|e| (e.1 / 2.7).max(e.3 / 28.0)))
+                    .sum::<f64>()
+                    / devs.len() as f64;
+                let speed = if std::env::var("CAL_REFS").is_ok() {
+                    ilc_error_m(&c).map_or(1e3, |e| e / 0.005)
+                } else {
+                    swing_peak_rate(&c, dof).map_or(1e3, |p| {
+                        3.0 * ((RATE_TARGET[dof] - p) / RATE_TARGET[dof]).max(0.0)
+                    })
+                };
+                // Minimum phase (as set A): 20 per 0.01 of zero modulus beyond 0.99.
+                let zmax = devs
+                    .iter()
+                    .flat_map(|(_, d)| d.iter().map(|e| e.5))
+                    .fold(0.0, f64::max);
+                let nmp = 2000.0 * (zmax - 0.99).max(0.0);
+                let v = worst + 10.0 * (worst - 1.0).max(0.0) + 0.3 * mean + speed + nmp;
+                eprintln!(
+                    "  {:?} -> worst {worst:.3} mean {mean:.3} speed {speed:.3} zmax {zmax:.3} cost {v:.4}",
+                    x.iter().map(|v| v.exp()).collect::<Vec<_>>()
+                );
+                v
+            };
+            let (x, v) = nelder_mead(&mut f, x0, evals);
+            let ov: Vec<String> = names
+                .iter()
+                .zip(&x)
+                .map(|(n, v)| format!("{dof}:{n}={:.5}", v.exp()))
+                .collect();
+            println!("best cost {v:.4}: {}", ov.join(" "));
+        }
         "dump" => {
             println!(
                 "{}",

@@ -5,7 +5,9 @@
 //! - small signals: `lbic_control::sysid::identify` with its default configuration (multisine
 //!   of +-2500 units, +-1620 on DoF1) finds, around rest, a response matching the real robot's
 //!   set A (FACTS) within 3 dB and 30 deg from 0.2 to 4 Hz (measured with the default seed:
-//!   BLA max 2.3 dB / 19.5 deg, 2.2 / 14.1, 2.9 / 28.1, 1.8 / 18.9 for DoF0-3);
+//!   BLA max 2.3 dB / 19.4 deg, 2.2 / 14.3, 2.5 / 24.9, 1.8 / 18.9 for DoF0-3; `lbic sysid
+//!   --seed 0..3`, identified model: DoF0 <= 2.2 dB / 27.9 deg, DoF1 <= 2.1 / 13.4,
+//!   DoF2 <= 2.6 / 26.6, DoF3 <= 1.8 / 19.6; `arm_calibrate cli 0,1,2,3`);
 //! - large signals: ILC with set A as the nominal model (Table 1, FACTS limits) tracks the
 //!   paper's interception references (planner defaults, v_hit = 5 m/s: q0 strokes of
 //!   -78..+83 deg at up to 9.8 rad/s) to a few mm (eq. 8) within the pressure limits
@@ -17,16 +19,16 @@
 //! | pressure lag, s | 0.0159 | 0.0439 | 0.0439 | 0.0439 | FACTS (lab's MuJoCo model) |
 //! | valve delay, ms | 5 | 5 | 0 | 5 | FACTS: 1-3 samples on the robot; calibrated (set A has nd = 0) |
 //! | anchors, limits | FACTS | FACTS | FACTS | FACTS | `lbic_arm::PressureLimits` |
-//! | muscle inner radius, mm | 16.8 | 23.75 | 17.35 | 11.4 | calibrated (Festo DMSP-20..40 sizes) |
+//! | muscle inner radius, mm | 16.8 | 23.75 | 24.1 | 11.4 | calibrated (Festo DMSP-20..40 sizes; DoF2 see below) |
 //! | braid angle, deg | 23 | 23 | 23 | 23 | typical McKibben (20-30 deg) |
-//! | muscle rest length, m | 0.70 | 0.45 | 0.310 | 0.511 | DoF0/1: chosen (see below); DoF2/3 calibrated |
+//! | muscle rest length, m | 0.70 | 0.45 | 0.2835 | 0.511 | DoF0/1: chosen (see below); DoF2/3 calibrated |
 //! | mean rest contraction | 0.10 | 0.10 | 0.10 | 0.10 | typical pretension; the split is solved for equilibrium |
-//! | Coulomb c0, N m | 8.57 | 14.6 | 1.02 | 0.005 | calibrated |
-//! | Coulomb smoothing v_s, rad/s | 0.81 | 0.150 | 0.10 | 0.049 | calibrated (saturating damping, see below) |
-//! | Coulomb per rope tension | 0.002 | 0.002 | 0.004 | 0 | typical; the largest ratio on DoF2 (FACTS: most rope friction on the elbow), but the calibrated c0 of DoF0/1 dominate in absolute terms |
-//! | viscous, N m s/rad | 1.48 | 13.5 | 3.66 | 0.096 | calibrated |
-//! | creep / presliding stiffness, N m/rad | 50.3 | 202 | 84 | 229 | calibrated |
-//! | creep rate, 1/s | 0.378 | 0.551 | 15.2 | 6.89 | calibrated |
+//! | Coulomb c0, N m | 8.57 | 14.6 | 0.388 | 0.005 | calibrated |
+//! | Coulomb smoothing v_s, rad/s | 0.81 | 0.150 | 0.568 | 0.049 | calibrated (saturating damping, see below) |
+//! | Coulomb per rope tension | 0.002 | 0.002 | 0.0030 | 0 | typical; DoF2 calibrated, the largest ratio (FACTS: most rope friction on the elbow), but the calibrated c0 of DoF0/1 dominate in absolute terms (see below) |
+//! | viscous, N m s/rad | 1.48 | 13.5 | 11.2 | 0.096 | calibrated |
+//! | creep / presliding stiffness, N m/rad | 50.3 | 202 | 79.9 | 229 | calibrated |
+//! | creep rate, 1/s | 0.378 | 0.551 | 12.47 | 6.89 | calibrated |
 //! | presliding yield, N m | 7.79 | 4.29 | none | none | calibrated (DoF0/1) |
 //! | end stop, N m/rad; N m s/rad | 1000; 5 | 1000; 5 | 1000; 5 | 300; 0.5 | numerical (stiff, resolved at 1 kHz) |
 //! | process noise, N m | 0.02 | 0.02 | 0.02 | 0.002 | typical (small, non-repeatable) |
@@ -58,6 +60,24 @@
 //! - DoF1 can push towards upright (u > 0) only up to +1800 units: its return relies on the
 //!   muscle stiffness, so it keeps a stiff pair (the 202 N m/rad creep element relaxes at
 //!   0.55 1/s).
+//! - DoF2 (elbow; recalibrated with `arm_calibrate optn 2 0,1,2,3 ...` against the identified
+//!   model of `lbic sysid --seed 0..3`, DoF0/1/3 unchanged): set A's elbow behaves like a
+//!   first-order lag at 0.2 Hz with little extra phase up to 4 Hz (plus a near-cancelling
+//!   pole/zero pair at 2.1/2.2 Hz), while the FACTS pressure lag (0.0439 s, kept) alone costs
+//!   48 deg at 4 Hz. The match therefore needs an overdamped forearm: a large viscous term
+//!   (11.2 N m s/rad; with the 0.095 kg m^2 of forearm and racket at rest the mechanical pole
+//!   `d / J` lies near 19 Hz) and the phase lead of the creep element's zero (`rate`
+//!   12.5 1/s, 2 Hz), with a larger, shorter muscle pair (24.1 mm, like DoF1's; 0.2835 m)
+//!   for the gain and stiffness.
+//!   The Coulomb part is small and mostly rope friction (`mu r (F_ago + F_ant)` = 0.40 N m at
+//!   the anchors, `c0` 0.39 N m); a Coulomb torque of DoF0/1's size (10-15 N m) would make
+//!   DoF2 the joint with the largest friction as FACTS says, but it misses set A by 11 dB
+//!   (c0 = 15 N m) and 5 dB (mu = 0.04); the largest friction per rope tension is what
+//!   DoF2 keeps. The calibration also requires the identified DoF2 model to stay minimum
+//!   phase (as set A): a nearby optimum (identified as 2 zeros / 1 pole, nd 2-3, zeros
+//!   outside the unit circle) fitted as well but broke ILC with the identified nominal model
+//!   (`lbic ilc`'s default: 150 mm instead of 4 mm).
+//!   Large signals: a full-range swing still peaks at 10.4 rad/s (11.5 before, robot 7.0).
 
 use lbic_arm::{JointLimits, PressureLimits, REST_Q_RAD};
 use serde::{Deserialize, Serialize};
@@ -264,12 +284,12 @@ fn default_dofs() -> [DofParams; 4] {
         ),
         dof(
             -1.0,
-            0.01735,
-            0.31,
+            0.0241,
+            0.2835,
             0.0439,
             0,
-            [1.018, 0.004, 0.1, 3.66],
-            [84.0, 15.23, 0.0],
+            [0.388, 0.0030, 0.568, 11.20],
+            [79.9, 12.47, 0.0],
             [1000.0, 5.0],
             0.02,
         ),

@@ -284,7 +284,7 @@ impl ArmModel {
     /// MuJoCo's implicit damping): `qdd = (M + h/2 D)^-1 (tau - C qd - g)`, `D` the diagonal
     /// of their slopes `d + c / v_s (+ c_s in a stop)`, which keeps the explicit step stable
     /// when a large damping meets a small inertia (DoF0 with the arm upright, DoF3). It adds
-    /// `h/2 D` of inertia (about 2e-3 kg m^2 for DoF2), zero when friction is off.
+    /// `h/2 D` of inertia (about 6e-3 kg m^2 for DoF2, 7 % of its own), zero when friction is off.
     fn deriv(
         &self,
         x: &Ode,
