@@ -32,13 +32,19 @@ fn hits() -> Vec<([f64; 3], [f64; 3])> {
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap().split(',').collect();
         let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-        let (id, bx, by, bz) = (col("ball_id"), col("ball_x_m"), col("ball_y_m"), col("ball_z_m"));
+        let (id, bx, by, bz) = (
+            col("ball_id"),
+            col("ball_x_m"),
+            col("ball_y_m"),
+            col("ball_z_m"),
+        );
         let qs = [col("q0_rad"), col("q1_rad"), col("q2_rad")];
         let rows: Vec<Vec<f64>> = lines
             .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
             .filter(|r: &Vec<f64>| r[id] >= 0.0)
             .collect();
-        let Some(imin) = (0..rows.len()).min_by(|&a, &b| rows[a][by].total_cmp(&rows[b][by])) else {
+        let Some(imin) = (0..rows.len()).min_by(|&a, &b| rows[a][by].total_cmp(&rows[b][by]))
+        else {
             continue;
         };
         let back = rows[imin..].iter().map(|r| r[by]).fold(f64::MIN, f64::max);
@@ -52,7 +58,10 @@ fn hits() -> Vec<([f64; 3], [f64; 3])> {
 }
 
 /// Mean and per-axis standard deviation of the implied shoulder positions.
-fn implied_shoulder(hits: &[([f64; 3], [f64; 3])], fk: impl Fn(&[f64; 3]) -> [f64; 3]) -> ([f64; 3], [f64; 3]) {
+fn implied_shoulder(
+    hits: &[([f64; 3], [f64; 3])],
+    fk: impl Fn(&[f64; 3]) -> [f64; 3],
+) -> ([f64; 3], [f64; 3]) {
     let s: Vec<[f64; 3]> = hits
         .iter()
         .map(|(b, q)| {
@@ -62,7 +71,8 @@ fn implied_shoulder(hits: &[([f64; 3], [f64; 3])], fk: impl Fn(&[f64; 3]) -> [f6
         .collect();
     let n = s.len() as f64;
     let mean = [0, 1, 2].map(|k| s.iter().map(|v| v[k]).sum::<f64>() / n);
-    let sd = [0, 1, 2].map(|k| (s.iter().map(|v| (v[k] - mean[k]).powi(2)).sum::<f64>() / n).sqrt());
+    let sd =
+        [0, 1, 2].map(|k| (s.iter().map(|v| (v[k] - mean[k]).powi(2)).sum::<f64>() / n).sqrt());
     (mean, sd)
 }
 
@@ -82,7 +92,10 @@ fn logged_hits_put_the_shoulder_at_one_place_under_our_convention() {
     println!("our convention: shoulder {mean:?}, sd {sd:?}");
     // The shoulder sits at the origin of the horizontal plane of this frame, as in the
     // lab's simulation, and every hit agrees to a few cm.
-    assert!(mean[0].abs() < 0.08 && mean[1].abs() < 0.08, "mean {mean:?}");
+    assert!(
+        mean[0].abs() < 0.08 && mean[1].abs() < 0.08,
+        "mean {mean:?}"
+    );
     assert!(sd.iter().all(|s| *s < 0.045), "sd {sd:?}");
     // The rotated alternative: q0 = 0 along +y, positive q0 towards -x.
     let (_, sd_rot) = implied_shoulder(&hits, |q| {
@@ -90,5 +103,8 @@ fn logged_hits_put_the_shoulder_at_one_place_under_our_convention() {
         [-p[1], p[0], p[2]]
     });
     println!("rotated convention: sd {sd_rot:?}");
-    assert!(sd_rot[0] > 2.0 * sd[0] && sd_rot[1] > 2.0 * sd[1], "sd {sd_rot:?}");
+    assert!(
+        sd_rot[0] > 2.0 * sd[0] && sd_rot[1] > 2.0 * sd[1],
+        "sd {sd_rot:?}"
+    );
 }
