@@ -3,7 +3,8 @@
 //!
 //! At tick `t` with the observation `q(t)`, the reference sample `k = (t - t0) / 10 ms`
 //! (`r = q_rest + q_rel[k]` for DoF0-2 while `0 <= k < len`, else rest; DoF3 always held at
-//! `q_rest[3] + racket_roll_rad`, the blade's tilt for the return)
+//! `q_rest[3] + racket_roll_rad` plus the reference's `roll_extra_rad` once a plan exists,
+//! the blade's tilt for the return)
 //! and the feedforward row `u_ff[k]` (0 outside it, or if it belongs to another origin):
 //!
 //! ```text
@@ -115,6 +116,9 @@ impl Controller {
         let mut r = self.params.rest_q_rad;
         r[3] += self.params.racket_roll_rad;
         let mut u_ff = [0.0; NUM_DOFS];
+        if reference.version > 0 {
+            r[3] += reference.roll_extra_rad;
+        }
         if reference.version > 0 && t_ns >= reference.t0_ns {
             let k = ((t_ns - reference.t0_ns) / CONTROL_PERIOD_NS) as usize;
             if let Some(s) = reference.samples().get(k) {
@@ -165,6 +169,16 @@ mod tests {
         );
         assert_eq!(cmd.r_rad[3], REST_Q_RAD[3] + 0.3);
         assert_eq!(cmd.r_rad[..3], REST_Q_RAD[..3]);
+        // A plan's extra roll adds to it.
+        let planned = ReferenceMsg {
+            version: 1,
+            t0_ns: 1_000_000_000,
+            roll_extra_rad: 0.1,
+            ..ReferenceMsg::default()
+        };
+        let mut st2 = ControllerState::default();
+        let cmd2 = c.step(&mut st2, &obs, &planned, &FeedforwardMsg::default(), 0);
+        assert!((cmd2.r_rad[3] - (REST_Q_RAD[3] + 0.4)).abs() < 1e-15);
         // at rest but 0.3 rad short of the roll: the DoF3 PID pushes, the others do not
         assert!(cmd.u[3] != 0.0);
         assert!(cmd.u[..3].iter().all(|u| *u == 0.0), "{:?}", cmd.u);

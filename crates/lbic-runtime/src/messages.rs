@@ -116,6 +116,8 @@ pub struct ReferenceMsg {
     pub t_hit_ns: TimeNs,
     /// Planned interception point, world, m.
     pub hit_point_m: [f64; 3],
+    /// DoF3 roll added to the controller's held racket roll for this hit, rad.
+    pub roll_extra_rad: f64,
     /// `q - q_rest` of DoF0-2 at `t0_ns + k * 10 ms`, rad.
     pub q_rel_rad: [[f64; 3]; MAX_REF_SAMPLES],
 }
@@ -125,6 +127,7 @@ impl_words!(ReferenceMsg {
     len: u64,
     t_hit_ns: i64,
     hit_point_m: [f64; 3],
+    roll_extra_rad: f64,
     q_rel_rad: [[f64; 3]; MAX_REF_SAMPLES]
 });
 
@@ -136,6 +139,7 @@ impl Default for ReferenceMsg {
             len: 0,
             t_hit_ns: 0,
             hit_point_m: [0.0; 3],
+            roll_extra_rad: 0.0,
             q_rel_rad: [[0.0; 3]; MAX_REF_SAMPLES],
         }
     }

@@ -43,6 +43,11 @@ pub struct PlanningParams {
     /// Largest shift of the hit from the apex along the predicted flight, s (0.1; 0: hit
     /// at the apex, as the paper).
     pub max_hit_shift_s: f64,
+    /// Extra DoF3 roll per m/s of the ball's fall at the hit, rad s/m (0.09; 0: the held
+    /// roll only). A hit after the apex meets a falling ball whose downward velocity the
+    /// racket keeps in part (its tangential friction removes 30 %); opening the blade by
+    /// this much more gives the return back the lift to clear the net.
+    pub roll_per_fall_rad_s_per_m: f64,
     /// No re-plan within this time before the planned hit, s (0: re-plan until the hit).
     /// The feedforward follows a new reference only at its next 10 Hz tick, so a late
     /// re-plan is tracked with the feedforward of the previous reference.
@@ -61,6 +66,7 @@ impl Default for PlanningParams {
             freeze_before_hit_s: 0.0,
             q0_window_rad: [-4f64.to_radians(), 24f64.to_radians()],
             max_hit_shift_s: 0.1,
+            roll_per_fall_rad_s_per_m: 0.09,
         }
     }
 }
@@ -114,6 +120,15 @@ impl PlanningParams {
                 field: "max_hit_shift_s",
                 value: self.max_hit_shift_s,
                 bound: "in [0, 0.3] s",
+            });
+        }
+        if !(self.roll_per_fall_rad_s_per_m.is_finite()
+            && (0.0..=1.0).contains(&self.roll_per_fall_rad_s_per_m))
+        {
+            return Err(PlanningError::Invalid {
+                field: "roll_per_fall_rad_s_per_m",
+                value: self.roll_per_fall_rad_s_per_m,
+                bound: "in [0, 1] rad s/m",
             });
         }
         if !(self.freeze_before_hit_s.is_finite() && (0.0..1.0).contains(&self.freeze_before_hit_s))
@@ -173,6 +188,8 @@ pub struct PlanningState {
     pub version: u64,
     /// Rejected plan attempts.
     pub rejected: u64,
+    /// Extra DoF3 roll of the latest plan, rad.
+    pub roll_extra_rad: f64,
 }
 
 /// What one planner tick produced.
@@ -295,6 +312,7 @@ impl PlanningComponent {
                         st.cylinder = Some(plan.cylinder);
                         st.target_t_hit_ns = t_hit_ns;
                         st.target_point_m = hit_point_m;
+                        st.roll_extra_rad = self.roll_extra(&pred, t_hit_ns);
                         st.version += 1;
                         PlanningOutput {
                             event: PlanEvent::Replanned { dt_s, dist_m },
@@ -325,6 +343,7 @@ impl PlanningComponent {
                         st.q_rel_rad = plan.reference.samples.iter().map(|s| s.q_rel_rad).collect();
                         st.target_t_hit_ns = t_hit_ns;
                         st.target_point_m = hit_point_m;
+                        st.roll_extra_rad = self.roll_extra(&pred, t_hit_ns);
                         st.version += 1;
                         PlanningOutput {
                             event: PlanEvent::First,
@@ -399,6 +418,14 @@ impl PlanningComponent {
         (at(d), pred.t_apex_ns + s_to_ns(d))
     }
 
+    /// Extra DoF3 roll for a hit at `t_hit_ns` on the flight of `pred`:
+    /// `k max(0, g (t_hit - t_apex))`, rad (k = `roll_per_fall_rad_s_per_m`; the ball falls
+    /// at `g (t_hit - t_apex)` m/s after the apex).
+    pub fn roll_extra(&self, pred: &PredictionMsg, t_hit_ns: TimeNs) -> f64 {
+        let fall_mps = 9.802 * ns_to_s(t_hit_ns - pred.t_apex_ns);
+        self.params.roll_per_fall_rad_s_per_m * fall_mps.max(0.0)
+    }
+
     /// The reference message of the current state (version 0 and empty before the first plan).
     pub fn reference_msg(&self, st: &PlanningState, out: &mut ReferenceMsg) {
         out.version = st.version;
@@ -407,6 +434,7 @@ impl PlanningComponent {
         out.len = n as u64;
         out.t_hit_ns = st.target_t_hit_ns;
         out.hit_point_m = st.target_point_m;
+        out.roll_extra_rad = st.roll_extra_rad;
         out.q_rel_rad[..n].copy_from_slice(&st.q_rel_rad[..n]);
         for v in &mut out.q_rel_rad[n..] {
             *v = [0.0; 3];
@@ -581,5 +609,37 @@ mod tests {
         })
         .unwrap();
         assert_eq!(off.hit_on_flight(&short), (short.apex_m, short.t_apex_ns));
+    }
+
+    #[test]
+    fn a_late_hit_opens_the_blade_by_the_fall_speed() {
+        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let k = c.params().roll_per_fall_rad_s_per_m;
+        let p = pred([0.6, 0.1, 1.1], 900_000_000, 0).value;
+        assert_eq!(c.roll_extra(&p, 900_000_000), 0.0);
+        assert_eq!(
+            c.roll_extra(&p, 850_000_000),
+            0.0,
+            "before the apex the ball rises"
+        );
+        let late = c.roll_extra(&p, 980_000_000);
+        assert!((late - k * 9.802 * 0.08).abs() < 1e-12, "{late}");
+        // The plan carries it to the reference message.
+        let mut st = PlanningState::default();
+        let q = 30f64.to_radians();
+        let short = pred(
+            [0.6 * q.cos(), 0.6 * q.sin(), 1.1],
+            900_000_000,
+            100_000_000,
+        );
+        assert_eq!(
+            c.step(&mut st, Some(&short), 100_000_000).event,
+            PlanEvent::First
+        );
+        assert!(st.target_t_hit_ns > 900_000_000, "hit after the apex");
+        assert!(st.roll_extra_rad > 0.0);
+        let mut msg = ReferenceMsg::default();
+        c.reference_msg(&st, &mut msg);
+        assert_eq!(msg.roll_extra_rad, st.roll_extra_rad);
     }
 }
