@@ -6,8 +6,6 @@
 use lbic_arm::PressureLimits;
 use lbic_control::presets::set_a;
 use lbic_core::ZeroFeedforward;
-use lbic_core::time::s_to_ns;
-use lbic_runtime::messages::Measurement;
 use lbic_runtime::{
     ContactBallWorld, InverseModelFeedforward, LoopComponents, RoundConfig, TimedMeasurement,
     run_round,
@@ -47,13 +45,7 @@ fn main() {
         let meas = ball
             .measurements
             .iter()
-            .map(|s| TimedMeasurement {
-                m: Measurement {
-                    t_capture_ns: s_to_ns(s.t_s),
-                    p_m: s.p_m,
-                },
-                available_ns: s_to_ns(s.available_s),
-            })
+            .map(|s| TimedMeasurement::from_seconds(s.t_s, s.available_s, s.p_m))
             .collect();
         let t = &ball.truth;
         let mut world =

@@ -9,6 +9,7 @@
 //! acceleration); the published reference keeps the samples before `tau_now` and takes the
 //! new plan's from there on, so it always starts at rest at `t0` (what the feedforward needs).
 
+use lbic_ball::FlightParams;
 use lbic_core::TimeNs;
 use lbic_core::time::{CONTROL_PERIOD_NS, ns_to_s, s_to_ns};
 use lbic_plan::{CylinderPlan, HitTarget, PlanConfig, PlanError, Planner};
@@ -371,8 +372,9 @@ impl PlanningComponent {
     /// within `max_hit_shift_s`:
     ///
     /// `p(d) = apex + v_apex d - (0, 0, g d^2 / 2)`, `q0(d) = atan2(p_y - s_y, p_x - s_x)`
-    /// (s: the shoulder), `d` found by bisection on `[0, max]` or `[-max, 0]` (drag over
-    /// 0.1 s at the apex speed of about 1.5 m/s moves the ball by under 1 mm).
+    /// (s: the shoulder), `d` found by bisection on `[0, max]` or `[-max, 0]` (drag is
+    /// neglected: `kd v^2 = 0.1062 x 1.5^2 = 0.24 m/s^2` at the apex speed moves the ball by
+    /// `0.24 x 0.1^2 / 2 = 1.2 mm` over 0.1 s).
     /// Returns (point, world m; time, ns).
     pub fn hit_on_flight(&self, pred: &PredictionMsg) -> ([f64; 3], TimeNs) {
         const G: f64 = 9.802;
@@ -422,7 +424,7 @@ impl PlanningComponent {
     /// `k max(0, g (t_hit - t_apex))`, rad (k = `roll_per_fall_rad_s_per_m`; the ball falls
     /// at `g (t_hit - t_apex)` m/s after the apex).
     pub fn roll_extra(&self, pred: &PredictionMsg, t_hit_ns: TimeNs) -> f64 {
-        let fall_mps = 9.802 * ns_to_s(t_hit_ns - pred.t_apex_ns);
+        let fall_mps = FlightParams::default().g_mps2 * ns_to_s(t_hit_ns - pred.t_apex_ns);
         self.params.roll_per_fall_rad_s_per_m * fall_mps.max(0.0)
     }
 

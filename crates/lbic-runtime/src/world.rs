@@ -31,6 +31,20 @@ pub struct TimedMeasurement {
     pub available_ns: TimeNs,
 }
 
+impl TimedMeasurement {
+    /// A measurement captured at `t_capture_s` at `p_m` (world, m) and available at
+    /// `available_s` (times in s from the launch, rounded to integer ns).
+    pub fn from_seconds(t_capture_s: f64, available_s: f64, p_m: [f64; 3]) -> Self {
+        Self {
+            m: Measurement {
+                t_capture_ns: s_to_ns(t_capture_s),
+                p_m,
+            },
+            available_ns: s_to_ns(available_s),
+        }
+    }
+}
+
 /// Time-stamped ball position measurements.
 pub trait BallSensor {
     /// Appends to `out` every measurement that became available by `t_ns` and was not

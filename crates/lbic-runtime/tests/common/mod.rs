@@ -3,8 +3,6 @@
 
 use lbic_arm::PressureLimits;
 use lbic_control::presets::set_a;
-use lbic_core::time::s_to_ns;
-use lbic_runtime::messages::Measurement;
 use lbic_runtime::{ContactBallWorld, InverseModelFeedforward, TimedMeasurement};
 use lbic_sim::arm::ArmSim;
 use lbic_sim::ballworld::{BallWorldParams, SimulatedBall, simulate_ball};
@@ -26,13 +24,7 @@ pub fn measurements(seed: u64, index: u64) -> Vec<TimedMeasurement> {
 fn timed(ball: &SimulatedBall) -> Vec<TimedMeasurement> {
     ball.measurements
         .iter()
-        .map(|s| TimedMeasurement {
-            m: Measurement {
-                t_capture_ns: s_to_ns(s.t_s),
-                p_m: s.p_m,
-            },
-            available_ns: s_to_ns(s.available_s),
-        })
+        .map(|s| TimedMeasurement::from_seconds(s.t_s, s.available_s, s.p_m))
         .collect()
 }
 

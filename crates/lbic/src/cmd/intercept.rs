@@ -13,10 +13,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use lbic_arm::{ArmGeometry, PressureLimits};
 use lbic_core::fsio::write_atomic;
-use lbic_core::time::{ns_to_s, s_to_ns};
+use lbic_core::time::ns_to_s;
 use lbic_core::{Feedforward, ZeroFeedforward, derive_seed};
 use lbic_policy::Policy;
-use lbic_runtime::messages::Measurement;
 use lbic_runtime::{
     Bus, ContactBallWorld, InverseModelFeedforward, LoopComponents, RealtimeConfig, RoundConfig,
     RoundLog, ShmRegion, TaskTiming, TimedMeasurement, run_round_on, run_round_realtime_on,
@@ -203,13 +202,7 @@ pub fn ball_world(params: &BallWorldParams, seed: u64, index: u64) -> Result<Con
     let meas = ball
         .measurements
         .iter()
-        .map(|s| TimedMeasurement {
-            m: Measurement {
-                t_capture_ns: s_to_ns(s.t_s),
-                p_m: s.p_m,
-            },
-            available_ns: s_to_ns(s.available_s),
-        })
+        .map(|s| TimedMeasurement::from_seconds(s.t_s, s.available_s, s.p_m))
         .collect();
     let t = &ball.truth;
     ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas)
@@ -436,7 +429,11 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
         .ok()
         .filter(|_| !rows.is_empty())
         .and_then(|t| serde_json::from_str::<(u64, RoundLog)>(&t).ok());
-    let ff_name = make_feedforward(args.feedforward, policy.as_ref())?.name();
+    // The name for the report (without cloning the policy for it).
+    let ff_name = match policy.as_ref() {
+        Some(p) => Feedforward::name(p),
+        None => make_feedforward(args.feedforward, None)?.name(),
+    };
     let pb = progress::bar(args.trials, "intercept");
     pb.set_position(rows.len() as u64);
     let t_wall = std::time::Instant::now();
