@@ -44,6 +44,11 @@ pub struct PlanningParams {
     /// Largest shift of the hit from the apex along the predicted flight, s (0.1; 0: hit
     /// at the apex, as the paper).
     pub max_hit_shift_s: f64,
+    /// Largest distance of the hit from the shoulder, m (0.72, of the reach `l1 + l2` =
+    /// 0.78): an apex farther out is hit earlier or later along its flight, within
+    /// `max_hit_shift_s`. Near full stretch the arm is close to its singularity and the
+    /// 107-trial runs missed every ball beyond 0.75 m.
+    pub max_hit_distance_m: f64,
     /// Extra DoF3 roll per m/s of the ball's fall at the hit, rad s/m (0.09; 0: the held
     /// roll only). A hit after the apex meets a falling ball whose downward velocity the
     /// racket keeps in part (its tangential friction removes 30 %); opening the blade by
@@ -67,6 +72,7 @@ impl Default for PlanningParams {
             freeze_before_hit_s: 0.0,
             q0_window_rad: [-4f64.to_radians(), 24f64.to_radians()],
             max_hit_shift_s: 0.1,
+            max_hit_distance_m: 0.72,
             roll_per_fall_rad_s_per_m: 0.09,
         }
     }
@@ -121,6 +127,13 @@ impl PlanningParams {
                 field: "max_hit_shift_s",
                 value: self.max_hit_shift_s,
                 bound: "in [0, 0.3] s",
+            });
+        }
+        if !(self.max_hit_distance_m.is_finite() && self.max_hit_distance_m > 0.0) {
+            return Err(PlanningError::Invalid {
+                field: "max_hit_distance_m",
+                value: self.max_hit_distance_m,
+                bound: "finite and > 0",
             });
         }
         if !(self.roll_per_fall_rad_s_per_m.is_finite()
@@ -367,57 +380,76 @@ impl PlanningComponent {
         }
     }
 
-    /// The interception point and time for a prediction: the apex, or, when the apex lies
-    /// outside `q0_window_rad`, the point of the flight through it nearest to the window
-    /// within `max_hit_shift_s`:
+    /// The interception point and time for a prediction: the apex when it lies inside the
+    /// return window `q0_window_rad` and within `max_hit_distance_m` of the shoulder, else
+    /// the nearest point in time of the flight through it that does, within
+    /// `max_hit_shift_s`:
     ///
-    /// `p(d) = apex + v_apex d - (0, 0, g d^2 / 2)`, `q0(d) = atan2(p_y - s_y, p_x - s_x)`
-    /// (s: the shoulder), `d` found by bisection on `[0, max]` or `[-max, 0]` (drag is
-    /// neglected: `kd v^2 = 0.1062 x 1.5^2 = 0.24 m/s^2` at the apex speed moves the ball by
-    /// `0.24 x 0.1^2 / 2 = 1.2 mm` over 0.1 s).
+    /// `p(d) = apex + v_apex d - (0, 0, g d^2 / 2)`, `q0(d) = atan2(p_y - s_y, p_x - s_x)`,
+    /// `r(d) = |p(d) - s|` (s: the shoulder). The smallest `|d|` on a 1 ms grid over
+    /// `[-max, max]` with `q0(d)` in the window and `r(d) <= max_hit_distance_m` is found,
+    /// then the edge of that feasible set refined by bisection (so the hit lies exactly on
+    /// the window's edge or at the distance bound). When no `d` is feasible, the `d` of the
+    /// grid with the least violation `r(d) e_q(d) + max(0, r(d) - r_max)` (`e_q`: q0's
+    /// distance from the window, rad; the smaller `|d|` on ties) is taken, and a point
+    /// still beyond `r_max` is pulled towards the shoulder onto it: the blade centre then
+    /// meets the ball up to `r - r_max` along the forearm, inside the blade's 0.094 m
+    /// half-height. Drag is neglected: `kd v^2 = 0.1062 x 1.5^2 = 0.24 m/s^2` at the apex
+    /// speed moves the ball by `0.24 x 0.1^2 / 2 = 1.2 mm` over 0.1 s.
     /// Returns (point, world m; time, ns).
     pub fn hit_on_flight(&self, pred: &PredictionMsg) -> ([f64; 3], TimeNs) {
         const G: f64 = 9.802;
+        const GRID_S: f64 = 1e-3;
         let (a, v) = (pred.apex_m, pred.apex_v_mps);
         let s = self.params.plan.geometry.shoulder_in_world_m;
         let at = |d: f64| [a[0] + v[0] * d, a[1] + v[1] * d, a[2] - 0.5 * G * d * d];
-        let q0 = |p: &[f64; 3]| (p[1] - s[1]).atan2(p[0] - s[0]);
         let [lo, hi] = self.params.q0_window_rad;
-        let q = q0(&a);
-        let max = self.params.max_hit_shift_s;
-        let goal = if q > hi {
-            hi
-        } else if q < lo {
-            lo
-        } else {
-            return (a, pred.t_apex_ns);
+        let r_max = self.params.max_hit_distance_m;
+        // Violation of the window (as an arc at the hit's distance) and of the reach, m.
+        let violation = |d: f64| {
+            let p = at(d);
+            let q = (p[1] - s[1]).atan2(p[0] - s[0]);
+            let r = dist(&p, &s);
+            r * (lo - q).max(q - hi).max(0.0) + (r - r_max).max(0.0)
         };
-        if max <= 0.0 {
-            return (a, pred.t_apex_ns);
-        }
-        // Which sign of d moves q0 towards the goal (the flight's angular rate about the shoulder).
-        let rate = q0(&at(1e-3)) - q;
-        if rate == 0.0 || !rate.is_finite() {
-            return (a, pred.t_apex_ns);
-        }
-        let dir = if (goal - q) * rate > 0.0 { 1.0 } else { -1.0 };
-        let end = dir * max;
-        let reaches = (q0(&at(end)) - goal) * (q - goal) <= 0.0;
-        let d = if reaches {
-            let (mut x0, mut x1) = (0.0, end);
-            for _ in 0..40 {
-                let m = 0.5 * (x0 + x1);
-                if (q0(&at(m)) - goal) * (q - goal) > 0.0 {
-                    x0 = m;
-                } else {
-                    x1 = m;
+        let feasible = |d: f64| violation(d) <= 0.0;
+        let max = self.params.max_hit_shift_s;
+        let steps = (max / GRID_S).floor() as usize;
+        let (mut best_d, mut best_v) = (0.0, violation(0.0));
+        if best_v > 0.0 {
+            'scan: for k in 1..=steps {
+                for sign in [1.0, -1.0] {
+                    let d1 = sign * k as f64 * GRID_S;
+                    let v1 = violation(d1);
+                    if v1 < best_v {
+                        (best_d, best_v) = (d1, v1);
+                    }
+                    if !feasible(d1) {
+                        continue;
+                    }
+                    // The edge between the infeasible grid point before and d1.
+                    let (mut x0, mut x1) = (d1 - sign * GRID_S, d1);
+                    for _ in 0..40 {
+                        let m = 0.5 * (x0 + x1);
+                        if feasible(m) {
+                            x1 = m;
+                        } else {
+                            x0 = m;
+                        }
+                    }
+                    best_d = x1;
+                    break 'scan;
                 }
             }
-            x1
-        } else {
-            end
-        };
-        (at(d), pred.t_apex_ns + s_to_ns(d))
+        }
+        let mut p = at(best_d);
+        let r = dist(&p, &s);
+        if r > r_max {
+            for (pk, sk) in p.iter_mut().zip(s) {
+                *pk = sk + (*pk - sk) * r_max / r;
+            }
+        }
+        (p, pred.t_apex_ns + s_to_ns(best_d))
     }
 
     /// Extra DoF3 roll for a hit at `t_hit_ns` on the flight of `pred`:
@@ -611,6 +643,52 @@ mod tests {
         })
         .unwrap();
         assert_eq!(off.hit_on_flight(&short), (short.apex_m, short.t_apex_ns));
+    }
+
+    #[test]
+    fn a_ball_beyond_the_hit_distance_is_hit_nearer_or_pulled_in() {
+        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let r_max = c.params().max_hit_distance_m;
+        let [lo, hi] = c.params().q0_window_rad;
+        let s = c.params().plan.geometry.shoulder_in_world_m;
+        let r = |p: &[f64; 3]| dist(p, &s);
+        let q0 = |p: &[f64; 3]| (p[1] - s[1]).atan2(p[0] - s[0]);
+        // In the window (q0 = 20 deg) but 0.747 m out, flying towards -y at 1.5 m/s: a later
+        // hit is nearer; the first such point lies exactly at r_max.
+        let far = pred([0.69, 0.25, 1.07], 900_000_000, 0).value;
+        assert!(r(&far.apex_m) > 0.74 && (lo..=hi).contains(&q0(&far.apex_m)));
+        let (p, t) = c.hit_on_flight(&far);
+        let d = (t - far.t_apex_ns) as f64 * 1e-9;
+        assert!(d > 0.0 && d <= 0.1, "shift {d}");
+        assert!((r(&p) - r_max).abs() < 1e-6, "r {}", r(&p));
+        assert!((lo..=hi).contains(&q0(&p)));
+        // The same point without horizontal speed: the fall only takes it farther, so the
+        // apex is taken and pulled onto r_max along the line to the shoulder.
+        let mut out = far;
+        out.apex_v_mps = [0.0; 3];
+        let (p, t) = c.hit_on_flight(&out);
+        assert_eq!(t, out.t_apex_ns);
+        assert!((r(&p) - r_max).abs() < 1e-9);
+        let (u, w) = (
+            [p[0] - s[0], p[1] - s[1], p[2] - s[2]],
+            [0.69 - s[0], 0.25 - s[1], 1.07 - s[2]],
+        );
+        for k in 0..3 {
+            assert!((u[k] / r(&p) - w[k] / r(&out.apex_m)).abs() < 1e-12, "same direction");
+        }
+        // Without the bound (r_max beyond the ball) the apex itself.
+        let loose = PlanningComponent::new(PlanningParams {
+            max_hit_distance_m: 0.9,
+            ..PlanningParams::default()
+        })
+        .unwrap();
+        assert_eq!(loose.hit_on_flight(&far), (far.apex_m, far.t_apex_ns));
+        // The bound is validated.
+        let bad = PlanningParams {
+            max_hit_distance_m: -1.0,
+            ..PlanningParams::default()
+        };
+        assert!(PlanningComponent::new(bad).is_err());
     }
 
     #[test]

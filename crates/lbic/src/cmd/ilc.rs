@@ -14,16 +14,18 @@ use lbic_core::fsio::write_atomic;
 use serde::Serialize;
 
 use crate::cmd::sysid::{PlantKind, make_plant};
-use crate::labels::references::{LabelReference, ReferenceOrigin, sample_references};
+use crate::labels::references::{LabelReference, ReferenceOrigin, references_for};
 use crate::labels::store::{self, HISTORY_HEADER, SERIES_HEADER};
-use crate::labels::{self, LabelConfig, LabelEvent, Metrics};
+use crate::labels::{self, LabelConfig, LabelEvent, Metrics, ReferenceSource};
 use crate::plot::{self, Panel, Series, Style};
 use crate::progress;
 
 /// Generate the labelled data set with ILC (references, learned inputs, metrics, plots).
 ///
 /// Draws N references from p_ydes (the recorded
-/// interceptions of `pamy1_interceptions.csv` when found, else a built-in distribution),
+/// interceptions of `pamy1_interceptions.csv` when found, else a built-in distribution;
+/// with `--source launcher`, balls of the simulated launcher hit where the online planner
+/// hits them),
 /// learns each one's feedforward input with ILC (Kalman filter on the repeatable
 /// disturbance, Table 1 variances, open loop, DoF3 held by its PID) on the plant, and
 /// writes DIR/refs/ref_NNN{.csv,_history.csv,.json}, DIR/model.json (the nominal model),
@@ -50,8 +52,15 @@ pub struct IlcArgs {
     /// Plant to learn on.
     #[arg(long, value_enum, default_value = "sim")]
     pub plant: PlantKind,
+    /// Where the references' interceptions come from: `recorded` (the authors' 43 samples,
+    /// the paper) or `launcher` (balls of the simulated launcher, hit where `lbic intercept`
+    /// hits them: the distribution of the task played here). Default: `recorded`, or the
+    /// config's `source`.
+    #[arg(long, value_enum)]
+    pub source: Option<ReferenceSource>,
     /// Label configuration as TOML (fields of `LabelConfig`: references, train_fraction,
-    /// seed, ilc, plan, sampler); options given on the command line override it.
+    /// seed, ilc, plan, sampler, source, launcher_first_plan_s); options given on the
+    /// command line override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Folder with `pamy1_interceptions.csv` (default: ../shared/data, then the
@@ -134,6 +143,9 @@ pub fn resolve_config(args: &IlcArgs) -> Result<LabelConfig> {
     if let Some(k) = args.iterations {
         cfg.ilc.iterations = k;
     }
+    if let Some(s) = args.source {
+        cfg.source = s;
+    }
     cfg.seed = args.seed;
     // Both muscles' limits and the ILC limits of FACTS.md, from the robot description.
     let (lo, hi) = lbic_arm::PressureLimits::default().u_ranges();
@@ -172,14 +184,7 @@ pub struct Prepared {
 fn prepare(args: &IlcArgs, nominal: &Nominal) -> Result<Prepared> {
     let cfg = resolve_config(args)?;
     let csv = data_csv(args);
-    let (refs, origin) = sample_references(
-        &cfg.plan,
-        &cfg.sampler,
-        cfg.references,
-        cfg.n_train(),
-        cfg.seed,
-        csv.as_deref(),
-    )?;
+    let (refs, origin) = references_for(&cfg, csv.as_deref())?;
     let (nominal_name, sysid) = match nominal {
         Nominal::Sysid(c) => ("sysid".to_string(), Some(c)),
         Nominal::Fixed(_, name) => (name.clone(), None),

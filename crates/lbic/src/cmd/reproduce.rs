@@ -21,13 +21,16 @@ use crate::cmd::ilc::IlcArgs;
 use crate::cmd::intercept::{FeedforwardKind, InterceptArgs, LauncherKind};
 use crate::cmd::sysid::{PlantKind, SysidArgs};
 use crate::cmd::train::TrainArgs;
+use crate::labels::ReferenceSource;
 
 /// Run the whole method on the simulator and write a report with the paper's figures.
 ///
 /// Stages (each in its own sub-folder, with the outputs of the stage command):
 /// 1. `sysid`: multisine identification of the simulated arm (the nominal model);
-/// 2. `ilc`: 43 references (30 train, 13 validation) from the recorded interceptions,
-///    30 ILC trials each, with the identified model as the nominal model;
+/// 2. `ilc`: 43 references (30 train, 13 validation), by default from balls of the
+///    simulated launcher hit where the online loop hits them (`--source recorded`: the
+///    authors' recorded interceptions), 30 ILC trials each, with the identified model as
+///    the nominal model;
 /// 3. `policy`: train the three CNNs (kernel heights 1, 3, 5, 7; the best on validation);
 /// 4. `evaluate`: ILC, feedforward only and LBIC on every reference (Fig. 4, 5);
 /// 5. `intercept`: 107 consecutive launcher balls through the online loop with the CNN
@@ -56,6 +59,13 @@ pub struct ReproduceArgs {
     /// Rounds on the real-time runner (default 5; --quick: 1; 0 skips the stage).
     #[arg(long)]
     pub realtime_rounds: Option<u64>,
+    /// Where the 43 ILC references come from: `launcher` (default: balls of the simulated
+    /// launcher, hit where the online loop hits them, so that the policy learns the
+    /// references it will meet; the paper likewise drew its references from the balls of
+    /// its own launcher) or `recorded` (the authors' 43 recorded interceptions, for the
+    /// paper's offline figures on the paper's references).
+    #[arg(long, value_enum, default_value = "launcher")]
+    pub source: ReferenceSource,
     /// Ignore finished stages in DIR and run everything again.
     #[arg(long)]
     pub fresh: bool,
@@ -68,6 +78,8 @@ struct Options {
     quick: bool,
     trials: u64,
     realtime_rounds: u64,
+    #[serde(default)]
+    source: ReferenceSource,
 }
 
 /// What `stages.json` records.
@@ -110,6 +122,7 @@ fn run_stage(name: &str, out: &Path, o: &Options) -> Result<()> {
             seed: o.seed,
             nominal: out.join("sysid").join("model.json").display().to_string(),
             plant: PlantKind::Sim,
+            source: Some(o.source),
             config: None,
             data: None,
             jobs: 0,
@@ -169,6 +182,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         realtime_rounds: args
             .realtime_rounds
             .unwrap_or(if args.quick { 1 } else { 5 }),
+        source: args.source,
     };
     if o.trials == 0 {
         bail!("--trials must be at least 1");
@@ -418,13 +432,17 @@ fn report_html(out: &Path, m: &Value) -> Result<String> {
         (
             "ILC: mean eq. (8) error, first &rarr; last trial".into(),
             format!(
-                "{} &rarr; {} m (train {} / validation {}; {} references x {} trials)",
+                "{} &rarr; {} m (train {} / validation {}; {} references x {} trials; references from the {})",
                 n("/ilc/ilc_error_first_m", 4),
                 n("/ilc/ilc_error_final_m", 4),
                 n("/ilc/ilc_error_final_train_m", 4),
                 n("/ilc/ilc_error_final_validation_m", 4),
                 g("/ilc/references"),
-                g("/ilc/iterations")
+                g("/ilc/iterations"),
+                match g("/options/source").as_str() {
+                    Some("recorded") => "recorded interceptions (the paper's)",
+                    _ => "simulated launcher's balls",
+                }
             ),
             "near-perfect tracking after 30 iterations (20 enough)".into(),
         ),

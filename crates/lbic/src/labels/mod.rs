@@ -43,6 +43,28 @@ pub struct LabelConfig {
     /// The sampler of interceptions (default jitter 0.02 m and 0.02 s around the recorded
     /// interceptions, so that no two references coincide).
     pub sampler: SamplerConfig,
+    /// Where the interceptions come from (default `recorded`; see [`ReferenceSource`]).
+    pub source: ReferenceSource,
+    /// For `source = "launcher"`: time from the launch to the start of the reference, s
+    /// (0.1: when the online planner has its first plausible prediction, 10 accepted
+    /// vision samples and the next 30 Hz tick), so that `T1 = t_hit - launcher_first_plan_s`
+    /// as in the online loop.
+    pub launcher_first_plan_s: f64,
+}
+
+/// Where the references' interceptions come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ReferenceSource {
+    /// The authors' recorded interceptions (`pamy1_interceptions.csv`, their 30 / 13 split),
+    /// or a built-in distribution over FACTS.md's region when the file is absent: the paper.
+    #[default]
+    Recorded,
+    /// Balls of the simulated launcher (the default `BallWorldParams`), each hit where the
+    /// online planner would hit it (apex after the bounce, moved along the flight into the
+    /// return window by `PlanningParams::hit_on_flight`): `p_ydes` of the task actually
+    /// played, as the paper built its `p_ydes` from the balls of its own launcher.
+    Launcher,
 }
 
 impl Default for LabelConfig {
@@ -58,6 +80,8 @@ impl Default for LabelConfig {
                 jitter_t_s: 0.02,
                 ..SamplerConfig::default()
             },
+            source: ReferenceSource::Recorded,
+            launcher_first_plan_s: 0.1,
         }
     }
 }
@@ -83,6 +107,13 @@ impl LabelConfig {
         self.sampler
             .validate()
             .map_err(|e| anyhow!("label config `sampler`: {e}"))?;
+        if !(self.launcher_first_plan_s.is_finite() && (0.0..0.5).contains(&self.launcher_first_plan_s))
+        {
+            return Err(anyhow!(
+                "label config `launcher_first_plan_s` = {} must be within 0..0.5 s",
+                self.launcher_first_plan_s
+            ));
+        }
         Ok(())
     }
 

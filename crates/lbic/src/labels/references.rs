@@ -11,8 +11,11 @@
 //!    the shoulder, 0.09-0.19 m below it, T1 0.85-0.96 s), kept if reachable and plannable;
 //!    the same sampler draws both splits from it.
 //!
+//! 3. **Launcher** (`ReferenceSource::Launcher`, beyond the paper): balls of the simulated
+//!    launcher, hit where the online planner hits them ([`launcher_references`]).
+//!
 //! Every draw is seeded from the master seed (streams `labels-train`, `labels-validation`,
-//! `labels-builtin-pool`).
+//! `labels-builtin-pool`, `labels-launcher-train`, `labels-launcher-validation`).
 
 use std::path::Path;
 
@@ -22,8 +25,15 @@ use lbic_plan::{
     Interception, InterceptionSet, PlanConfig, Planner, ReferenceSampler, SamplerConfig, Split,
     load_pamy1_interceptions,
 };
+use lbic_ball::contact::ContactKind;
+use lbic_core::time::{ns_to_s, s_to_ns};
+use lbic_runtime::messages::PredictionMsg;
+use lbic_runtime::{PlanningComponent, PlanningParams};
+use lbic_sim::ballworld::{BallWorldParams, simulate_truth};
 use rand::RngExt;
 use serde::Serialize;
+
+use super::{LabelConfig, ReferenceSource};
 
 /// Which split a reference belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -192,4 +202,135 @@ pub fn sample_references(
         }
     }
     Ok((out, origin))
+}
+
+/// Balls tried per requested launcher reference before giving up (a ball that misses the
+/// table or whose interception cannot be planned is skipped).
+const LAUNCHER_TRIES_PER_REFERENCE: usize = 20;
+
+/// The interception the online planner would choose for one simulated launcher ball:
+/// the true apex after the first table bounce, moved along the flight into the return
+/// window by [`PlanningComponent::hit_on_flight`]. `None` when the ball's first contact
+/// is not the table or it has no apex after the bounce. Returns (point, world m; time
+/// from the launch, s).
+pub fn launcher_interception(
+    planning: &PlanningComponent,
+    balls: &BallWorldParams,
+    master_seed: u64,
+    ball_index: u64,
+) -> Result<Option<([f64; 3], f64)>> {
+    let mut r_l = lbic_core::rng_for(master_seed, &format!("ball{ball_index}/launcher"));
+    let mut r_t = lbic_core::rng_for(master_seed, &format!("ball{ball_index}/truth"));
+    let launch = balls.launcher.sample(&mut r_l);
+    let truth = simulate_truth(&launch, &balls.truth, None, &mut r_t)
+        .context("simulating a launcher ball")?;
+    if truth.events.first().map(|e| e.kind) != Some(ContactKind::Table) {
+        return Ok(None);
+    }
+    let Some((t_apex_s, apex)) = truth.apex_after_first_bounce() else {
+        return Ok(None);
+    };
+    let pred = PredictionMsg {
+        valid: true,
+        apex_m: [apex.p.x, apex.p.y, apex.p.z],
+        t_apex_ns: s_to_ns(t_apex_s),
+        apex_v_mps: [apex.v.x, apex.v.y, 0.0],
+        ..PredictionMsg::default()
+    };
+    let (point, t_hit_ns) = planning.hit_on_flight(&pred);
+    Ok(Some((point, ns_to_s(t_hit_ns))))
+}
+
+/// Draws `n` references (`n_train` of them training) from balls of the simulated
+/// launcher (`ReferenceSource::Launcher`): ball `i` of split `s` is ball `i` of the ball
+/// world under `derive_seed(seed, "labels-launcher-{s}")`, so the two splits and the
+/// balls of `lbic intercept` (`derive_seed(seed, "ball-world")`) never share a ball.
+/// Each ball's interception is [`launcher_interception`]; its reference starts
+/// `first_plan_s` after the launch (`T1 = t_hit - first_plan_s`), as the online first
+/// plan does. Balls whose plan fails (out of reach, joint range) are skipped.
+pub fn launcher_references(
+    plan: &PlanConfig,
+    n: usize,
+    n_train: usize,
+    seed: u64,
+    first_plan_s: f64,
+) -> Result<(Vec<LabelReference>, ReferenceOrigin)> {
+    let planner = Planner::new(*plan).context("invalid plan configuration")?;
+    let planning = PlanningComponent::new(PlanningParams {
+        plan: *plan,
+        ..PlanningParams::default()
+    })
+    .context("planning parameters of the launcher references")?;
+    let balls = BallWorldParams::default();
+    let mut out = Vec::with_capacity(n);
+    let mut tried = [0usize; 2];
+    let splits = [
+        (LabelSplit::Train, n_train.min(n)),
+        (LabelSplit::Validation, n - n_train.min(n)),
+    ];
+    for (s, (split, count)) in splits.into_iter().enumerate() {
+        let master = lbic_core::derive_seed(seed, &format!("labels-launcher-{}", split.as_str()));
+        let mut made = 0;
+        let mut i = 0u64;
+        while made < count {
+            if i as usize >= LAUNCHER_TRIES_PER_REFERENCE * count {
+                bail!(
+                    "only {made} of {count} {} launcher balls could be planned after {i} balls",
+                    split.as_str()
+                );
+            }
+            let ball = i;
+            i += 1;
+            let Some((point, t_hit)) = launcher_interception(&planning, &balls, master, ball)?
+            else {
+                continue;
+            };
+            let interception = Interception {
+                point_world_m: point,
+                t_hit_s: t_hit - first_plan_s,
+            };
+            let Ok(p) = planner.plan(&interception.target()) else {
+                continue;
+            };
+            let sampled = lbic_plan::SampledReference {
+                pool_index: ball as usize,
+                interception,
+                plan: p,
+            };
+            out.push(lift(out.len(), split, ball as usize, &sampled));
+            made += 1;
+        }
+        tried[s] = i as usize;
+    }
+    let origin = ReferenceOrigin {
+        source: "launcher".into(),
+        file: None,
+        pool_sizes: tried,
+    };
+    Ok((out, origin))
+}
+
+/// The references of a label configuration: [`sample_references`] for
+/// `ReferenceSource::Recorded`, [`launcher_references`] for `ReferenceSource::Launcher`.
+pub fn references_for(
+    cfg: &LabelConfig,
+    recorded_csv: Option<&Path>,
+) -> Result<(Vec<LabelReference>, ReferenceOrigin)> {
+    match cfg.source {
+        ReferenceSource::Recorded => sample_references(
+            &cfg.plan,
+            &cfg.sampler,
+            cfg.references,
+            cfg.n_train(),
+            cfg.seed,
+            recorded_csv,
+        ),
+        ReferenceSource::Launcher => launcher_references(
+            &cfg.plan,
+            cfg.references,
+            cfg.n_train(),
+            cfg.seed,
+            cfg.launcher_first_plan_s,
+        ),
+    }
 }

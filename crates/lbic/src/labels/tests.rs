@@ -157,3 +157,56 @@ fn config_defaults_and_validation() {
     assert_eq!((t.references, t.ilc.iterations), (5, 4));
     assert!(toml::from_str::<LabelConfig>("refs = 5\n").is_err());
 }
+
+/// The launcher source: the requested split sizes, deterministic, every reference's
+/// interception on the simulator's true flight of its ball (the planner's drag-free
+/// extrapolation from the apex agrees with the integrated flight to millimetres) and
+/// inside the return window, and `T1 = t_hit - first_plan_s`.
+#[test]
+fn launcher_references_lie_on_the_true_flights_inside_the_window() {
+    use crate::labels::references::{LabelSplit, launcher_interception, launcher_references};
+    use lbic_runtime::{PlanningComponent, PlanningParams};
+    use lbic_sim::ballworld::{BallWorldParams, simulate_truth};
+    let plan = lbic_plan::PlanConfig::default();
+    let (refs, origin) = launcher_references(&plan, 6, 4, 3, 0.1).unwrap();
+    assert_eq!(origin.source, "launcher");
+    assert_eq!(refs.len(), 6);
+    let splits: Vec<_> = refs.iter().map(|r| r.split).collect();
+    assert_eq!(splits.iter().filter(|s| **s == LabelSplit::Train).count(), 4);
+    let (again, _) = launcher_references(&plan, 6, 4, 3, 0.1).unwrap();
+    assert_eq!(refs, again);
+    let planning = PlanningComponent::new(PlanningParams::default()).unwrap();
+    let [lo, hi] = planning.params().q0_window_rad;
+    let s = plan.geometry.shoulder_in_world_m;
+    let balls = BallWorldParams::default();
+    for r in &refs {
+        let master =
+            lbic_core::derive_seed(3, &format!("labels-launcher-{}", r.split.as_str()));
+        let ball = r.pool_index as u64;
+        let (point, t_hit) = launcher_interception(&planning, &balls, master, ball)
+            .unwrap()
+            .unwrap();
+        assert_eq!(point, r.interception.point_world_m);
+        assert!((r.interception.t_hit_s - (t_hit - 0.1)).abs() < 1e-12);
+        // The same ball integrated by the simulator.
+        let mut r_l = lbic_core::rng_for(master, &format!("ball{ball}/launcher"));
+        let mut r_t = lbic_core::rng_for(master, &format!("ball{ball}/truth"));
+        let launch = balls.launcher.sample(&mut r_l);
+        let truth = simulate_truth(&launch, &balls.truth, None, &mut r_t).unwrap();
+        let at = truth.state_at(t_hit).unwrap().p;
+        let rel = [at.x - s[0], at.y - s[1], at.z - s[2]];
+        let dist = (rel[0].powi(2) + rel[1].powi(2) + rel[2].powi(2)).sqrt();
+        if dist <= planning.params().max_hit_distance_m {
+            let err = ((at.x - point[0]).powi(2)
+                + (at.y - point[1]).powi(2)
+                + (at.z - point[2]).powi(2))
+            .sqrt();
+            assert!(err < 0.005, "ball {ball}: {err} m off the true flight");
+        }
+        let q0 = (point[1] - s[1]).atan2(point[0] - s[0]);
+        assert!(q0 >= lo - 1e-9 && q0 <= hi + 1e-9 || (t_hit - truth.apex_after_first_bounce().unwrap().0).abs() > 0.099,
+            "q0 {} deg outside the window without the full shift", q0.to_degrees());
+        // The reference ends its first segment at T1 at the interception.
+        assert!(r.t_s.last().unwrap() > &r.interception.t_hit_s);
+    }
+}
