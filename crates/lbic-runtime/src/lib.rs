@@ -29,6 +29,7 @@
 //! `lbic-ball` types (the true flight with swept racket contact) fed with vision samples
 //! computed elsewhere (e.g. by `lbic-sim`).
 
+pub mod aim;
 pub mod controller;
 pub mod error;
 pub mod feedforward;

@@ -65,6 +65,9 @@ pub struct PlanRecord {
     pub from_index: Option<usize>,
     /// The new reference samples `q - q_rest` from `from_index` on, rad.
     pub new_samples: Vec<[f64; 3]>,
+    /// Extra DoF3 roll of the plan after the tick, rad.
+    #[serde(default)]
+    pub roll_extra_rad: f64,
 }
 
 /// One feedforward computation (10 Hz, when the reference changed).

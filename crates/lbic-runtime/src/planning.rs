@@ -15,6 +15,7 @@ use lbic_core::time::{CONTROL_PERIOD_NS, ns_to_s, s_to_ns};
 use lbic_plan::{CylinderPlan, HitTarget, PlanConfig, PlanError, Planner};
 use serde::{Deserialize, Serialize};
 
+use crate::aim::ReturnAim;
 use crate::messages::{MAX_REF_SAMPLES, PredictionMsg, ReferenceMsg};
 use crate::slot::Latest;
 
@@ -36,9 +37,11 @@ pub struct PlanningParams {
     pub max_apex_sd_m: f64,
     /// Oldest prediction used, s (0.1).
     pub max_prediction_age_s: f64,
-    /// Return window of the hit in q0, rad ([-4, +24] deg): the ball leaves along the
+    /// Return window of the hit in q0, rad ([-4, +22] deg): the ball leaves along the
     /// racket's swing `(-sin q0, cos q0)`, so a hit outside it sends the return off the
-    /// table's sides (`lbic intercept` measurements). An apex outside the window is hit
+    /// table's sides (`lbic intercept` measurements; with the return aim, an upper edge of
+    /// 22 deg gave 102 / 106 / 102 returns of 107 on seeds 0 / 1 / 2 against 99 / 106 / 98
+    /// at 24 deg and 99 / 104 at 20 deg). An apex outside the window is hit
     /// earlier or later along its flight, by at most `max_hit_shift_s`.
     pub q0_window_rad: [f64; 2],
     /// Largest shift of the hit from the apex along the predicted flight, s (0.1; 0: hit
@@ -54,6 +57,9 @@ pub struct PlanningParams {
     /// racket keeps in part (its tangential friction removes 30 %); opening the blade by
     /// this much more gives the return back the lift to clear the net.
     pub roll_per_fall_rad_s_per_m: f64,
+    /// The DoF3 roll from a forecast of the return (on by default; off: the fall rule
+    /// above).
+    pub aim: ReturnAim,
     /// No re-plan within this time before the planned hit, s (0: re-plan until the hit).
     /// The feedforward follows a new reference only at its next 10 Hz tick, so a late
     /// re-plan is tracked with the feedforward of the previous reference.
@@ -70,10 +76,11 @@ impl Default for PlanningParams {
             max_apex_sd_m: 1.0,
             max_prediction_age_s: 0.1,
             freeze_before_hit_s: 0.0,
-            q0_window_rad: [-4f64.to_radians(), 24f64.to_radians()],
+            q0_window_rad: [-4f64.to_radians(), 22f64.to_radians()],
             max_hit_shift_s: 0.1,
             max_hit_distance_m: 0.72,
             roll_per_fall_rad_s_per_m: 0.09,
+            aim: ReturnAim::default(),
         }
     }
 }
@@ -153,6 +160,13 @@ impl PlanningParams {
                 bound: "in [0, 1) s",
             });
         }
+        self.aim
+            .validate()
+            .map_err(|(field, value, bound)| PlanningError::Invalid {
+                field,
+                value,
+                bound,
+            })?;
         if (self.plan.dt_s - 0.01).abs() > 1e-12 {
             return Err(PlanningError::Invalid {
                 field: "plan.dt_s",
@@ -326,7 +340,7 @@ impl PlanningComponent {
                         st.cylinder = Some(plan.cylinder);
                         st.target_t_hit_ns = t_hit_ns;
                         st.target_point_m = hit_point_m;
-                        st.roll_extra_rad = self.roll_extra(&pred, t_hit_ns);
+                        st.roll_extra_rad = self.roll_for(&pred, &hit_point_m, t_hit_ns);
                         st.version += 1;
                         PlanningOutput {
                             event: PlanEvent::Replanned { dt_s, dist_m },
@@ -357,7 +371,7 @@ impl PlanningComponent {
                         st.q_rel_rad = plan.reference.samples.iter().map(|s| s.q_rel_rad).collect();
                         st.target_t_hit_ns = t_hit_ns;
                         st.target_point_m = hit_point_m;
-                        st.roll_extra_rad = self.roll_extra(&pred, t_hit_ns);
+                        st.roll_extra_rad = self.roll_for(&pred, &hit_point_m, t_hit_ns);
                         st.version += 1;
                         PlanningOutput {
                             event: PlanEvent::First,
@@ -450,6 +464,31 @@ impl PlanningComponent {
             }
         }
         (p, pred.t_apex_ns + s_to_ns(best_d))
+    }
+
+    /// Extra DoF3 roll (over the controller's held roll) for the hit at `point` and
+    /// `t_hit_ns` on the flight of `pred`: with `aim.enabled`, the forecast's best roll
+    /// ([`ReturnAim::best_roll`]) minus `aim.held_roll_rad`, for the ball's velocity
+    /// `(v_x, v_y, -g (t_hit - t_apex))` and the plan's racket velocity
+    /// `sign v_hit (-sin q0, cos q0, 0)`; else (or when the forecast finds no landing)
+    /// [`Self::roll_extra`]. Rad.
+    pub fn roll_for(&self, pred: &PredictionMsg, point: &[f64; 3], t_hit_ns: TimeNs) -> f64 {
+        let aim = &self.params.aim;
+        if !aim.enabled {
+            return self.roll_extra(pred, t_hit_ns);
+        }
+        let flight = FlightParams::default();
+        let plan = &self.params.plan;
+        let s = plan.geometry.shoulder_in_world_m;
+        let q0 = (point[1] - s[1]).atan2(point[0] - s[0]);
+        let speed = plan.swing.sign(q0) * plan.v_hit_mps;
+        let v_r = [-speed * q0.sin(), speed * q0.cos(), 0.0];
+        let d = ns_to_s(t_hit_ns - pred.t_apex_ns);
+        let v_b = [pred.apex_v_mps[0], pred.apex_v_mps[1], -flight.g_mps2 * d];
+        match aim.best_roll(&plan.geometry, &flight, point, &v_b, &v_r) {
+            Some((roll, _)) => roll - aim.held_roll_rad,
+            None => self.roll_extra(pred, t_hit_ns),
+        }
     }
 
     /// Extra DoF3 roll for a hit at `t_hit_ns` on the flight of `pred`:
@@ -674,7 +713,10 @@ mod tests {
             [0.69 - s[0], 0.25 - s[1], 1.07 - s[2]],
         );
         for k in 0..3 {
-            assert!((u[k] / r(&p) - w[k] / r(&out.apex_m)).abs() < 1e-12, "same direction");
+            assert!(
+                (u[k] / r(&p) - w[k] / r(&out.apex_m)).abs() < 1e-12,
+                "same direction"
+            );
         }
         // Without the bound (r_max beyond the ball) the apex itself.
         let loose = PlanningComponent::new(PlanningParams {
@@ -689,6 +731,35 @@ mod tests {
             ..PlanningParams::default()
         };
         assert!(PlanningComponent::new(bad).is_err());
+    }
+
+    #[test]
+    fn the_roll_comes_from_the_return_forecast_unless_disabled() {
+        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let p = pred([0.6, 0.1, 1.1], 900_000_000, 0).value;
+        let t_hit = 950_000_000;
+        let (point, _) = (p.apex_m, p.t_apex_ns);
+        let aim = c.params().aim;
+        // The ball 0.05 s after the apex: falling at g 0.05; the racket at 5 m/s along the swing.
+        let q0 = point[1].atan2(point[0]);
+        let v_r = [-5.0 * q0.sin(), 5.0 * q0.cos(), 0.0];
+        let v_b = [0.0, -1.5, -9.802 * 0.05];
+        let geom = c.params().plan.geometry;
+        let (roll, landing) = aim
+            .best_roll(&geom, &FlightParams::default(), &point, &v_b, &v_r)
+            .unwrap();
+        assert!(landing.on_far_half);
+        let extra = c.roll_for(&p, &point, t_hit);
+        assert!((extra - (roll - aim.held_roll_rad)).abs() < 1e-12);
+        let off = PlanningComponent::new(PlanningParams {
+            aim: ReturnAim {
+                enabled: false,
+                ..ReturnAim::default()
+            },
+            ..PlanningParams::default()
+        })
+        .unwrap();
+        assert_eq!(off.roll_for(&p, &point, t_hit), off.roll_extra(&p, t_hit));
     }
 
     #[test]

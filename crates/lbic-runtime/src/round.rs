@@ -68,6 +68,16 @@ impl RoundConfig {
         self.predictor.validate()?;
         self.planning.validate()?;
         self.controller.validate()?;
+        let (aim, held) = (&self.planning.aim, self.controller.racket_roll_rad);
+        if aim.enabled && aim.held_roll_rad != held {
+            return Err(ConfigError::Planning(
+                crate::planning::PlanningError::Invalid {
+                    field: "aim.held_roll_rad",
+                    value: aim.held_roll_rad,
+                    bound: "equal to controller.racket_roll_rad",
+                },
+            ));
+        }
         if !(self.max_duration_s.is_finite()
             && self.max_duration_s > 0.0
             && self.max_duration_s <= 60.0)

@@ -206,6 +206,7 @@ impl PlanTask {
             new_samples: from.map_or(Vec::new(), |f| {
                 self.st.q_rel_rad.get(f..).unwrap_or_default().to_vec()
             }),
+            roll_extra_rad: self.st.roll_extra_rad,
         }
     }
 

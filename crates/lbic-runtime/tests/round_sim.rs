@@ -64,18 +64,20 @@ fn quick_round_runs_and_logs_consistently() {
             let k = ((c.t_ns - t0) / CONTROL_PERIOD_NS) as usize;
             // The last plan made before this tick defines the sample.
             let mut q: Vec<[f64; 3]> = Vec::new();
+            let mut extra = 0.0;
             for p in log.plans.iter().filter(|p| p.t_ns <= c.t_ns) {
                 if let Some(f) = p.from_index {
                     q.truncate(f);
                     q.extend_from_slice(&p.new_samples);
+                    extra = p.roll_extra_rad;
                 }
             }
             for d in 0..3 {
                 assert_eq!(c.r_rad[d], rest[d] + q[k][d]);
             }
-            // DoF3 is held at its roll.
+            // DoF3 is held at its roll plus the plan's extra roll (the return aim).
             let roll = RoundConfig::default().controller.racket_roll_rad;
-            assert_eq!(c.r_rad[3], rest[3] + roll);
+            assert_eq!(c.r_rad[3], rest[3] + roll + extra);
         } else if c.t_ns < t0 {
             let roll = RoundConfig::default().controller.racket_roll_rad;
             assert_eq!(c.r_rad[..3], rest[..3]);

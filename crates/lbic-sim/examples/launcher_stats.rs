@@ -1,6 +1,6 @@
 //! Where the launcher's balls go: over 300 seeded balls, how many bounce on the table,
 //! the apex after the bounce (time, position, q0 and distance from the shoulder) and the
-//! share inside the planner's return window (q0 -4..+24 deg, lbic-runtime's
+//! share inside the planner's return window (q0 -4..+22 deg, lbic-runtime's
 //! `PlanningParams::q0_window_rad`). The numbers of the
 //! launcher's module doc come from here.
 //!
@@ -47,7 +47,7 @@ fn main() {
         ];
         let q = rel[1].atan2(rel[0]).to_degrees();
         let dist = (rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]).sqrt();
-        if (-4.0..=24.0).contains(&q) {
+        if (-4.0..=22.0).contains(&q) {
             in_window += 1;
         }
         for k in 0..3 {
@@ -89,7 +89,7 @@ fn main() {
         below[k - 1]
     );
     println!(
-        "  inside the return window (q0 -4..+24 deg): {in_window} of {n} ({:.0} %)",
+        "  inside the return window (q0 -4..+22 deg): {in_window} of {n} ({:.0} %)",
         100.0 * in_window as f64 / n as f64
     );
 }

@@ -9,8 +9,8 @@
 //! spread puts the last ones before the near edge) and the apex after the bounce comes
 //! 0.82-0.94 s after launch (10-90 %, median 0.88), 0.06-0.19 m below the shoulder
 //! (0, 0, 1.21), 0.38-0.83 m from it (99 % within 0.79), in front of the arm (q0 = 0
-//! points along +x) at q0 -22..+42 deg, mean (0.57, 0.15, 1.09) m; 64 % of the apexes lie
-//! in the planner's return window q0 -4..+24 deg, the others are hit up to 0.1 s earlier or
+//! points along +x) at q0 -22..+42 deg, mean (0.57, 0.15, 1.09) m; 59 % of the apexes lie
+//! in the planner's return window q0 -4..+22 deg, the others are hit up to 0.1 s earlier or
 //! later on their flight (`cargo run --release -p lbic-sim --example launcher_stats`).
 //! FACTS gives T1 0.85-0.96 s, 0.09-0.19 m below the shoulder, 0.5-0.9 m from it and q0
 //! -33..+30 deg for the paper's 43 balls, and the robot_ball_2022 logs show the

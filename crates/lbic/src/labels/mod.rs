@@ -107,7 +107,8 @@ impl LabelConfig {
         self.sampler
             .validate()
             .map_err(|e| anyhow!("label config `sampler`: {e}"))?;
-        if !(self.launcher_first_plan_s.is_finite() && (0.0..0.5).contains(&self.launcher_first_plan_s))
+        if !(self.launcher_first_plan_s.is_finite()
+            && (0.0..0.5).contains(&self.launcher_first_plan_s))
         {
             return Err(anyhow!(
                 "label config `launcher_first_plan_s` = {} must be within 0..0.5 s",

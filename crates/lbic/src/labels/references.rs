@@ -21,12 +21,12 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use lbic_arm::cylinder::world_from_cylinder;
+use lbic_ball::contact::ContactKind;
+use lbic_core::time::{ns_to_s, s_to_ns};
 use lbic_plan::{
     Interception, InterceptionSet, PlanConfig, Planner, ReferenceSampler, SamplerConfig, Split,
     load_pamy1_interceptions,
 };
-use lbic_ball::contact::ContactKind;
-use lbic_core::time::{ns_to_s, s_to_ns};
 use lbic_runtime::messages::PredictionMsg;
 use lbic_runtime::{PlanningComponent, PlanningParams};
 use lbic_sim::ballworld::{BallWorldParams, simulate_truth};

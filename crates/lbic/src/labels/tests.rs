@@ -172,7 +172,10 @@ fn launcher_references_lie_on_the_true_flights_inside_the_window() {
     assert_eq!(origin.source, "launcher");
     assert_eq!(refs.len(), 6);
     let splits: Vec<_> = refs.iter().map(|r| r.split).collect();
-    assert_eq!(splits.iter().filter(|s| **s == LabelSplit::Train).count(), 4);
+    assert_eq!(
+        splits.iter().filter(|s| **s == LabelSplit::Train).count(),
+        4
+    );
     let (again, _) = launcher_references(&plan, 6, 4, 3, 0.1).unwrap();
     assert_eq!(refs, again);
     let planning = PlanningComponent::new(PlanningParams::default()).unwrap();
@@ -180,8 +183,7 @@ fn launcher_references_lie_on_the_true_flights_inside_the_window() {
     let s = plan.geometry.shoulder_in_world_m;
     let balls = BallWorldParams::default();
     for r in &refs {
-        let master =
-            lbic_core::derive_seed(3, &format!("labels-launcher-{}", r.split.as_str()));
+        let master = lbic_core::derive_seed(3, &format!("labels-launcher-{}", r.split.as_str()));
         let ball = r.pool_index as u64;
         let (point, t_hit) = launcher_interception(&planning, &balls, master, ball)
             .unwrap()
@@ -197,15 +199,18 @@ fn launcher_references_lie_on_the_true_flights_inside_the_window() {
         let rel = [at.x - s[0], at.y - s[1], at.z - s[2]];
         let dist = (rel[0].powi(2) + rel[1].powi(2) + rel[2].powi(2)).sqrt();
         if dist <= planning.params().max_hit_distance_m {
-            let err = ((at.x - point[0]).powi(2)
-                + (at.y - point[1]).powi(2)
-                + (at.z - point[2]).powi(2))
-            .sqrt();
+            let err =
+                ((at.x - point[0]).powi(2) + (at.y - point[1]).powi(2) + (at.z - point[2]).powi(2))
+                    .sqrt();
             assert!(err < 0.005, "ball {ball}: {err} m off the true flight");
         }
         let q0 = (point[1] - s[1]).atan2(point[0] - s[0]);
-        assert!(q0 >= lo - 1e-9 && q0 <= hi + 1e-9 || (t_hit - truth.apex_after_first_bounce().unwrap().0).abs() > 0.099,
-            "q0 {} deg outside the window without the full shift", q0.to_degrees());
+        assert!(
+            q0 >= lo - 1e-9 && q0 <= hi + 1e-9
+                || (t_hit - truth.apex_after_first_bounce().unwrap().0).abs() > 0.099,
+            "q0 {} deg outside the window without the full shift",
+            q0.to_degrees()
+        );
         // The reference ends its first segment at T1 at the interception.
         assert!(r.t_s.last().unwrap() > &r.interception.t_hit_s);
     }

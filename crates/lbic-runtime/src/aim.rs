@@ -1,0 +1,328 @@
+//! Aiming the return (planning, 30 Hz): the DoF3 roll of the blade that sends the ball to
+//! a chosen depth on the opponent's half, from a forecast of the hit and the flight after
+//! it.
+//!
+//! For a planned hit at `p` (world, m) and time `t_hit`, with the predicted ball velocity
+//! there `v_b` and the plan's racket velocity `v_r = sign v_hit (-sin q0, cos q0, 0)`:
+//! 1. the blade normal `n(phi)` for the joint angles `IK(p)` and the roll `phi` about the
+//!    forearm (lbic-arm's [`Racket::pose`]);
+//! 2. the racket law of the planner's model (the simulator's form, FACTS' restitution):
+//!    `u = v_b - v_r`, `u_n+ = -e u_n`, `u_t+ = (1 - mu) u_t`, `v+ = v_r + u+`;
+//! 3. the flight from `p` with `v+` (gravity, drag and the Magnus force of an assumed spin,
+//!    `spin_radps`; RK4 at 5 ms) to the first crossing of the table plane
+//!    `z = top + radius`, checking the net plane on the way.
+//!
+//! The roll is the centre of the longest run of a grid over `roll_range_rad` (0.01 rad
+//! steps) whose forecast returns clear the net and land on the opponent's half: the roll
+//! farthest from both failures (into the net, beyond the end). The run is narrow (about
+//! 0.08 rad at a 5 m/s hit: the return leaves at about 8 m/s, and 0.1 rad moves its
+//! landing by about 0.7 m), so aiming at its centre rather than at a depth keeps the most
+//! margin for the errors of the hit.
+
+use lbic_arm::{ArmGeometry, Racket};
+use lbic_ball::flight::{BallState, rk4_step};
+use lbic_ball::{FlightParams, TableGeometry};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the return aim.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReturnAim {
+    /// Choose the roll by the forecast (true, the default) or by the fall-speed rule
+    /// `roll_per_fall_rad_s_per_m` (false).
+    pub enabled: bool,
+    /// Rolls searched (total, about the forearm), rad ([-0.2, 0.6]).
+    pub roll_range_rad: [f64; 2],
+    /// The controller's held roll (`ControllerParams::racket_roll_rad`), rad: the plan's
+    /// extra roll is the chosen roll minus this.
+    pub held_roll_rad: f64,
+    /// Racket restitution of the forecast (0.78, FACTS).
+    pub racket_restitution: f64,
+    /// Racket tangential friction of the forecast (fraction of the tangential relative
+    /// velocity removed; 0.3).
+    pub racket_friction: f64,
+    /// Spin of the returned ball assumed by the forecast, world, rad/s ([-64, 0, 0]: the
+    /// launcher's nominal backspin, -80 rad/s about x, times the table bounce's
+    /// `spin_keep` 0.8; the racket leaves the spin as it is). The filter does not
+    /// estimate spin (the paper neglects it in the prediction); after the racket reverses
+    /// the flight, this backspin pushes the return down by `km |w x v|`, about 3 m/s^2 at
+    /// 8 m/s, which sends forecasts without it into the net.
+    pub spin_radps: [f64; 3],
+    /// Table and net of the forecast.
+    pub table: TableGeometry,
+    /// Blade of the forecast.
+    pub racket: Racket,
+}
+
+impl Default for ReturnAim {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            roll_range_rad: [-0.2, 0.6],
+            held_roll_rad: crate::controller::DEFAULT_RACKET_ROLL_RAD,
+            racket_restitution: 0.78,
+            racket_friction: 0.3,
+            spin_radps: [-64.0, 0.0, 0.0],
+            table: TableGeometry::default(),
+            racket: Racket::default(),
+        }
+    }
+}
+
+/// Where a forecast return first comes down to the table plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Landing {
+    /// Landing point (x, y), m.
+    pub xy_m: [f64; 2],
+    /// Time of flight from the hit, s.
+    pub flight_s: f64,
+    /// Whether the ball passed over the net (or never reached the net plane).
+    pub clears_net: bool,
+    /// Whether the landing point lies on the opponent's half of the table.
+    pub on_far_half: bool,
+}
+
+/// Longest forecast flight, s.
+const MAX_FLIGHT_S: f64 = 2.0;
+/// Forecast integration step, s.
+const STEP_S: f64 = 0.005;
+/// Roll grid step, rad.
+const ROLL_STEP_RAD: f64 = 0.01;
+
+impl ReturnAim {
+    /// Checks the fields.
+    pub fn validate(&self) -> Result<(), (&'static str, f64, &'static str)> {
+        let [lo, hi] = self.roll_range_rad;
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi && lo >= -1.5 && hi <= 1.5) {
+            return Err((
+                "aim.roll_range_rad",
+                lo,
+                "finite, lower <= upper, within +-1.5 rad",
+            ));
+        }
+        for (f, v) in [
+            ("aim.racket_restitution", self.racket_restitution),
+            ("aim.racket_friction", self.racket_friction),
+        ] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err((f, v, "in [0, 1]"));
+            }
+        }
+        if let Some(w) = self.spin_radps.iter().find(|w| !w.is_finite()) {
+            return Err(("aim.spin_radps", *w, "finite"));
+        }
+        if !(self.held_roll_rad.is_finite() && self.held_roll_rad.abs() <= 1.0) {
+            return Err((
+                "aim.held_roll_rad",
+                self.held_roll_rad,
+                "finite, |roll| <= 1 rad",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The ball's velocity just after the racket: `v_r + u+` of the module's law, for the
+    /// blade normal `n` (unit), the ball's velocity `v_b` and the racket's `v_r`, m/s.
+    pub fn after_racket(&self, n: &[f64; 3], v_b: &[f64; 3], v_r: &[f64; 3]) -> [f64; 3] {
+        let u = [0, 1, 2].map(|i| v_b[i] - v_r[i]);
+        let un = u[0] * n[0] + u[1] * n[1] + u[2] * n[2];
+        [0, 1, 2].map(|i| {
+            let ut = u[i] - un * n[i];
+            v_r[i] - self.racket_restitution * un * n[i] + (1.0 - self.racket_friction) * ut
+        })
+    }
+
+    /// The flight from `p` with velocity `v` and the spin `spin_radps` to the table plane. `None` when it
+    /// does not come down within 2 s.
+    pub fn landing(&self, flight: &FlightParams, p: &[f64; 3], v: &[f64; 3]) -> Option<Landing> {
+        let t = &self.table;
+        let z_land = t.top_z_m + flight.radius_m;
+        let net_y = t.center_xy_m[1];
+        let net_top = t.top_z_m + t.net_height_m + flight.radius_m;
+        let mut s = BallState {
+            p: Vector3::new(p[0], p[1], p[2]),
+            v: Vector3::new(v[0], v[1], v[2]),
+            w: Vector3::new(self.spin_radps[0], self.spin_radps[1], self.spin_radps[2]),
+        };
+        let mut clears_net = true;
+        let mut time = 0.0;
+        while time < MAX_FLIGHT_S {
+            let next = rk4_step(&s, STEP_S, flight);
+            if (s.p.y - net_y) * (next.p.y - net_y) <= 0.0 && next.p.y != s.p.y {
+                let f = (net_y - s.p.y) / (next.p.y - s.p.y);
+                if s.p.z + f * (next.p.z - s.p.z) < net_top {
+                    clears_net = false;
+                }
+            }
+            if next.p.z <= z_land && next.v.z < 0.0 {
+                let f = (s.p.z - z_land) / (s.p.z - next.p.z);
+                let x = s.p.x + f * (next.p.x - s.p.x);
+                let y = s.p.y + f * (next.p.y - s.p.y);
+                let half_w = 0.5 * t.width_m;
+                let far_end = t.center_xy_m[1] + 0.5 * t.length_m;
+                let on_far_half = clears_net
+                    && y > net_y
+                    && y <= far_end
+                    && (x - t.center_xy_m[0]).abs() <= half_w;
+                return Some(Landing {
+                    xy_m: [x, y],
+                    flight_s: time + f * STEP_S,
+                    clears_net,
+                    on_far_half,
+                });
+            }
+            s = next;
+            time += STEP_S;
+        }
+        None
+    }
+
+    /// The forecast landing of a hit at `p` with the ball's velocity `v_b`, the racket's
+    /// velocity `v_r` and the total roll `roll` (rad). `None`: `p` out of reach or no
+    /// landing.
+    pub fn forecast(
+        &self,
+        geom: &ArmGeometry,
+        flight: &FlightParams,
+        p: &[f64; 3],
+        v_b: &[f64; 3],
+        v_r: &[f64; 3],
+        roll: f64,
+    ) -> Option<Landing> {
+        let q = geom.ik_world(p).ok()?;
+        let n = self
+            .racket
+            .pose(geom, &[q[0], q[1], q[2], lbic_arm::REST_Q_RAD[3] + roll])
+            .normal;
+        let v = self.after_racket(&n, v_b, v_r);
+        self.landing(flight, p, &v)
+    }
+
+    /// The total roll for a hit (see the module doc) and its forecast landing; `None` when
+    /// no roll of the range returns the ball onto the opponent's half.
+    pub fn best_roll(
+        &self,
+        geom: &ArmGeometry,
+        flight: &FlightParams,
+        p: &[f64; 3],
+        v_b: &[f64; 3],
+        v_r: &[f64; 3],
+    ) -> Option<(f64, Landing)> {
+        let [lo, hi] = self.roll_range_rad;
+        let n = ((hi - lo) / ROLL_STEP_RAD).round() as usize;
+        let roll = |k: usize| lo + k as f64 * ROLL_STEP_RAD;
+        let good: Vec<bool> = (0..=n)
+            .map(|k| {
+                self.forecast(geom, flight, p, v_b, v_r, roll(k))
+                    .is_some_and(|l| l.on_far_half)
+            })
+            .collect();
+        // The longest run of good rolls: (start, length).
+        let (mut best, mut start) = ((0, 0), None);
+        for (k, &g) in good.iter().chain([false].iter()).enumerate() {
+            match (g, start) {
+                (true, None) => start = Some(k),
+                (false, Some(s0)) => {
+                    if k - s0 > best.1 {
+                        best = (s0, k - s0);
+                    }
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        if best.1 == 0 {
+            return None;
+        }
+        let r = lo + (best.0 as f64 + 0.5 * (best.1 - 1) as f64) * ROLL_STEP_RAD;
+        let l = self.forecast(geom, flight, p, v_b, v_r, r)?;
+        Some((r, l))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_racket_law_reflects_the_normal_and_damps_the_tangent() {
+        let aim = ReturnAim::default();
+        // Racket at rest, normal +y: a ball at (1, -2, 0) leaves at (0.7, 1.56, 0).
+        let v = aim.after_racket(&[0.0, 1.0, 0.0], &[1.0, -2.0, 0.0], &[0.0; 3]);
+        assert!((v[0] - 0.7).abs() < 1e-12 && (v[1] - 1.56).abs() < 1e-12 && v[2] == 0.0);
+        // A moving racket: the same law in its frame (relative -2 - 5 = -7 -> +5.46, + 5).
+        let v = aim.after_racket(&[0.0, 1.0, 0.0], &[0.0, -2.0, 0.0], &[0.0, 5.0, 0.0]);
+        assert!((v[1] - (5.0 + 0.78 * 7.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_vacuum_flight_lands_where_the_parabola_does() {
+        let aim = ReturnAim::default();
+        let flight = FlightParams {
+            kd_per_m: 0.0,
+            km: 0.0,
+            spin_decay_per_s: 0.0,
+            ..FlightParams::default()
+        };
+        let (p, v) = ([0.4, 0.3, 1.1], [0.0, 4.0, 1.5]);
+        let l = aim.landing(&flight, &p, &v).unwrap();
+        let g = flight.g_mps2;
+        let dz = p[2] - (aim.table.top_z_m + flight.radius_m);
+        let t = (v[2] + (v[2] * v[2] + 2.0 * g * dz).sqrt()) / g;
+        // Linear interpolation inside the last 5 ms step: about g dt^2 / 8 = 3e-5 m in z.
+        assert!((l.flight_s - t).abs() < 1e-4, "{} vs {t}", l.flight_s);
+        assert!((l.xy_m[1] - (p[1] + v[1] * t)).abs() < 5e-4);
+        // Apex 1.1 + 1.5^2 / 2g = 1.215 m at y = 0.91, over the net (top 0.9475 + r).
+        assert!(l.clears_net && l.on_far_half, "{l:?}");
+        // Flat and slow: into the net.
+        let low = aim
+            .landing(&flight, &[0.4, 0.3, 0.95], &[0.0, 3.0, -0.5])
+            .unwrap();
+        assert!(!low.on_far_half);
+    }
+
+    #[test]
+    fn the_best_roll_is_the_centre_of_the_rolls_that_return_the_ball() {
+        let aim = ReturnAim::default();
+        let geom = ArmGeometry::default();
+        let flight = FlightParams::default();
+        // A hit in front of the shoulder, ball falling slowly towards the robot.
+        let p = [0.6, 0.1, 1.05];
+        let q0 = (p[1] - geom.shoulder_in_world_m[1]).atan2(p[0] - geom.shoulder_in_world_m[0]);
+        let v_r = [-5.0 * q0.sin(), 5.0 * q0.cos(), 0.0];
+        let v_b = [0.0, -3.5, -0.5];
+        let good = |r: f64| {
+            aim.forecast(&geom, &flight, &p, &v_b, &v_r, r)
+                .is_some_and(|l| l.on_far_half)
+        };
+        let (roll, l) = aim.best_roll(&geom, &flight, &p, &v_b, &v_r).unwrap();
+        assert!(l.on_far_half, "{l:?}");
+        // Walk out from the chosen roll to both failures: equally far (within a grid step).
+        let walk = |dir: f64| {
+            let mut k = 0;
+            while good(roll + dir * (k + 1) as f64 * 0.001) {
+                k += 1;
+            }
+            k as f64 * 0.001
+        };
+        let (down, up) = (walk(-1.0), walk(1.0));
+        assert!(down > 0.02 && up > 0.02, "margins {down} / {up}");
+        assert!((down - up).abs() <= 0.011, "margins {down} / {up}");
+        // Below the run the ball goes into the net, above it beyond the end.
+        let low = aim
+            .forecast(&geom, &flight, &p, &v_b, &v_r, roll - down - 0.01)
+            .unwrap();
+        let high = aim
+            .forecast(&geom, &flight, &p, &v_b, &v_r, roll + up + 0.01)
+            .unwrap();
+        assert!(!low.clears_net || low.xy_m[1] < 1.57, "{low:?}");
+        assert!(high.clears_net && high.xy_m[1] > 2.94, "{high:?}");
+        // A ball nothing can return (the racket moving away from the net): none.
+        let back = [-v_r[0], -v_r[1], 0.0];
+        assert!(
+            aim.best_roll(&geom, &flight, &p, &[0.0, 3.0, 0.0], &back)
+                .is_none()
+        );
+    }
+}
