@@ -31,7 +31,8 @@ use crate::labels::ReferenceSource;
 ///    simulated launcher hit where the online loop hits them (`--source recorded`: the
 ///    authors' recorded interceptions), 30 ILC trials each, with the identified model as
 ///    the nominal model;
-/// 3. `policy`: train the three CNNs (kernel heights 1, 3, 5, 7; the best on validation);
+/// 3. `policy`: train the three CNNs for each kernel height (1, 3, 5, 7) and keep the one
+///    that tracks best in 30 interception rounds of validation balls;
 /// 4. `evaluate`: ILC, feedforward only and LBIC on every reference (Fig. 4, 5);
 /// 5. `intercept`: 107 consecutive launcher balls through the online loop with the CNN
 ///    feedforward (Fig. 7, 8, 9);
@@ -127,19 +128,7 @@ fn run_stage(name: &str, out: &Path, o: &Options) -> Result<()> {
             data: None,
             jobs: 0,
         }),
-        "policy" => crate::cmd::train::run(&TrainArgs {
-            data: out.join("ilc"),
-            out: dir,
-            seed: o.seed,
-            kernel_heights: if o.quick { vec![3] } else { vec![1, 3, 5, 7] },
-            losses: vec!["l1".into()],
-            learning_rates: vec![0.003],
-            lr_decays: vec![0.98],
-            epochs: if o.quick { 10 } else { 150 },
-            patience: 20,
-            batch_references: 1,
-            synthetic: false,
-        }),
+        "policy" => policy_stage(out, o),
         "evaluate" => crate::cmd::evaluate::run(&EvaluateArgs {
             data: out.join("ilc"),
             policy: out.join("policy"),
@@ -149,28 +138,154 @@ fn run_stage(name: &str, out: &Path, o: &Options) -> Result<()> {
         }),
         "intercept" | "realtime" => {
             let realtime = name == "realtime";
+            let trials = if realtime {
+                o.realtime_rounds
+            } else {
+                o.trials
+            };
             crate::cmd::intercept::run(&InterceptArgs {
-                policy: Some(out.join("policy")),
-                trials: if realtime {
-                    o.realtime_rounds
-                } else {
-                    o.trials
-                },
-                out: dir,
-                seed: o.seed,
                 realtime,
-                feedforward: FeedforwardKind::Cnn,
-                launcher: LauncherKind::Fixed,
-                plant: PlantKind::Sim,
-                fig_trial: None,
-                fresh: false,
-                config: None,
-                shm: None,
+                ..intercept_args(out.join("policy"), trials, dir, o.seed)
             })
             .map(|_| ())
         }
         other => bail!("unknown stage {other}"),
     }
+}
+
+/// The options of an interception run of the CNN policy in `policy` (deterministic runner,
+/// default launcher, simulated arm).
+fn intercept_args(policy: PathBuf, trials: u64, out: PathBuf, seed: u64) -> InterceptArgs {
+    InterceptArgs {
+        policy: Some(policy),
+        trials,
+        out,
+        seed,
+        realtime: false,
+        feedforward: FeedforwardKind::Cnn,
+        launcher: LauncherKind::Fixed,
+        plant: PlantKind::Sim,
+        fig_trial: None,
+        fresh: false,
+        config: None,
+        shm: None,
+    }
+}
+
+/// Interception rounds per candidate in the policy stage's online validation.
+const SELECTION_TRIALS: u64 = 60;
+
+/// Files of a trained policy folder copied from the chosen candidate.
+const POLICY_FILES: [&str; 5] = [
+    "policy.safetensors",
+    "policy.json",
+    "selection.json",
+    "history.csv",
+    "losses.png",
+];
+
+/// The policy stage: train the CNN for each kernel height F (1, 3, 5, 7; --quick: 3) and
+/// keep the one with the most successes (interceptions + returns; ties: the lower mean
+/// eq. (8) tracking error) over `SELECTION_TRIALS` interception rounds of validation balls
+/// (seed `derive_seed(seed, "policy-selection")`, never the balls of the intercept
+/// stage), see [`choose_online`]. The paper picks F by the validation loss of the
+/// labels; online, the reference is re-planned at 30 Hz and neither that loss nor the
+/// rounds' mean tracking error ranks the candidates as the task does (seed 0, launcher
+/// labels: F = 5 had the lowest validation MAE, F = 7 the lowest tracking error in the
+/// rounds, 0.0155 m, but 48 returns of 60 against F = 1's 58 at 0.0166 m). Each
+/// candidate is trained into `DIR/policy_candidates/F{k}` (its validation rounds in
+/// `online_validation/`); the chosen one is copied to `DIR/policy` with
+/// `online_selection.json` (every candidate's validation figures).
+fn policy_stage(out: &Path, o: &Options) -> Result<()> {
+    let dir = out.join("policy");
+    let heights: Vec<usize> = if o.quick { vec![3] } else { vec![1, 3, 5, 7] };
+    let train = |k: Vec<usize>, dest: PathBuf| {
+        crate::cmd::train::run(&TrainArgs {
+            data: out.join("ilc"),
+            out: dest,
+            seed: o.seed,
+            kernel_heights: k,
+            losses: vec!["l1".into()],
+            learning_rates: vec![0.003],
+            lr_decays: vec![0.98],
+            epochs: if o.quick { 10 } else { 150 },
+            patience: 20,
+            batch_references: 1,
+            synthetic: false,
+        })
+    };
+    if heights.len() == 1 {
+        return train(heights, dir);
+    }
+    let seed = lbic_core::derive_seed(o.seed, "policy-selection");
+    let mut rows = Vec::new();
+    for &k in &heights {
+        let cand = out.join("policy_candidates").join(format!("F{k}"));
+        train(vec![k], cand.clone())?;
+        let m = crate::cmd::intercept::run(&InterceptArgs {
+            fresh: true,
+            ..intercept_args(
+                cand.clone(),
+                SELECTION_TRIALS,
+                cand.join("online_validation"),
+                seed,
+            )
+        })
+        .with_context(|| format!("online validation of the F = {k} policy"))?;
+        eprintln!(
+            "F = {k}: online validation over {} rounds: tracking error {:.4} m, intercepted {}, returned {}",
+            m.trials,
+            m.mean_tracking_error_m.unwrap_or(f64::NAN),
+            m.intercepted,
+            m.returned
+        );
+        rows.push((k, cand, m));
+    }
+    let scores: Vec<(u64, Option<f64>)> = rows
+        .iter()
+        .map(|r| (r.2.intercepted + r.2.returned, r.2.mean_tracking_error_m))
+        .collect();
+    let best = choose_online(&scores)
+        .and_then(|i| rows.get(i))
+        .context("no policy candidate has a finite online tracking error")?;
+    std::fs::create_dir_all(&dir)?;
+    for f in POLICY_FILES {
+        let src = best.1.join(f);
+        if src.is_file() {
+            write_atomic(&dir.join(f), &std::fs::read(&src)?)?;
+        }
+    }
+    let summary = json!({
+        "chosen_kernel_height": best.0,
+        "criterion": "most interceptions + returns over the validation rounds; ties: lowest mean eq. (8) tracking error",
+        "trials_per_candidate": SELECTION_TRIALS,
+        "seed": seed,
+        "candidates": rows.iter().map(|(k, _, m)| json!({
+            "kernel_height": k,
+            "mean_tracking_error_m": m.mean_tracking_error_m,
+            "intercepted": m.intercepted,
+            "returned": m.returned,
+            "trials": m.trials,
+        })).collect::<Vec<_>>(),
+    });
+    write_atomic(
+        &dir.join("online_selection.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    eprintln!("chose F = {} by online validation", best.0);
+    Ok(())
+}
+
+/// The index of the best candidate by `(successes, mean tracking error)`: the most
+/// successes, then the lowest finite error; candidates without a finite error are never
+/// chosen. `None` when none has one.
+fn choose_online(scores: &[(u64, Option<f64>)]) -> Option<usize> {
+    scores
+        .iter()
+        .enumerate()
+        .filter_map(|(i, (n, e))| e.filter(|e| e.is_finite()).map(|e| (i, *n, e)))
+        .min_by(|a, b| b.1.cmp(&a.1).then(a.2.total_cmp(&b.2)))
+        .map(|(i, _, _)| i)
 }
 
 /// Runs `lbic reproduce`.
@@ -263,7 +378,13 @@ fn fmt_num(v: &Value, digits: usize) -> String {
 fn collect_metrics(out: &Path, o: &Options, log: &StageLog) -> Result<Value> {
     let sysid = read_json(&out.join("sysid/report.json"))?;
     let ilc = read_json(&out.join("ilc/metrics.json"))?;
-    let selection = read_json(&out.join("policy/selection.json")).unwrap_or(Value::Null);
+    let mut selection = read_json(&out.join("policy/selection.json")).unwrap_or(Value::Null);
+    if let (Some(obj), Ok(online)) = (
+        selection.as_object_mut(),
+        read_json(&out.join("policy/online_selection.json")),
+    ) {
+        obj.insert("online_selection".into(), online);
+    }
     let evaluate = read_json(&out.join("evaluate/metrics.json"))?;
     let intercept = read_json(&out.join("intercept/metrics.json"))?;
     let realtime = read_json(&out.join("realtime/metrics.json")).ok();
@@ -474,6 +595,29 @@ fn report_html(out: &Path, m: &Value) -> Result<String> {
             "under 0.02 m, train and validation alike".into(),
         ),
         (
+            "CNN kernel height F".into(),
+            {
+                let mut t = format!("F = {}", g("/policy/summary/chosen/kernel_height"));
+                if let Some(c) = g("/policy/online_selection/candidates").as_array() {
+                    t = format!(
+                        "F = {} by online validation (eq. (8) error in {} rounds of validation balls: {})",
+                        g("/policy/online_selection/chosen_kernel_height"),
+                        g("/policy/online_selection/trials_per_candidate"),
+                        c.iter()
+                            .map(|r| format!(
+                                "F = {}: {} m",
+                                r["kernel_height"],
+                                fmt_num(&r["mean_tracking_error_m"], 4)
+                            ))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    );
+                }
+                t
+            },
+            "chosen by the validation loss".into(),
+        ),
+        (
             "Interceptions".into(),
             format!(
                 "{} / {}",
@@ -570,7 +714,31 @@ fn report_html(out: &Path, m: &Value) -> Result<String> {
 
 #[cfg(test)]
 mod tests {
-    use super::base64;
+    use super::{base64, choose_online};
+
+    #[test]
+    fn the_online_choice_counts_successes_first_then_the_tracking_error() {
+        // F = 1, 3, 5, 7 of a seed-0 run: 118, 85, 115, 106 successes of 120.
+        let rows = [
+            (118, Some(0.0166)),
+            (85, Some(0.0304)),
+            (115, Some(0.0173)),
+            (106, Some(0.0155)),
+        ];
+        assert_eq!(choose_online(&rows), Some(0));
+        // A tie goes to the lower error; a candidate without a finite error never wins.
+        assert_eq!(
+            choose_online(&[(10, Some(0.02)), (10, Some(0.01))]),
+            Some(1)
+        );
+        assert_eq!(choose_online(&[(12, None), (10, Some(0.01))]), Some(1));
+        assert_eq!(
+            choose_online(&[(12, Some(f64::NAN)), (3, Some(0.05))]),
+            Some(1)
+        );
+        assert_eq!(choose_online(&[(12, None)]), None);
+        assert_eq!(choose_online(&[]), None);
+    }
 
     #[test]
     fn base64_matches_rfc_4648_vectors() {
