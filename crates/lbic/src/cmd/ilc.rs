@@ -25,7 +25,8 @@ use crate::progress;
 /// Draws N references from p_ydes (the recorded
 /// interceptions of `pamy1_interceptions.csv` when found, else a built-in distribution;
 /// with `--source launcher`, balls of the simulated launcher hit where the online planner
-/// hits them),
+/// hits them; with `--source online`, the stitched references the online loop makes for
+/// such balls),
 /// learns each one's feedforward input with ILC (Kalman filter on the repeatable
 /// disturbance, Table 1 variances, open loop, DoF3 held by its PID) on the plant, and
 /// writes DIR/refs/ref_NNN{.csv,_history.csv,.json}, DIR/model.json (the nominal model),
@@ -52,10 +53,11 @@ pub struct IlcArgs {
     /// Plant to learn on.
     #[arg(long, value_enum, default_value = "sim")]
     pub plant: PlantKind,
-    /// Where the references' interceptions come from: `recorded` (the authors' 43 samples,
-    /// the paper) or `launcher` (balls of the simulated launcher, hit where `lbic intercept`
-    /// hits them: the distribution of the task played here). Default: `recorded`, or the
-    /// config's `source`.
+    /// Where the references come from: `recorded` (the authors' 43 samples, the paper),
+    /// `launcher` (balls of the simulated launcher, one plan each to where `lbic intercept`
+    /// hits them) or `online` (the same kind of balls through the loop's prediction and
+    /// 30 Hz re-planning: the stitched references `lbic intercept` tracks). Default:
+    /// `recorded`, or the config's `source`.
     #[arg(long, value_enum)]
     pub source: Option<ReferenceSource>,
     /// Label configuration as TOML (fields of `LabelConfig`: references, train_fraction,

@@ -131,7 +131,9 @@ pub fn run(args: &PlanArgs) -> Result<()> {
 
 /// `plan_us`: median microseconds of one full interception plan (segment solves, 100 Hz
 /// sampling through the IK, limit checks) to a paper-like target; `replan_us`: one
-/// re-plan from t = 0.3 s of that plan towards a target moved by 3 cm and 10 ms.
+/// re-plan from t = 0.3 s of that plan towards a target moved by 3 cm and 10 ms;
+/// `aim_roll_us`: the return aim's roll for a hit at that target (81 forecast returns,
+/// `lbic_runtime::aim::ReturnAim::best_roll`), which the 30 Hz planner adds to each plan.
 pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
     let planner = Planner::new(PlanConfig::default())?;
     let target = HitTarget {
@@ -151,8 +153,19 @@ pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
     let replan_s = crate::cmd::bench::median_s(n, || {
         let _ = std::hint::black_box(planner.replan(&plan.cylinder, 0.3, Some(&moved)));
     });
+    let aim = lbic_runtime::aim::ReturnAim::default();
+    let geom = PlanConfig::default().geometry;
+    let flight = lbic_ball::FlightParams::default();
+    let p = target.point_world_m;
+    let q0 = p[1].atan2(p[0]);
+    let v_r = [-5.0 * q0.sin(), 5.0 * q0.cos(), 0.0];
+    let v_b = [0.0, -3.5, -0.3];
+    let aim_s = crate::cmd::bench::median_s(reps.max(1), || {
+        let _ = std::hint::black_box(aim.best_roll(&geom, &flight, &p, &v_b, &v_r));
+    });
     Ok(vec![
         ("plan_us".into(), plan_s * 1e6),
         ("replan_us".into(), replan_s * 1e6),
+        ("aim_roll_us".into(), aim_s * 1e6),
     ])
 }

@@ -27,8 +27,8 @@ use crate::labels::ReferenceSource;
 ///
 /// Stages (each in its own sub-folder, with the outputs of the stage command):
 /// 1. `sysid`: multisine identification of the simulated arm (the nominal model);
-/// 2. `ilc`: 43 references (30 train, 13 validation), by default from balls of the
-///    simulated launcher hit where the online loop hits them (`--source recorded`: the
+/// 2. `ilc`: 43 references (30 train, 13 validation), by default the stitched references
+///    of the online loop for balls of the simulated launcher (`--source recorded`: the
 ///    authors' recorded interceptions), 30 ILC trials each, with the identified model as
 ///    the nominal model;
 /// 3. `policy`: train the three CNNs for each kernel height (1, 3, 5, 7) and keep the one
@@ -60,12 +60,13 @@ pub struct ReproduceArgs {
     /// Rounds on the real-time runner (default 5; --quick: 1; 0 skips the stage).
     #[arg(long)]
     pub realtime_rounds: Option<u64>,
-    /// Where the 43 ILC references come from: `launcher` (default: balls of the simulated
-    /// launcher, hit where the online loop hits them, so that the policy learns the
-    /// references it will meet; the paper likewise drew its references from the balls of
-    /// its own launcher) or `recorded` (the authors' 43 recorded interceptions, for the
-    /// paper's offline figures on the paper's references).
-    #[arg(long, value_enum, default_value = "launcher")]
+    /// Where the 43 ILC references come from: `online` (default: balls of the simulated
+    /// launcher through the loop's prediction and 30 Hz re-planning, so that the policy
+    /// learns the stitched references it will track; the paper likewise drew its
+    /// references from the balls of its own launcher), `launcher` (the same balls, one
+    /// plan each to the true interception) or `recorded` (the authors' 43 recorded
+    /// interceptions, for the paper's offline figures on the paper's references).
+    #[arg(long, value_enum, default_value = "online")]
     pub source: ReferenceSource,
     /// Ignore finished stages in DIR and run everything again.
     #[arg(long)]
@@ -562,7 +563,8 @@ fn report_html(out: &Path, m: &Value) -> Result<String> {
                 g("/ilc/iterations"),
                 match g("/options/source").as_str() {
                     Some("recorded") => "recorded interceptions (the paper's)",
-                    _ => "simulated launcher's balls",
+                    Some("launcher") => "simulated launcher's balls, one plan each",
+                    _ => "online loop's re-planned references for the simulated launcher's balls",
                 }
             ),
             "near-perfect tracking after 30 iterations (20 enough)".into(),

@@ -65,6 +65,12 @@ pub enum ReferenceSource {
     /// return window by `PlanningParams::hit_on_flight`): `p_ydes` of the task actually
     /// played, as the paper built its `p_ydes` from the balls of its own launcher.
     Launcher,
+    /// Balls of the simulated launcher through the online loop's prediction and planning
+    /// (vision noise, EKF, 30 Hz re-plans): each reference is the final stitched reference
+    /// of a round, i.e. exactly what the controller tracks online (the reference does not
+    /// depend on the arm: the paper's "reference trajectories do not depend on the current
+    /// state of the robot").
+    Online,
 }
 
 impl Default for LabelConfig {

@@ -332,5 +332,104 @@ pub fn references_for(
             cfg.seed,
             cfg.launcher_first_plan_s,
         ),
+        ReferenceSource::Online => {
+            online_references(&cfg.plan, cfg.references, cfg.n_train(), cfg.seed)
+        }
     }
+}
+
+/// Rounds tried per requested online reference before giving up (a round without a plan,
+/// e.g. a ball that misses the table, is skipped).
+const ONLINE_TRIES_PER_REFERENCE: usize = 5;
+
+/// Draws `n` references (`n_train` of them training) as the online loop makes them
+/// (`ReferenceSource::Online`): ball `i` of split `s` is ball `i` of the ball world under
+/// `derive_seed(seed, "labels-online-{s}")` (never a ball of `lbic intercept`), played
+/// through one round of the loop (`RoundConfig` with `plan`, the simulated arm under PID
+/// with zero feedforward: the reference does not depend on the arm); the reference is the
+/// round's final stitched reference from its origin `t0`, and the interception its last
+/// target (`T1 = t_hit - t0`).
+pub fn online_references(
+    plan: &PlanConfig,
+    n: usize,
+    n_train: usize,
+    seed: u64,
+) -> Result<(Vec<LabelReference>, ReferenceOrigin)> {
+    let mut round = lbic_runtime::RoundConfig::default();
+    round.planning.plan = *plan;
+    let parts = lbic_runtime::LoopComponents::new(round)
+        .map_err(|e| anyhow::anyhow!("round configuration: {e}"))?;
+    let balls = BallWorldParams::default();
+    let rest = plan.rest_q_rad;
+    let mut out = Vec::with_capacity(n);
+    let mut tried = [0usize; 2];
+    let splits = [
+        (LabelSplit::Train, n_train.min(n)),
+        (LabelSplit::Validation, n - n_train.min(n)),
+    ];
+    for (s, (split, count)) in splits.into_iter().enumerate() {
+        let master = lbic_core::derive_seed(seed, &format!("labels-online-{}", split.as_str()));
+        let mut made = 0;
+        let mut i = 0u64;
+        while made < count {
+            if i as usize >= ONLINE_TRIES_PER_REFERENCE * count {
+                bail!(
+                    "only {made} of {count} {} online rounds made a plan after {i} balls",
+                    split.as_str()
+                );
+            }
+            let ball = i;
+            i += 1;
+            let mut world = crate::cmd::intercept::ball_world(&balls, master, ball)?;
+            let mut plant = crate::cmd::sysid::make_plant(
+                crate::cmd::sysid::PlantKind::Sim,
+                lbic_core::derive_seed(master, &format!("arm{ball}")),
+            )?;
+            let log = lbic_runtime::run_round(
+                &parts,
+                plant.as_mut(),
+                &mut world,
+                Box::new(lbic_core::ZeroFeedforward),
+                None,
+            )
+            .with_context(|| format!("online round of {} ball {ball}", split.as_str()))?;
+            let (Some(t0), Some(last)) = (
+                log.reference_origin_ns(),
+                log.plans.iter().rev().find(|p| p.from_index.is_some()),
+            ) else {
+                continue;
+            };
+            let reference = log.final_reference();
+            if reference.len() < 2 {
+                continue;
+            }
+            let samples = &reference[1..];
+            out.push(LabelReference {
+                index: out.len(),
+                split,
+                interception: Interception {
+                    point_world_m: last.target_point_m,
+                    t_hit_s: ns_to_s(last.target_t_hit_ns - t0),
+                },
+                pool_index: ball as usize,
+                rest_q_rad: rest,
+                t_s: (1..=samples.len()).map(|k| k as f64 * 0.01).collect(),
+                q_des_rad: samples
+                    .iter()
+                    .map(|q| [rest[0] + q[0], rest[1] + q[1], rest[2] + q[2]])
+                    .collect(),
+                y_des: (0..3)
+                    .map(|d| samples.iter().map(|q| q[d]).collect())
+                    .collect(),
+            });
+            made += 1;
+        }
+        tried[s] = i as usize;
+    }
+    let origin = ReferenceOrigin {
+        source: "online".into(),
+        file: None,
+        pool_sizes: tried,
+    };
+    Ok((out, origin))
 }

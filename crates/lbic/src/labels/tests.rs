@@ -215,3 +215,44 @@ fn launcher_references_lie_on_the_true_flights_inside_the_window() {
         assert!(r.t_s.last().unwrap() > &r.interception.t_hit_s);
     }
 }
+
+/// The online source: the requested splits, deterministic, every reference from rest back
+/// to rest, and through its own interception: the forward kinematics of the reference at
+/// `T1` (between two 10 ms samples, interpolated) is the last plan's target point.
+#[test]
+fn online_references_pass_through_their_interceptions() {
+    use crate::labels::references::{LabelSplit, online_references};
+    let plan = lbic_plan::PlanConfig::default();
+    let (refs, origin) = online_references(&plan, 3, 2, 5).unwrap();
+    assert_eq!(origin.source, "online");
+    assert_eq!(refs.len(), 3);
+    assert_eq!(
+        refs.iter().filter(|r| r.split == LabelSplit::Train).count(),
+        2
+    );
+    let (again, _) = online_references(&plan, 3, 2, 5).unwrap();
+    assert_eq!(refs, again);
+    let geom = plan.geometry;
+    for r in &refs {
+        let q = r.t_s.len();
+        assert!((0..3).all(|d| r.y_des[d][0].abs() < 1e-3), "starts at rest");
+        assert!(
+            (0..3).all(|d| r.y_des[d][q - 1].abs() < 1e-6),
+            "ends at rest"
+        );
+        // Sample i is at t = (i + 1) 10 ms.
+        let x = r.interception.t_hit_s / 0.01 - 1.0;
+        let (i, f) = (x.floor() as usize, x - x.floor());
+        let q_at: Vec<f64> = (0..3)
+            .map(|d| (1.0 - f) * r.q_des_rad[i][d] + f * r.q_des_rad[i + 1][d])
+            .collect();
+        let p = geom.fk_world(&[q_at[0], q_at[1], q_at[2]]);
+        let t = r.interception.point_world_m;
+        let err = ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2) + (p[2] - t[2]).powi(2)).sqrt();
+        assert!(
+            err < 0.005,
+            "reference {} misses its target by {err} m",
+            r.index
+        );
+    }
+}
