@@ -32,7 +32,7 @@ use crate::labels::ReferenceSource;
 ///    authors' recorded interceptions), 30 ILC trials each, with the identified model as
 ///    the nominal model;
 /// 3. `policy`: train the three CNNs for each kernel height (1, 3, 5, 7) and keep the one
-///    that tracks best in 30 interception rounds of validation balls;
+///    that plays best (most interceptions + returns) in 60 rounds of validation balls;
 /// 4. `evaluate`: ILC, feedforward only and LBIC on every reference (Fig. 4, 5);
 /// 5. `intercept`: 107 consecutive launcher balls through the online loop with the CNN
 ///    feedforward (Fig. 7, 8, 9);
