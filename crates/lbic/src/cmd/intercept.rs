@@ -157,6 +157,14 @@ pub struct TrialRow {
     pub duration_s: f64,
     /// Per-component timing (real-time runner only).
     pub timing: Option<Vec<TaskTiming>>,
+    /// The ball's first contact (without the racket) is the robot's half of the table: a
+    /// legal incoming ball. A ball that misses the table cannot be hit after its bounce.
+    #[serde(default = "playable_default")]
+    pub playable: bool,
+}
+
+fn playable_default() -> bool {
+    true
 }
 
 /// The summary of a run (metrics.json without the per-trial rows).
@@ -166,6 +174,12 @@ pub struct InterceptMetrics {
     pub trials: u64,
     /// Rounds with a plan.
     pub planned: u64,
+    /// Balls whose first contact is the robot's half of the table (legal incoming balls).
+    pub playable: u64,
+    /// Playable balls the racket touched.
+    pub intercepted_playable: u64,
+    /// Playable balls returned onto the opponent's half.
+    pub returned_playable: u64,
     /// Balls the racket touched.
     pub intercepted: u64,
     /// Balls returned onto the opponent's half.
@@ -195,8 +209,14 @@ fn launcher(kind: LauncherKind) -> LauncherParams {
     }
 }
 
-/// The runtime's ball world for simulated ball `index` (truth with racket contact + vision).
-pub fn ball_world(params: &BallWorldParams, seed: u64, index: u64) -> Result<ContactBallWorld> {
+/// The runtime's ball world for simulated ball `index` (truth with racket contact + vision)
+/// and whether the ball is playable: its first contact without the racket is the robot's
+/// half of the table.
+pub fn ball_world(
+    params: &BallWorldParams,
+    seed: u64,
+    index: u64,
+) -> Result<(ContactBallWorld, bool)> {
     let ball = simulate_ball(params, seed, index, None)
         .with_context(|| format!("simulating ball {index}"))?;
     let meas = ball
@@ -205,8 +225,12 @@ pub fn ball_world(params: &BallWorldParams, seed: u64, index: u64) -> Result<Con
         .map(|s| TimedMeasurement::from_seconds(s.t_s, s.available_s, s.p_m))
         .collect();
     let t = &ball.truth;
-    ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas)
-        .map_err(|e| anyhow::anyhow!("ball {index}: {e}"))
+    let playable = t.events.first().is_some_and(|e| {
+        e.kind == lbic_ball::contact::ContactKind::Table && e.before.p.y < t.table.center_xy_m[1]
+    });
+    let world = ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas)
+        .map_err(|e| anyhow::anyhow!("ball {index}: {e}"))?;
+    Ok((world, playable))
 }
 
 /// Eq. (8) over a round: mean distance between the end effector of the final reference and
@@ -232,7 +256,13 @@ pub fn round_tracking_error_m(log: &RoundLog, geom: &ArmGeometry, rest: &[f64; 4
     (n > 0).then(|| sum / n as f64)
 }
 
-fn row_of(trial: u64, log: &RoundLog, geom: &ArmGeometry, rest: &[f64; 4]) -> TrialRow {
+fn row_of(
+    trial: u64,
+    log: &RoundLog,
+    geom: &ArmGeometry,
+    rest: &[f64; 4],
+    playable: bool,
+) -> TrialRow {
     let o = &log.outcome;
     TrialRow {
         trial,
@@ -249,6 +279,7 @@ fn row_of(trial: u64, log: &RoundLog, geom: &ArmGeometry, rest: &[f64; 4]) -> Tr
         feedforward_failures: o.feedforward_failures,
         duration_s: o.duration_s,
         timing: None,
+        playable,
     }
 }
 
@@ -312,11 +343,11 @@ fn trials_csv(rows: &[TrialRow]) -> String {
     let f = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6}"));
     let p = |v: Option<[f64; 3]>, i: usize| v.map_or(String::new(), |x| format!("{:.4}", x[i]));
     let mut s = String::from(
-        "trial,planned,intercepted,returned,distance_m,tracking_error_m,ee_to_target_m,plans,t_hit_s,target_x_m,target_y_m,target_z_m,landing_x_m,landing_y_m,feedforward_failures\n",
+        "trial,planned,intercepted,returned,distance_m,tracking_error_m,ee_to_target_m,plans,t_hit_s,target_x_m,target_y_m,target_z_m,landing_x_m,landing_y_m,feedforward_failures,playable\n",
     );
     for r in rows {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.trial,
             u8::from(r.planned),
             u8::from(r.intercepted),
@@ -331,7 +362,8 @@ fn trials_csv(rows: &[TrialRow]) -> String {
             p(r.target_m, 2),
             p(r.landing_m, 0),
             p(r.landing_m, 1),
-            r.feedforward_failures
+            r.feedforward_failures,
+            u8::from(r.playable)
         ));
     }
     s
@@ -438,7 +470,7 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
     pb.set_position(rows.len() as u64);
     let t_wall = std::time::Instant::now();
     for i in rows.len() as u64..args.trials {
-        let mut world = ball_world(&bw, ball_seed, i)?;
+        let (mut world, playable) = ball_world(&bw, ball_seed, i)?;
         let mut plant = make_plant(args.plant, derive_seed(args.seed, &format!("arm{i}")))?;
         let ff = make_feedforward(args.feedforward, policy.as_ref())?;
         let plant_ref = plant.as_mut();
@@ -469,7 +501,7 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
                 None,
             )
         };
-        let mut row = row_of(i, &log, &geom, &rest);
+        let mut row = row_of(i, &log, &geom, &rest, playable);
         row.timing = timing;
         let wanted = match args.fig_trial {
             Some(k) => k == i,
@@ -492,6 +524,9 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
     let metrics = InterceptMetrics {
         trials: rows.len() as u64,
         planned: count(&|r| r.planned),
+        playable: count(&|r| r.playable),
+        intercepted_playable: count(&|r| r.playable && r.intercepted),
+        returned_playable: count(&|r| r.playable && r.returned),
         intercepted: count(&|r| r.intercepted),
         returned: count(&|r| r.returned),
         mean_distance_m: mean_of(rows.iter().filter_map(|r| r.distance_m)),
@@ -507,6 +542,9 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
         "trials": metrics.trials,
         "intercepted": metrics.intercepted,
         "returned": metrics.returned,
+        "playable": metrics.playable,
+        "intercepted_playable": metrics.intercepted_playable,
+        "returned_playable": metrics.returned_playable,
         "mean_distance_m": metrics.mean_distance_m,
         "mean_tracking_error_m": metrics.mean_tracking_error_m,
         "paper": {
@@ -517,6 +555,7 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
         },
         "definitions": {
             "intercepted": "the racket blade (0.149 x 0.188 m) touched the ball",
+            "playable": "balls whose first contact (without the racket) is the robot's half of the table; the launcher's recorded spread sends a few past the table's near edge, and those cannot be hit after a bounce",
             "returned": "the ball's first table contact after the hit lies beyond the net (y > net_y_m)",
             "mean_distance_m": "planned interception point vs the ball centre at the racket contact, over intercepted balls",
             "mean_tracking_error_m": "eq. (8) over the round: mean end-effector distance between the final stitched reference and the arm, over planned rounds",
@@ -541,12 +580,15 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
         )?;
     }
     crate::emit(&format!(
-        "{} trials ({}): planned {}, intercepted {}, returned {}; mean distance (plan vs ball at the hit) {} m, mean eq. (8) tracking error {} m; wrote {}/{{metrics.json,trials.csv,fig7_joint_tracking.png,fig8_round.png,fig9_distance_errors.png}}",
+        "{} trials ({}): planned {}, intercepted {}, returned {} ({} playable: intercepted {}, returned {}); mean distance (plan vs ball at the hit) {} m, mean eq. (8) tracking error {} m; wrote {}/{{metrics.json,trials.csv,fig7_joint_tracking.png,fig8_round.png,fig9_distance_errors.png}}",
         metrics.trials,
         metrics.feedforward,
         metrics.planned,
         metrics.intercepted,
         metrics.returned,
+        metrics.playable,
+        metrics.intercepted_playable,
+        metrics.returned_playable,
         metrics
             .mean_distance_m
             .map_or("-".into(), |v| format!("{v:.4}")),
@@ -816,4 +858,29 @@ fn fig9(path: &Path, rows: &[TrialRow]) -> Result<()> {
         1,
         (1000, 520),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ball_is_playable_when_it_first_bounces_on_the_robots_half() {
+        let bw = BallWorldParams::default();
+        let (_, playable) = ball_world(&bw, 7, 0).unwrap();
+        assert!(
+            playable,
+            "the default launcher's nominal ball lands on the table"
+        );
+        // Launched too fast and flat, the ball flies past the table's near edge.
+        let mut fast = bw;
+        fast.launcher.velocity_mps = [0.0, -9.0, 2.6];
+        let (_, playable) = ball_world(&fast, 7, 0).unwrap();
+        assert!(!playable);
+        // Too slow: the first contact is the opponent's half (or the net).
+        let mut slow = bw;
+        slow.launcher.velocity_mps = [0.0, -1.5, 1.0];
+        let (_, playable) = ball_world(&slow, 7, 0).unwrap();
+        assert!(!playable);
+    }
 }

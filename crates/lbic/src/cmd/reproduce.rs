@@ -356,11 +356,14 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
     write_atomic(&args.out.join("report.html"), html.as_bytes())?;
     let g = |p: &str| metrics.pointer(p).cloned().unwrap_or(Value::Null);
     crate::emit(&format!(
-        "reproduce: intercepted {} / {}, returned {} / {}, mean distance {} m, mean tracking error {} m; LBIC {} / {} m (train / validation); robot time {:.2} h; wrote {}/{{report.html,metrics.json}}",
+        "reproduce: intercepted {} / {}, returned {} / {} ({} playable balls: intercepted {}, returned {}), mean distance {} m, mean tracking error {} m; LBIC {} / {} m (train / validation); robot time {:.2} h; wrote {}/{{report.html,metrics.json}}",
         g("/intercept/intercepted"),
         g("/intercept/trials"),
         g("/intercept/returned"),
         g("/intercept/trials"),
+        g("/intercept/playable"),
+        g("/intercept/intercepted_playable"),
+        g("/intercept/returned_playable"),
         fmt_num(&g("/intercept/mean_distance_m"), 4),
         fmt_num(&g("/intercept/mean_tracking_error_m"), 4),
         fmt_num(&g("/evaluate/lbic_train_m"), 4),
@@ -622,15 +625,23 @@ fn report_html(out: &Path, m: &Value) -> Result<String> {
         (
             "Interceptions".into(),
             format!(
-                "{} / {}",
+                "{} / {} ({} / {} of the balls that bounce on the robot's half)",
                 g("/intercept/intercepted"),
-                g("/intercept/trials")
+                g("/intercept/trials"),
+                g("/intercept/intercepted_playable"),
+                g("/intercept/playable")
             ),
             "60 / 60".into(),
         ),
         (
             "Returns onto the opponent's half".into(),
-            format!("{} / {}", g("/intercept/returned"), g("/intercept/trials")),
+            format!(
+                "{} / {} ({} / {} of the balls that bounce on the robot's half)",
+                g("/intercept/returned"),
+                g("/intercept/trials"),
+                g("/intercept/returned_playable"),
+                g("/intercept/playable")
+            ),
             "107 / 107 (feedback-policy RL: 96 %)".into(),
         ),
         (

@@ -346,7 +346,8 @@ const ONLINE_TRIES_PER_REFERENCE: usize = 5;
 /// (`ReferenceSource::Online`): ball `i` of split `s` is ball `i` of the ball world under
 /// `derive_seed(seed, "labels-online-{s}")` (never a ball of `lbic intercept`), played
 /// through one round of the loop (`RoundConfig` with `plan`, the simulated arm under PID
-/// with zero feedforward: the reference does not depend on the arm); the reference is the
+/// with zero feedforward: the reference does not depend on the arm; balls that miss the
+/// robot's half of the table are skipped); the reference is the
 /// round's final stitched reference from its origin `t0`, and the interception its last
 /// target (`T1 = t_hit - t0`).
 pub fn online_references(
@@ -380,7 +381,10 @@ pub fn online_references(
             }
             let ball = i;
             i += 1;
-            let mut world = crate::cmd::intercept::ball_world(&balls, master, ball)?;
+            let (mut world, playable) = crate::cmd::intercept::ball_world(&balls, master, ball)?;
+            if !playable {
+                continue;
+            }
             let mut plant = crate::cmd::sysid::make_plant(
                 crate::cmd::sysid::PlantKind::Sim,
                 lbic_core::derive_seed(master, &format!("arm{ball}")),
