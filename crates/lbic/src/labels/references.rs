@@ -241,6 +241,48 @@ pub fn launcher_interception(
     Ok(Some((point, ns_to_s(t_hit_ns))))
 }
 
+/// Draws the references of both splits ball by ball: `n_train.min(n)` training and the
+/// rest validation references; the balls of split `s` are numbered 0, 1, ... under the
+/// master seed `derive_seed(seed, "{stream}-{s}")`, and `make(split, master, ball)` turns
+/// one into a reference (`None`: skipped). Fails after `tries` balls per requested
+/// reference. Returns the references (indices in order) and the balls tried per split.
+fn draw_per_split(
+    n: usize,
+    n_train: usize,
+    seed: u64,
+    stream: &str,
+    tries: usize,
+    mut make: impl FnMut(LabelSplit, u64, u64) -> Result<Option<LabelReference>>,
+) -> Result<(Vec<LabelReference>, [usize; 2])> {
+    let mut out: Vec<LabelReference> = Vec::with_capacity(n);
+    let mut tried = [0usize; 2];
+    let splits = [
+        (LabelSplit::Train, n_train.min(n)),
+        (LabelSplit::Validation, n - n_train.min(n)),
+    ];
+    for (s, (split, count)) in splits.into_iter().enumerate() {
+        let master = lbic_core::derive_seed(seed, &format!("{stream}-{}", split.as_str()));
+        let mut made = 0;
+        let mut ball = 0u64;
+        while made < count {
+            if ball as usize >= tries * count {
+                bail!(
+                    "only {made} of {count} {} references ({stream}) after {ball} balls",
+                    split.as_str()
+                );
+            }
+            if let Some(mut r) = make(split, master, ball)? {
+                r.index = out.len();
+                out.push(r);
+                made += 1;
+            }
+            ball += 1;
+        }
+        tried[s] = ball as usize;
+    }
+    Ok((out, tried))
+}
+
 /// Draws `n` references (`n_train` of them training) from balls of the simulated
 /// launcher (`ReferenceSource::Launcher`): ball `i` of split `s` is ball `i` of the ball
 /// world under `derive_seed(seed, "labels-launcher-{s}")`, so the two splits and the
@@ -262,46 +304,32 @@ pub fn launcher_references(
     })
     .context("planning parameters of the launcher references")?;
     let balls = BallWorldParams::default();
-    let mut out = Vec::with_capacity(n);
-    let mut tried = [0usize; 2];
-    let splits = [
-        (LabelSplit::Train, n_train.min(n)),
-        (LabelSplit::Validation, n - n_train.min(n)),
-    ];
-    for (s, (split, count)) in splits.into_iter().enumerate() {
-        let master = lbic_core::derive_seed(seed, &format!("labels-launcher-{}", split.as_str()));
-        let mut made = 0;
-        let mut i = 0u64;
-        while made < count {
-            if i as usize >= LAUNCHER_TRIES_PER_REFERENCE * count {
-                bail!(
-                    "only {made} of {count} {} launcher balls could be planned after {i} balls",
-                    split.as_str()
-                );
-            }
-            let ball = i;
-            i += 1;
+    let (out, tried) = draw_per_split(
+        n,
+        n_train,
+        seed,
+        "labels-launcher",
+        LAUNCHER_TRIES_PER_REFERENCE,
+        |split, master, ball| {
             let Some((point, t_hit)) = launcher_interception(&planning, &balls, master, ball)?
             else {
-                continue;
+                return Ok(None);
             };
             let interception = Interception {
                 point_world_m: point,
                 t_hit_s: t_hit - first_plan_s,
             };
             let Ok(p) = planner.plan(&interception.target()) else {
-                continue;
+                return Ok(None);
             };
             let sampled = lbic_plan::SampledReference {
                 pool_index: ball as usize,
                 interception,
                 plan: p,
             };
-            out.push(lift(out.len(), split, ball as usize, &sampled));
-            made += 1;
-        }
-        tried[s] = i as usize;
-    }
+            Ok(Some(lift(0, split, ball as usize, &sampled)))
+        },
+    )?;
     let origin = ReferenceOrigin {
         source: "launcher".into(),
         file: None,
@@ -362,28 +390,16 @@ pub fn online_references(
         .map_err(|e| anyhow::anyhow!("round configuration: {e}"))?;
     let balls = BallWorldParams::default();
     let rest = plan.rest_q_rad;
-    let mut out = Vec::with_capacity(n);
-    let mut tried = [0usize; 2];
-    let splits = [
-        (LabelSplit::Train, n_train.min(n)),
-        (LabelSplit::Validation, n - n_train.min(n)),
-    ];
-    for (s, (split, count)) in splits.into_iter().enumerate() {
-        let master = lbic_core::derive_seed(seed, &format!("labels-online-{}", split.as_str()));
-        let mut made = 0;
-        let mut i = 0u64;
-        while made < count {
-            if i as usize >= ONLINE_TRIES_PER_REFERENCE * count {
-                bail!(
-                    "only {made} of {count} {} online rounds made a plan after {i} balls",
-                    split.as_str()
-                );
-            }
-            let ball = i;
-            i += 1;
+    let (out, tried) = draw_per_split(
+        n,
+        n_train,
+        seed,
+        "labels-online",
+        ONLINE_TRIES_PER_REFERENCE,
+        |split, master, ball| {
             let (mut world, playable) = crate::cmd::intercept::ball_world(&balls, master, ball)?;
             if !playable {
-                continue;
+                return Ok(None);
             }
             let mut plant = crate::cmd::sysid::make_plant(
                 crate::cmd::sysid::PlantKind::Sim,
@@ -401,15 +417,15 @@ pub fn online_references(
                 log.reference_origin_ns(),
                 log.plans.iter().rev().find(|p| p.from_index.is_some()),
             ) else {
-                continue;
+                return Ok(None);
             };
             let reference = log.final_reference();
             if reference.len() < 2 {
-                continue;
+                return Ok(None);
             }
             let samples = &reference[1..];
-            out.push(LabelReference {
-                index: out.len(),
+            Ok(Some(LabelReference {
+                index: 0,
                 split,
                 interception: Interception {
                     point_world_m: last.target_point_m,
@@ -425,11 +441,9 @@ pub fn online_references(
                 y_des: (0..3)
                     .map(|d| samples.iter().map(|q| q[d]).collect())
                     .collect(),
-            });
-            made += 1;
-        }
-        tried[s] = i as usize;
-    }
+            }))
+        },
+    )?;
     let origin = ReferenceOrigin {
         source: "online".into(),
         file: None,
