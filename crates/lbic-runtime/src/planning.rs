@@ -412,11 +412,11 @@ impl PlanningComponent {
     /// speed moves the ball by `0.24 x 0.1^2 / 2 = 1.2 mm` over 0.1 s.
     /// Returns (point, world m; time, ns).
     pub fn hit_on_flight(&self, pred: &PredictionMsg) -> ([f64; 3], TimeNs) {
-        const G: f64 = 9.802;
         const GRID_S: f64 = 1e-3;
+        let g = FlightParams::default().g_mps2;
         let (a, v) = (pred.apex_m, pred.apex_v_mps);
         let s = self.params.plan.geometry.shoulder_in_world_m;
-        let at = |d: f64| [a[0] + v[0] * d, a[1] + v[1] * d, a[2] - 0.5 * G * d * d];
+        let at = |d: f64| [a[0] + v[0] * d, a[1] + v[1] * d, a[2] - 0.5 * g * d * d];
         let [lo, hi] = self.params.q0_window_rad;
         let r_max = self.params.max_hit_distance_m;
         // Violation of the window (as an arc at the hit's distance) and of the reach, m.
