@@ -557,7 +557,7 @@ fn report_html(out: &Path, m: &Value) -> Result<String> {
         (
             "ILC: mean eq. (8) error, first &rarr; last trial".into(),
             format!(
-                "{} &rarr; {} m (train {} / validation {}; {} references x {} trials; references from the {})",
+                "{} &rarr; {} m (train {} / validation {}; {} references x {} trials; {})",
                 n("/ilc/ilc_error_first_m", 4),
                 n("/ilc/ilc_error_final_m", 4),
                 n("/ilc/ilc_error_final_train_m", 4),
@@ -565,9 +565,10 @@ fn report_html(out: &Path, m: &Value) -> Result<String> {
                 g("/ilc/references"),
                 g("/ilc/iterations"),
                 match g("/options/source").as_str() {
-                    Some("recorded") => "recorded interceptions (the paper's)",
-                    Some("launcher") => "simulated launcher's balls, one plan each",
-                    _ => "online loop's re-planned references for the simulated launcher's balls",
+                    Some("recorded") => "references to the recorded interceptions (the paper's)",
+                    Some("launcher") => "one plan each to balls of the simulated launcher",
+                    _ =>
+                        "the online loop's re-planned references for balls of the simulated launcher",
                 }
             ),
             "near-perfect tracking after 30 iterations (20 enough)".into(),
@@ -605,13 +606,15 @@ fn report_html(out: &Path, m: &Value) -> Result<String> {
                 let mut t = format!("F = {}", g("/policy/summary/chosen/kernel_height"));
                 if let Some(c) = g("/policy/online_selection/candidates").as_array() {
                     t = format!(
-                        "F = {} by online validation (eq. (8) error in {} rounds of validation balls: {})",
+                        "F = {} by online validation (interceptions + returns and eq. (8) error in {} rounds of validation balls: {})",
                         g("/policy/online_selection/chosen_kernel_height"),
                         g("/policy/online_selection/trials_per_candidate"),
                         c.iter()
                             .map(|r| format!(
-                                "F = {}: {} m",
+                                "F = {}: {} + {}, {} m",
                                 r["kernel_height"],
+                                r["intercepted"],
+                                r["returned"],
                                 fmt_num(&r["mean_tracking_error_m"], 4)
                             ))
                             .collect::<Vec<_>>()
