@@ -14,10 +14,9 @@
 //!
 //! The roll is the centre of the longest run of a grid over `roll_range_rad` (0.01 rad
 //! steps) whose forecast returns clear the net and land on the opponent's half: the roll
-//! farthest from both failures (into the net, beyond the end). The run is narrow (about
-//! 0.08 rad at a 5 m/s hit: the return leaves at about 8 m/s, and 0.1 rad moves its
-//! landing by about 0.7 m), so aiming at its centre rather than at a depth keeps the most
-//! margin for the errors of the hit.
+//! farthest from both failures (into the net, beyond the end). The run is narrow (0.11 rad
+//! for the hit of this module's test, 5 m/s, the return leaving at about 8 m/s), so aiming
+//! at its centre rather than at a depth keeps the most margin for the errors of the hit.
 
 use lbic_arm::{ArmGeometry, Racket};
 use lbic_ball::flight::{BallState, rk4_step};
