@@ -438,7 +438,7 @@ impl PlanningComponent {
                     if v1 < best_v {
                         (best_d, best_v) = (d1, v1);
                     }
-                    if !feasible(d1) {
+                    if v1 > 0.0 {
                         continue;
                     }
                     // The edge between the infeasible grid point before and d1.

@@ -1,4 +1,4 @@
-//! Where the launcher's balls go: over 300 seeded balls, how many bounce on the table,
+//! Where the launcher's balls go: over 300 seeded balls, how many bounce on the robot's half of the table,
 //! the apex after the bounce (time, position, q0 and distance from the shoulder) and the
 //! share inside the planner's return window (q0 -4..+22 deg, lbic-runtime's
 //! `PlanningParams::q0_window_rad`). The numbers of the
@@ -8,7 +8,6 @@
 //! (launch position, m, and velocity, m/s; default: the default launcher).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use lbic_ball::contact::ContactKind;
 use lbic_sim::ballworld::{BallWorldParams, simulate_truth};
 
 fn main() {
@@ -31,12 +30,11 @@ fn main() {
         let mut r_t = lbic_core::rng_for(7, &format!("ball{i}/truth"));
         let launch = params.launcher.sample(&mut r_l);
         let truth = simulate_truth(&launch, &params.truth, None, &mut r_t).unwrap();
-        let first = truth.events.first().unwrap();
-        if first.kind != ContactKind::Table {
+        if !truth.first_contact_on_robot_half() {
             off_table += 1;
             continue;
         }
-        bounce_y.push(first.before.p.y);
+        bounce_y.push(truth.events[0].before.p.y);
         let Some((ta, s)) = truth.apex_after_first_bounce() else {
             continue;
         };
@@ -64,7 +62,7 @@ fn main() {
     }
     let pct = |v: &[f64], p: usize| v[(v.len() - 1) * p / 100];
     println!(
-        "{n} balls: {} bounce on the table (first contact elsewhere: {off_table}), bounce y {:.2}..{:.2} m",
+        "{n} balls: {} bounce on the robot's half of the table (first contact elsewhere: {off_table}), bounce y {:.2}..{:.2} m",
         n - off_table,
         bounce_y[0],
         bounce_y[bounce_y.len() - 1]

@@ -147,6 +147,16 @@ impl TruthTrajectory {
         })
     }
 
+    /// Whether the ball's first contact is the table on the robot's half (`y` below the
+    /// net plane, the table's centre line): a legal incoming ball, one that can be hit
+    /// after its bounce.
+    pub fn first_contact_on_robot_half(&self) -> bool {
+        self.events.first().is_some_and(|e| {
+            e.kind == lbic_ball::contact::ContactKind::Table
+                && e.before.p.y < self.table.center_xy_m[1]
+        })
+    }
+
     /// The first table contact.
     pub fn first_bounce(&self) -> Option<&ContactEvent> {
         self.events

@@ -225,9 +225,7 @@ pub fn ball_world(
         .map(|s| TimedMeasurement::from_seconds(s.t_s, s.available_s, s.p_m))
         .collect();
     let t = &ball.truth;
-    let playable = t.events.first().is_some_and(|e| {
-        e.kind == lbic_ball::contact::ContactKind::Table && e.before.p.y < t.table.center_xy_m[1]
-    });
+    let playable = t.first_contact_on_robot_half();
     let world = ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas)
         .map_err(|e| anyhow::anyhow!("ball {index}: {e}"))?;
     Ok((world, playable))

@@ -21,7 +21,6 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use lbic_arm::cylinder::world_from_cylinder;
-use lbic_ball::contact::ContactKind;
 use lbic_core::time::{ns_to_s, s_to_ns};
 use lbic_plan::{
     Interception, InterceptionSet, PlanConfig, Planner, ReferenceSampler, SamplerConfig, Split,
@@ -83,7 +82,8 @@ pub struct ReferenceOrigin {
     pub source: String,
     /// The data file used, if any.
     pub file: Option<String>,
-    /// Reachable interceptions in the training / validation pools.
+    /// Training / validation pools: reachable interceptions (recorded, built-in), or the
+    /// balls tried to make the references (launcher, online).
     pub pool_sizes: [usize; 2],
 }
 
@@ -211,7 +211,7 @@ const LAUNCHER_TRIES_PER_REFERENCE: usize = 20;
 /// The interception the online planner would choose for one simulated launcher ball:
 /// the true apex after the first table bounce, moved along the flight into the return
 /// window by [`PlanningComponent::hit_on_flight`]. `None` when the ball's first contact
-/// is not the table or it has no apex after the bounce. Returns (point, world m; time
+/// is not the robot's half of the table or it has no apex after the bounce. Returns (point, world m; time
 /// from the launch, s).
 pub fn launcher_interception(
     planning: &PlanningComponent,
@@ -224,7 +224,7 @@ pub fn launcher_interception(
     let launch = balls.launcher.sample(&mut r_l);
     let truth = simulate_truth(&launch, &balls.truth, None, &mut r_t)
         .context("simulating a launcher ball")?;
-    if truth.events.first().map(|e| e.kind) != Some(ContactKind::Table) {
+    if !truth.first_contact_on_robot_half() {
         return Ok(None);
     }
     let Some((t_apex_s, apex)) = truth.apex_after_first_bounce() else {
