@@ -77,6 +77,13 @@ pub trait Plant {
 
     /// A short human-readable name (for reports).
     fn name(&self) -> String;
+
+    /// Ends the run: a hardware plant ramps its muscles down to their minimum pressures
+    /// and closes its link (dropping it does the same, without the error). Idempotent;
+    /// after it, `step` and `reset` fail. The default (simulated plants) does nothing.
+    fn shutdown(&mut self) -> Result<(), PlantError> {
+        Ok(())
+    }
 }
 
 /// Checks that every component of `u` is finite.

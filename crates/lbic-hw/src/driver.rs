@@ -1,0 +1,775 @@
+//! The Pamy2 driver: [`lbic_core::Plant`] over UDP.
+//!
+//! An exchange thread sends one command telegram per exchange period (2 ms, 500 Hz) and
+//! reads the robot's replies in between (socket read timeouts up to the next due time, so
+//! a silent robot never blocks it). The 100 Hz `step` sets the command that the thread
+//! repeats until the next `step`, waits on the wall clock for the end of its 10 ms period
+//! and returns the latest observation.
+//!
+//! Phases of the exchange: connecting (minimum pressures until the first valid reply,
+//! `timing.connect_timeout_ms`), ramps to the anchors (`reset`: `timing.startup_ramp_s`
+//! the first time, `timing.reset_ramp_s` later, then `timing.settle_s`), running, and on
+//! every exit (a supervisor trip, the stop flag, [`Pamy2Driver::finish`], `shutdown` or
+//! `Drop`) a linear ramp from the last commanded pressures to the minimum pressures over
+//! `timing.stop_ramp_s`, held for `timing.hold_min_s`, after which the thread ends.
+//!
+//! The [`Supervisor`] sees every datagram, every exchange tick and every command;
+//! [`LinkStats`] counts what went over the link.
+//!
+//! `reset` ramps the pressures back to the anchors; it has no posture controller (a
+//! closed loop on the joint angles that brings the arm to rest), which is still to be built.
+
+use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use lbic_core::{CONTROL_PERIOD_NS, NUM_DOFS, Observation, Plant, PlantError, PlantStats, TimeNs};
+use serde::Serialize;
+
+use crate::config::{ConfigError, RobotConfig};
+use crate::supervisor::{
+    Decision, Event, Reading, StopReason, Supervisor, SupervisorParams, SupervisorState,
+};
+use crate::telegram::{CommandEncoder, REPLY_LEN, Reply};
+
+/// Counters of the link, since connection.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct LinkStats {
+    /// Command telegrams sent.
+    pub sent: u64,
+    /// Valid reply telegrams received (duplicates included).
+    pub received: u64,
+    /// Replies missing, from gaps in the reply's telegram index (assumes +1 per reply).
+    pub lost: u64,
+    /// Exchange periods in which no valid reply arrived.
+    pub missed_periods: u64,
+    /// Replies whose telegram index repeated the previous one.
+    pub duplicates: u64,
+    /// Datagrams that were not a 460-byte reply.
+    pub malformed: u64,
+    /// Exchange ticks that started more than `timing.late_after_us` after their due time
+    /// (skipped ticks included).
+    pub late: u64,
+    /// Largest lateness of an exchange tick, us.
+    pub max_lateness_us: u64,
+    /// Largest gap between two valid replies, us.
+    pub max_reply_gap_us: u64,
+    /// 100 Hz steps that started after their period had already ended.
+    pub late_steps: u64,
+}
+
+/// Why the driver could not start.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HwError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The address does not resolve.
+    #[error("robot address `{address}` does not resolve: {reason}")]
+    Resolve {
+        /// The address.
+        address: String,
+        /// Why.
+        reason: String,
+    },
+    /// A socket operation failed.
+    #[error("UDP socket ({what}): {reason}")]
+    Socket {
+        /// The operation.
+        what: String,
+        /// The operating system's message.
+        reason: String,
+    },
+    /// The robot was stopped before the driver was ready (for example, it never replied).
+    #[error("robot stopped during start-up: {0}")]
+    Stopped(StopReason),
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    /// Why the exchange ended ([`StopReason::Shutdown`] for a normal end).
+    pub stop: StopReason,
+    /// Time from the driver's start to the stop, s.
+    pub stopped_after_s: f64,
+    /// Counters of the link.
+    pub link: LinkStats,
+    /// Counters of the plant seam (steps, clipped and refused commands).
+    #[serde(serialize_with = "plant_stats_json")]
+    pub plant: PlantStats,
+    /// Whether the minimum pressures were commanded before the exchange ended.
+    pub reached_minimum: bool,
+}
+
+fn plant_stats_json<S: serde::Serializer>(p: &PlantStats, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeStruct;
+    let mut st = s.serialize_struct("PlantStats", 3)?;
+    st.serialize_field("steps", &p.steps)?;
+    st.serialize_field("clipped", &p.clipped)?;
+    st.serialize_field("refused", &p.refused)?;
+    st.end()
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Phase {
+    /// Minimum pressures: until the first valid reply, then until the first `reset`.
+    Connecting,
+    /// Linear ramp, then `Run` holding `to`.
+    Ramp {
+        from: [[f64; 2]; NUM_DOFS],
+        to: [[f64; 2]; NUM_DOFS],
+        t0: TimeNs,
+        dur: TimeNs,
+    },
+    /// The latest command (`Inner::target`).
+    Run,
+    /// Ramp down after a stop.
+    StopRamp {
+        from: [[f64; 2]; NUM_DOFS],
+        t0: TimeNs,
+        dur: TimeNs,
+    },
+    /// Minimum pressures until `until`.
+    HoldMin { until: TimeNs },
+    /// The thread has ended.
+    Done,
+}
+
+struct Inner {
+    phase: Phase,
+    /// Commanded logical pressures in `Run`, units.
+    target: [[f64; 2]; NUM_DOFS],
+    /// Logical pressures of the last telegram sent, units.
+    last_sent: [[f64; 2]; NUM_DOFS],
+    supervisor: SupervisorState,
+    stop: Option<(TimeNs, Instant, StopReason)>,
+    latest: Option<(Instant, Reply, Observation)>,
+    connected: bool,
+    link: LinkStats,
+    reached_minimum: bool,
+    shutdown_requested: bool,
+}
+
+struct Shared {
+    inner: Mutex<Inner>,
+    cv: Condvar,
+}
+
+impl Shared {
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        // A panic in the other thread must not stop the ramp down: take the data anyway.
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// The Pamy2 robot behind the [`Plant`] seam.
+pub struct Pamy2Driver {
+    config: RobotConfig,
+    shared: Arc<Shared>,
+    supervisor: Supervisor,
+    thread: Option<JoinHandle<()>>,
+    epoch: Instant,
+    stop_flag: Arc<AtomicBool>,
+    /// Origin of the observations' time stamps (set by `reset`).
+    reset_instant: Option<Instant>,
+    /// End of the current 100 Hz period.
+    next_deadline: Instant,
+    ramped_once: bool,
+    stats: PlantStats,
+    peer: SocketAddr,
+    final_report: Option<RunReport>,
+}
+
+fn ns_since(epoch: Instant, t: Instant) -> TimeNs {
+    t.saturating_duration_since(epoch).as_nanos() as TimeNs
+}
+
+fn lerp(from: &[[f64; 2]; NUM_DOFS], to: &[[f64; 2]; NUM_DOFS], s: f64) -> [[f64; 2]; NUM_DOFS] {
+    let s = s.clamp(0.0, 1.0);
+    std::array::from_fn(|d| std::array::from_fn(|m| from[d][m] + (to[d][m] - from[d][m]) * s))
+}
+
+/// `t - origin` in signed nanoseconds.
+fn signed_ns(origin: Instant, t: Instant) -> TimeNs {
+    if t >= origin {
+        (t - origin).as_nanos() as TimeNs
+    } else {
+        -((origin - t).as_nanos() as TimeNs)
+    }
+}
+
+fn s_to_ns(s: f64) -> TimeNs {
+    (s * 1e9).round() as TimeNs
+}
+
+impl Pamy2Driver {
+    /// Connects to the robot at `config.address`: validates the configuration, starts the
+    /// exchange thread (minimum pressures) and waits for the first valid reply. The
+    /// driver stops and ramps down when `stop_flag` becomes true (the binary sets it from
+    /// SIGINT / SIGTERM).
+    pub fn connect(config: RobotConfig, stop_flag: Arc<AtomicBool>) -> Result<Self, HwError> {
+        config.validate()?;
+        let peer = config
+            .address
+            .to_socket_addrs()
+            .map_err(|e| HwError::Resolve {
+                address: config.address.clone(),
+                reason: e.to_string(),
+            })?
+            .next()
+            .ok_or_else(|| HwError::Resolve {
+                address: config.address.clone(),
+                reason: "no address".into(),
+            })?;
+        let sock_err = |what: &str| {
+            let what = what.to_string();
+            move |e: std::io::Error| HwError::Socket {
+                what,
+                reason: e.to_string(),
+            }
+        };
+        let bind: SocketAddr = if peer.is_ipv4() {
+            SocketAddr::from(([0, 0, 0, 0], 0))
+        } else {
+            SocketAddr::from(([0u16; 8], 0))
+        };
+        let socket = UdpSocket::bind(bind).map_err(sock_err("bind"))?;
+        socket.connect(peer).map_err(sock_err("connect"))?;
+        let epoch = Instant::now();
+        let supervisor = Supervisor::new(SupervisorParams::from_config(&config));
+        let min = config.min_pressures();
+        let shared = Arc::new(Shared {
+            inner: Mutex::new(Inner {
+                phase: Phase::Connecting,
+                target: min,
+                last_sent: min,
+                supervisor: SupervisorState::new(0),
+                stop: None,
+                latest: None,
+                connected: false,
+                link: LinkStats::default(),
+                reached_minimum: false,
+                shutdown_requested: false,
+            }),
+            cv: Condvar::new(),
+        });
+        let exchange = Exchange {
+            socket,
+            config: config.clone(),
+            supervisor: supervisor.clone(),
+            shared: Arc::clone(&shared),
+            epoch,
+            stop_flag: Arc::clone(&stop_flag),
+        };
+        let thread = std::thread::Builder::new()
+            .name("pamy2-exchange".into())
+            .spawn(move || exchange.run())
+            .map_err(sock_err("spawn exchange thread"))?;
+        let mut driver = Self {
+            config,
+            shared,
+            supervisor,
+            thread: Some(thread),
+            epoch,
+            stop_flag,
+            reset_instant: None,
+            next_deadline: epoch,
+            ramped_once: false,
+            stats: PlantStats::default(),
+            peer,
+            final_report: None,
+        };
+        // Wait for the first reply (the thread stops itself at the connect timeout).
+        let mut g = driver.shared.lock();
+        while !g.connected && g.stop.is_none() {
+            g = driver
+                .shared
+                .cv
+                .wait_timeout(g, Duration::from_millis(50))
+                .map(|(g, _)| g)
+                .unwrap_or_else(|p| p.into_inner().0);
+        }
+        let stopped = g.stop.as_ref().map(|s| s.2.clone());
+        drop(g);
+        if let Some(reason) = stopped {
+            driver.finish();
+            return Err(HwError::Stopped(reason));
+        }
+        Ok(driver)
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &RobotConfig {
+        &self.config
+    }
+
+    /// The robot's socket address.
+    pub fn peer(&self) -> SocketAddr {
+        self.peer
+    }
+
+    /// The stop flag the driver watches.
+    pub fn stop_flag(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.stop_flag)
+    }
+
+    /// Counters of the link so far.
+    pub fn link_stats(&self) -> LinkStats {
+        self.final_report
+            .as_ref()
+            .map(|r| r.link)
+            .unwrap_or_else(|| self.shared.lock().link)
+    }
+
+    /// Why the robot stopped, if it did.
+    pub fn stop_reason(&self) -> Option<StopReason> {
+        self.shared.lock().stop.as_ref().map(|s| s.2.clone())
+    }
+
+    /// Wall-clock instant of the stop, if stopped (for latency measurements).
+    pub fn stop_instant(&self) -> Option<Instant> {
+        self.shared.lock().stop.as_ref().map(|s| s.1)
+    }
+
+    /// The latest valid reply and its arrival instant.
+    pub fn latest_reply(&self) -> Option<(Instant, Reply)> {
+        self.shared.lock().latest.as_ref().map(|l| (l.0, l.1))
+    }
+
+    /// Whether the exchange thread has ended (after a stop and its ramp down).
+    pub fn is_finished(&self) -> bool {
+        matches!(self.shared.lock().phase, Phase::Done)
+    }
+
+    /// Ends the run (if it is still going): ramps down to the minimum pressures, waits for
+    /// the exchange thread, and reports. Idempotent; `Drop` calls it.
+    pub fn finish(&mut self) -> RunReport {
+        if let Some(r) = &self.final_report {
+            return r.clone();
+        }
+        {
+            let mut g = self.shared.lock();
+            g.shutdown_requested = true;
+        }
+        let panicked = self
+            .thread
+            .take()
+            .map(|h| h.join().is_err())
+            .unwrap_or(false);
+        let g = self.shared.lock();
+        let (t, _, reason) = g.stop.clone().unwrap_or((
+            ns_since(self.epoch, Instant::now()),
+            Instant::now(),
+            if panicked {
+                StopReason::Io {
+                    message: "exchange thread panicked".into(),
+                }
+            } else {
+                StopReason::Shutdown
+            },
+        ));
+        let report = RunReport {
+            stop: reason,
+            stopped_after_s: t as f64 * 1e-9,
+            link: g.link,
+            plant: self.stats,
+            reached_minimum: g.reached_minimum,
+        };
+        drop(g);
+        self.final_report = Some(report.clone());
+        report
+    }
+
+    fn stopped_error(&self) -> Option<PlantError> {
+        if let Some(r) = &self.final_report {
+            return Some(PlantError::Io(format!("robot stopped: {}", r.stop)));
+        }
+        self.stop_reason()
+            .map(|r| PlantError::Io(format!("robot stopped: {r}")))
+    }
+
+    /// Waits until `deadline` or a stop, whichever comes first.
+    fn wait_until(&self, deadline: Instant) -> Result<(), PlantError> {
+        let mut g = self.shared.lock();
+        loop {
+            if let Some((_, _, r)) = &g.stop {
+                return Err(PlantError::Io(format!("robot stopped: {r}")));
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(());
+            }
+            g = self
+                .shared
+                .cv
+                .wait_timeout(g, deadline - now)
+                .map(|(g, _)| g)
+                .unwrap_or_else(|p| p.into_inner().0);
+        }
+    }
+
+    fn latest_observation(&self, origin: Instant) -> Result<Observation, PlantError> {
+        let g = self.shared.lock();
+        match &g.latest {
+            Some((at, _, obs)) => Ok(Observation {
+                t_ns: signed_ns(origin, *at),
+                ..*obs
+            }),
+            None => Err(PlantError::Io("no reply from the robot yet".into())),
+        }
+    }
+}
+
+impl Plant for Pamy2Driver {
+    fn reset(&mut self) -> Result<Observation, PlantError> {
+        if let Some(e) = self.stopped_error() {
+            return Err(e);
+        }
+        let dur = if self.ramped_once {
+            self.config.timing.reset_ramp_s
+        } else {
+            self.config.timing.startup_ramp_s
+        };
+        let anchors = self.config.anchor_pressures();
+        {
+            let mut g = self.shared.lock();
+            let t0 = ns_since(self.epoch, Instant::now());
+            g.target = anchors;
+            g.phase = Phase::Ramp {
+                from: g.last_sent,
+                to: anchors,
+                t0,
+                dur: s_to_ns(dur),
+            };
+        }
+        self.ramped_once = true;
+        let settle = dur + self.config.timing.settle_s;
+        self.wait_until(Instant::now() + Duration::from_secs_f64(settle))?;
+        let origin = Instant::now();
+        self.reset_instant = Some(origin);
+        self.next_deadline = origin;
+        let obs = self.latest_observation(origin)?;
+        Ok(Observation { t_ns: 0, ..obs })
+    }
+
+    fn step(&mut self, u: &[f64; NUM_DOFS]) -> Result<Observation, PlantError> {
+        if let Some(e) = self.stopped_error() {
+            return Err(e);
+        }
+        let Some(origin) = self.reset_instant else {
+            return Err(PlantError::InvalidState(
+                "step before reset: call reset first (it ramps the muscles to the anchors)".into(),
+            ));
+        };
+        let now_ns = ns_since(self.epoch, Instant::now());
+        if let Err(e) = lbic_core::plant::check_finite(u) {
+            self.stats.refused += 1;
+            let mut g = self.shared.lock();
+            if let Decision::Stop(reason) =
+                self.supervisor
+                    .step(&mut g.supervisor, Event::Command(u), now_ns)
+            {
+                begin_stop(&mut g, &self.config, now_ns, Instant::now(), reason);
+                self.shared.cv.notify_all();
+            }
+            return Err(e);
+        }
+        let (clipped, flags) = self.config.pressures.clip(u);
+        for d in 0..NUM_DOFS {
+            if flags[d] {
+                self.stats.clipped[d] += 1;
+            }
+        }
+        let p = self.config.pressures.muscle_pressures(&clipped);
+        {
+            let mut g = self.shared.lock();
+            let _ = self
+                .supervisor
+                .step(&mut g.supervisor, Event::Command(&clipped), now_ns);
+            g.target = p;
+            if matches!(g.phase, Phase::Ramp { .. }) {
+                g.phase = Phase::Run;
+            }
+        }
+        self.stats.steps += 1;
+        self.next_deadline += Duration::from_nanos(CONTROL_PERIOD_NS as u64);
+        let now = Instant::now();
+        if now > self.next_deadline {
+            // The caller is late: this period ends now, the next ones 10 ms apart from here.
+            self.shared.lock().link.late_steps += 1;
+            self.next_deadline = now;
+        }
+        self.wait_until(self.next_deadline)?;
+        self.latest_observation(origin)
+    }
+
+    fn rest_q_rad(&self) -> [f64; NUM_DOFS] {
+        lbic_arm::REST_Q_RAD
+    }
+
+    fn stats(&self) -> PlantStats {
+        self.stats
+    }
+
+    fn name(&self) -> String {
+        format!("pamy2 udp://{}", self.peer)
+    }
+
+    fn shutdown(&mut self) -> Result<(), PlantError> {
+        let r = self.finish();
+        if r.reached_minimum {
+            Ok(())
+        } else {
+            Err(PlantError::Io(format!(
+                "exchange ended before the minimum pressures were commanded ({})",
+                r.stop
+            )))
+        }
+    }
+}
+
+impl Drop for Pamy2Driver {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
+
+fn begin_stop(g: &mut Inner, config: &RobotConfig, t_ns: TimeNs, at: Instant, reason: StopReason) {
+    if g.stop.is_none() {
+        g.stop = Some((t_ns, at, reason));
+    }
+    if !matches!(
+        g.phase,
+        Phase::StopRamp { .. } | Phase::HoldMin { .. } | Phase::Done
+    ) {
+        g.phase = Phase::StopRamp {
+            from: g.last_sent,
+            t0: t_ns,
+            dur: s_to_ns(config.timing.stop_ramp_s),
+        };
+    }
+}
+
+/// The exchange thread's own data.
+struct Exchange {
+    socket: UdpSocket,
+    config: RobotConfig,
+    supervisor: Supervisor,
+    shared: Arc<Shared>,
+    epoch: Instant,
+    stop_flag: Arc<AtomicBool>,
+}
+
+impl Exchange {
+    fn now_ns(&self) -> TimeNs {
+        ns_since(self.epoch, Instant::now())
+    }
+
+    fn run(self) {
+        let period = self.config.timing.exchange_period_us as TimeNs * 1000;
+        let late_after = self.config.timing.late_after_us as TimeNs * 1000;
+        let connect_timeout = (self.config.timing.connect_timeout_ms * 1e6).round() as TimeNs;
+        let min = self.config.min_pressures();
+        let mut encoder = CommandEncoder::new(self.config.wire_limits());
+        let mut buf = [0u8; 2048];
+        let mut tick: i64 = 0;
+        let mut last_index: Option<u32> = None;
+        let mut last_valid_ns: Option<TimeNs> = None;
+        let mut got_reply_this_period = false;
+        loop {
+            let due = tick * period;
+            // Receive until the tick is due.
+            loop {
+                let now = self.now_ns();
+                let remaining = due - now;
+                if remaining <= 20_000 {
+                    break;
+                }
+                let timeout = Duration::from_nanos(remaining as u64);
+                if self.socket.set_read_timeout(Some(timeout)).is_err() {
+                    break;
+                }
+                match self.socket.recv(&mut buf) {
+                    Ok(n) => {
+                        let t = self.now_ns();
+                        let at = Instant::now();
+                        let mut g = self.shared.lock();
+                        if n == REPLY_LEN {
+                            match Reply::decode(&buf[..n]) {
+                                Ok(reply) => {
+                                    got_reply_this_period = true;
+                                    g.link.received += 1;
+                                    if let Some(prev) = last_index {
+                                        let gap = reply.telegram_index.wrapping_sub(prev);
+                                        if gap == 0 {
+                                            g.link.duplicates += 1;
+                                        } else if gap < u32::MAX / 2 {
+                                            g.link.lost += u64::from(gap - 1);
+                                        }
+                                    }
+                                    last_index = Some(reply.telegram_index);
+                                    if let Some(lv) = last_valid_ns {
+                                        g.link.max_reply_gap_us =
+                                            g.link.max_reply_gap_us.max(((t - lv) / 1000) as u64);
+                                    }
+                                    last_valid_ns = Some(t);
+                                    let reading = Reading::from_reply(&reply, &self.config.wire);
+                                    let obs = self.observation(&reply);
+                                    g.latest = Some((at, reply, obs));
+                                    if !g.connected {
+                                        g.connected = true;
+                                        g.supervisor = SupervisorState::new(t);
+                                        self.shared.cv.notify_all();
+                                    }
+                                    self.supervise(&mut g, Event::Reply(&reading), t, at);
+                                }
+                                Err(_) => {
+                                    g.link.malformed += 1;
+                                    self.supervise(&mut g, Event::Malformed { len: n }, t, at);
+                                }
+                            }
+                        } else {
+                            g.link.malformed += 1;
+                            if g.connected {
+                                self.supervise(&mut g, Event::Malformed { len: n }, t, at);
+                            }
+                        }
+                    }
+                    Err(e) => match e.kind() {
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut => break,
+                        // ICMP port unreachable from an earlier send: the robot is not
+                        // there (yet); the reply deadline decides.
+                        std::io::ErrorKind::ConnectionRefused | std::io::ErrorKind::Interrupted => {
+                            std::thread::sleep(Duration::from_nanos(
+                                (remaining as u64).min(200_000),
+                            ));
+                        }
+                        _ => {
+                            let t = self.now_ns();
+                            let mut g = self.shared.lock();
+                            let msg = format!("receive: {e}");
+                            self.supervise(&mut g, Event::IoFailure(&msg), t, Instant::now());
+                            break;
+                        }
+                    },
+                }
+            }
+            // The tick.
+            let now = self.now_ns();
+            let at = Instant::now();
+            let lateness = (now - due).max(0);
+            let mut g = self.shared.lock();
+            g.link.max_lateness_us = g.link.max_lateness_us.max((lateness / 1000) as u64);
+            if lateness > late_after {
+                g.link.late += 1;
+            }
+            if g.connected && !got_reply_this_period && tick > 0 {
+                g.link.missed_periods += 1;
+            }
+            got_reply_this_period = false;
+            if self.stop_flag.load(Ordering::SeqCst) {
+                self.supervise(&mut g, Event::StopRequested, now, at);
+            }
+            if g.shutdown_requested {
+                self.supervise(&mut g, Event::Shutdown, now, at);
+            }
+            if g.connected {
+                self.supervise(&mut g, Event::Tick, now, at);
+            } else if now > connect_timeout && g.stop.is_none() {
+                let reason = StopReason::NoReply {
+                    silent_ms: now as f64 * 1e-6,
+                    deadline_ms: connect_timeout as f64 * 1e-6,
+                };
+                begin_stop(&mut g, &self.config, now, at, reason);
+                self.shared.cv.notify_all();
+            }
+            // Pressures of this tick.
+            let p = match g.phase {
+                Phase::Connecting => min,
+                Phase::Ramp { from, to, t0, dur } => {
+                    if dur <= 0 || now >= t0 + dur {
+                        g.phase = Phase::Run;
+                        g.target = to;
+                        to
+                    } else {
+                        lerp(&from, &to, (now - t0) as f64 / dur as f64)
+                    }
+                }
+                Phase::Run => g.target,
+                Phase::StopRamp { from, t0, dur } => {
+                    if dur <= 0 || now >= t0 + dur {
+                        g.phase = Phase::HoldMin {
+                            until: now + s_to_ns(self.config.timing.hold_min_s),
+                        };
+                        min
+                    } else {
+                        lerp(&from, &min, (now - t0) as f64 / dur as f64)
+                    }
+                }
+                Phase::HoldMin { until } => {
+                    if g.stop.is_some() && now >= until {
+                        g.phase = Phase::Done;
+                        g.reached_minimum = g.reached_minimum || g.last_sent == min;
+                    }
+                    min
+                }
+                Phase::Done => min,
+            };
+            if matches!(g.phase, Phase::Done) {
+                self.shared.cv.notify_all();
+                return;
+            }
+            g.last_sent = p;
+            if p == min && g.stop.is_some() {
+                g.reached_minimum = true;
+            }
+            drop(g);
+            let bar = self.config.wire.units_to_wire_bar(&p);
+            let bytes = encoder.encode(&bar, (now / 1000) as u32);
+            let sent = self.socket.send(&bytes);
+            let mut g = self.shared.lock();
+            match sent {
+                Ok(_) => g.link.sent += 1,
+                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
+                Err(e) => {
+                    let msg = format!("send: {e}");
+                    self.supervise(&mut g, Event::IoFailure(&msg), now, at);
+                }
+            }
+            drop(g);
+            // Next tick; skip the ones already past (counted as late).
+            let next = tick + 1;
+            let behind = (self.now_ns() / period) - next;
+            if behind > 0 {
+                let mut g = self.shared.lock();
+                g.link.late += behind as u64;
+                tick = next + behind;
+            } else {
+                tick = next;
+            }
+        }
+    }
+
+    fn supervise(&self, g: &mut Inner, event: Event<'_>, t: TimeNs, at: Instant) {
+        if let Decision::Stop(reason) = self.supervisor.step(&mut g.supervisor, event, t) {
+            begin_stop(g, &self.config, t, at, reason);
+            self.shared.cv.notify_all();
+        }
+    }
+
+    fn observation(&self, r: &Reply) -> Observation {
+        let w = &self.config.wire;
+        let bar =
+            std::array::from_fn(|d| [r.joints[d].pressure_ago_bar, r.joints[d].pressure_ant_bar]);
+        Observation {
+            t_ns: 0,
+            q_rad: std::array::from_fn(|d| w.angle_to_rad(d, f64::from(r.joints[d].angle_deg))),
+            dq_radps: Some(std::array::from_fn(|d| {
+                w.speed_to_radps(d, f64::from(r.joints[d].speed_degps))
+            })),
+            pressures: Some(w.wire_bar_to_units(&bar)),
+        }
+    }
+}

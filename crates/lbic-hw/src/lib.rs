@@ -1,0 +1,25 @@
+//! The front end to the real Pamy2 robot, and an emulator that speaks its protocol.
+//!
+//! - [`telegram`]: the 92-byte command and 460-byte reply UDP telegrams, byte for byte;
+//! - [`config`]: the robot configuration (our JSON or the lab's pam.json);
+//! - [`supervisor`]: the safety supervisor, a pure state machine;
+//! - [`driver`]: [`Pamy2Driver`], the robot behind `lbic_core::Plant` (500 Hz exchange
+//!   thread, 100 Hz steps, ramps to the anchors and down to the minimum pressures);
+//! - [`emulator`]: [`Emulator`], a UDP server that serves any plant with the same
+//!   telegrams, with fault injection.
+//!
+//! Unlike the algorithm crates, this one reads the wall clock and spawns threads: it
+//! talks to hardware. Facts about the robot and their origin: `docs/hardware.md`.
+
+pub mod config;
+pub mod driver;
+pub mod emulator;
+pub mod supervisor;
+pub mod telegram;
+
+pub use config::{ConfigError, RobotConfig, WireMap, parse_robot_url};
+pub use driver::{HwError, LinkStats, Pamy2Driver, RunReport};
+pub use emulator::{Emulator, EmulatorOptions, EmulatorReport, Faults};
+pub use supervisor::{
+    Decision, Event, Reading, StopReason, Supervisor, SupervisorParams, SupervisorState,
+};
