@@ -1,8 +1,9 @@
 //! The Pamy2 driver: [`lbic_core::Plant`] over UDP.
 //!
 //! An exchange thread sends one command telegram per exchange period (2 ms, 500 Hz) and
-//! reads the robot's replies in between (socket read timeouts up to the next due time, so
-//! a silent robot never blocks it). The 100 Hz `step` sets the command that the thread
+//! reads the robot's replies in between (a non-blocking socket looked at every 0.2 ms at
+//! most, so a silent robot never blocks it; a socket read timeout would be rounded up to
+//! the kernel's tick of several ms). The 100 Hz `step` sets the command that the thread
 //! repeats until the next `step`, waits on the wall clock for the end of its 10 ms period
 //! and returns the latest observation.
 //!
@@ -190,6 +191,9 @@ fn lerp(from: &[[f64; 2]; NUM_DOFS], to: &[[f64; 2]; NUM_DOFS], s: f64) -> [[f64
     let s = s.clamp(0.0, 1.0);
     std::array::from_fn(|d| std::array::from_fn(|m| from[d][m] + (to[d][m] - from[d][m]) * s))
 }
+
+/// Longest sleep between two looks at the socket, ns (the receive latency's bound).
+const POLL_NS: u64 = 200_000;
 
 /// `t - origin` in signed nanoseconds.
 fn signed_ns(origin: Instant, t: Instant) -> TimeNs {
@@ -485,15 +489,19 @@ impl Plant for Pamy2Driver {
         let p = self.config.pressures.muscle_pressures(&clipped);
         {
             let mut g = self.shared.lock();
-            let _ = self
-                .supervisor
-                .step(&mut g.supervisor, Event::Command(&clipped), now_ns);
+            // The command event also checks the reply deadline: a trip here stops too.
+            if let Decision::Stop(reason) =
+                self.supervisor
+                    .step(&mut g.supervisor, Event::Command(&clipped), now_ns)
+            {
+                begin_stop(&mut g, &self.config, now_ns, Instant::now(), reason);
+                self.shared.cv.notify_all();
+            }
             g.target = p;
             if matches!(g.phase, Phase::Ramp { .. }) {
                 g.phase = Phase::Run;
             }
         }
-        self.stats.steps += 1;
         self.next_deadline += Duration::from_nanos(CONTROL_PERIOD_NS as u64);
         let now = Instant::now();
         if now > self.next_deadline {
@@ -502,7 +510,9 @@ impl Plant for Pamy2Driver {
             self.next_deadline = now;
         }
         self.wait_until(self.next_deadline)?;
-        self.latest_observation(origin)
+        let obs = self.latest_observation(origin)?;
+        self.stats.steps += 1;
+        Ok(obs)
     }
 
     fn rest_q_rad(&self) -> [f64; NUM_DOFS] {
@@ -574,6 +584,12 @@ impl Exchange {
         let min = self.config.min_pressures();
         let mut encoder = CommandEncoder::new(self.config.wire_limits());
         let mut buf = [0u8; 2048];
+        if let Err(e) = self.socket.set_nonblocking(true) {
+            let mut g = self.shared.lock();
+            let msg = format!("set non-blocking: {e}");
+            let now = self.now_ns();
+            self.supervise(&mut g, Event::IoFailure(&msg), now, Instant::now());
+        }
         let mut tick: i64 = 0;
         let mut last_index: Option<u32> = None;
         let mut last_valid_ns: Option<TimeNs> = None;
@@ -585,10 +601,6 @@ impl Exchange {
                 let now = self.now_ns();
                 let remaining = due - now;
                 if remaining <= 20_000 {
-                    break;
-                }
-                let timeout = Duration::from_nanos(remaining as u64);
-                if self.socket.set_read_timeout(Some(timeout)).is_err() {
                     break;
                 }
                 match self.socket.recv(&mut buf) {
@@ -638,7 +650,13 @@ impl Exchange {
                         }
                     }
                     Err(e) => match e.kind() {
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut => break,
+                        // Nothing waiting: sleep a little (a socket read timeout would
+                        // be rounded up to the kernel's tick, several ms).
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut => {
+                            std::thread::sleep(Duration::from_nanos(
+                                (remaining as u64).min(POLL_NS),
+                            ));
+                        }
                         // ICMP port unreachable from an earlier send: the robot is not
                         // there (yet); the reply deadline decides.
                         std::io::ErrorKind::ConnectionRefused | std::io::ErrorKind::Interrupted => {
@@ -672,8 +690,20 @@ impl Exchange {
             if self.stop_flag.load(Ordering::SeqCst) {
                 self.supervise(&mut g, Event::StopRequested, now, at);
             }
+            // Invariant: a tripped supervisor always means a stop under way.
+            if g.stop.is_none()
+                && let Some((t, reason)) = g.supervisor.tripped()
+            {
+                let reason = reason.clone();
+                begin_stop(&mut g, &self.config, t, at, reason);
+                self.shared.cv.notify_all();
+            }
             if g.shutdown_requested {
                 self.supervise(&mut g, Event::Shutdown, now, at);
+                // Whatever the supervisor's state, a shutdown always ends with the ramp.
+                if g.stop.is_none() {
+                    begin_stop(&mut g, &self.config, now, at, StopReason::Shutdown);
+                }
             }
             if g.connected {
                 self.supervise(&mut g, Event::Tick, now, at);

@@ -353,15 +353,16 @@ impl Server {
         let mut queue: VecDeque<(u64, Vec<u8>)> = VecDeque::new();
         let mut buf = [0u8; 2048];
         let mut tick: u64 = 0;
+        if let Err(e) = self.socket.set_nonblocking(true) {
+            rep.last_plant_error = Some(format!("socket cannot be set non-blocking: {e}"));
+            return rep;
+        }
         while !self.control.stop.load(Ordering::SeqCst) {
             let due = epoch + period * tick as u32;
             // Receive until the tick is due.
             loop {
                 let now = Instant::now();
                 if now + Duration::from_micros(20) >= due {
-                    break;
-                }
-                if self.socket.set_read_timeout(Some(due - now)).is_err() {
                     break;
                 }
                 match self.socket.recv_from(&mut buf) {
@@ -386,7 +387,11 @@ impl Server {
                         log.push_back(LoggedCommand { at, command: c });
                     }
                     Err(e) => match e.kind() {
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut => break,
+                        // Nothing waiting: look again within 0.2 ms (a socket read
+                        // timeout would be rounded up to the kernel's tick).
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut => {
+                            std::thread::sleep((due - now).min(Duration::from_micros(200)));
+                        }
                         // An earlier reply went to a closed port; wait for the next client.
                         _ => std::thread::sleep(Duration::from_micros(200)),
                     },
@@ -411,7 +416,7 @@ impl Server {
                 }
             }
             // The plant at 100 Hz, with the latest command.
-            if tick % ticks_per_step == 0 && client.is_some() {
+            if tick.is_multiple_of(ticks_per_step) && client.is_some() {
                 if let Some((_, c)) = &last_cmd {
                     match self.command_u(c) {
                         Some(v) => u = v,
@@ -468,10 +473,10 @@ impl Server {
                     queue.push_back((tick, raw));
                 }
                 while queue.front().is_some_and(|(t, _)| *t <= tick) {
-                    if let Some((_, b)) = queue.pop_front() {
-                        if self.socket.send_to(&b, dst).is_ok() {
-                            rep.datagrams_sent += 1;
-                        }
+                    if let Some((_, b)) = queue.pop_front()
+                        && self.socket.send_to(&b, dst).is_ok()
+                    {
+                        rep.datagrams_sent += 1;
                     }
                 }
             }

@@ -7,7 +7,8 @@
 //! muscle down to its minimum pressure.
 //!
 //! Checks, in order of precedence within one event: the external stop request, the reply
-//! deadline (no valid reply for longer than `reply_deadline_ns`), malformed datagrams
+//! deadline (no valid reply for longer than `reply_deadline_ns`, judged on the exchange
+//! tick), malformed datagrams
 //! (more than `max_consecutive_malformed` in a row or `max_total_malformed` in all), the
 //! quick-stop flag, the joint / system / I/O error words (under `error_mask`), the supply
 //! pressure (below `min_supply_bar`), the joint angles (non-finite or outside the
@@ -182,7 +183,8 @@ pub enum Event<'a> {
         /// Length of the datagram, bytes.
         len: usize,
     },
-    /// Time passed (the exchange tick); only the deadline is checked.
+    /// Time passed (the exchange tick, after it read the datagrams waiting): the only
+    /// event that checks the reply deadline.
     Tick,
     /// The caller issued a command (pressure differences, units).
     Command(&'a [f64; NUM_DOFS]),
@@ -341,6 +343,11 @@ impl Supervisor {
             }
             Event::Tick => {}
         }
+        if event != Event::Tick {
+            return None;
+        }
+        // Only the exchange tick, after it has read every datagram waiting, judges the
+        // deadline (a caller's command may come while replies wait unread).
         let silent = t_ns - state.last_valid_ns;
         if silent > p.reply_deadline_ns {
             return Some(StopReason::NoReply {
@@ -369,8 +376,8 @@ impl Supervisor {
         if r.io_errors & p.error_mask != 0 {
             return Some(StopReason::IoHardwareError { word: r.io_errors });
         }
-        // `!(x >= min)` also catches NaN.
-        if !(r.supply_bar >= p.min_supply_bar) {
+        // NaN counts as low.
+        if r.supply_bar.is_nan() || r.supply_bar < p.min_supply_bar {
             return Some(StopReason::LowSupply {
                 bar: r.supply_bar,
                 min_bar: p.min_supply_bar,
@@ -483,6 +490,16 @@ mod tests {
         assert_eq!(
             r.to_string(),
             "no reply from the robot for 21.0 ms (deadline 20.0 ms)"
+        );
+        // Commands and malformed datagrams never judge the deadline.
+        let mut st = SupervisorState::new(0);
+        assert_eq!(
+            s.step(&mut st, Event::Command(&[0.0; 4]), 500 * MS),
+            Decision::Run
+        );
+        assert_eq!(
+            s.step(&mut st, Event::Malformed { len: 1 }, 500 * MS),
+            Decision::Run
         );
     }
 
@@ -691,12 +708,14 @@ mod tests {
 
     #[test]
     fn reading_of_a_reply() {
-        let mut rep = Reply::default();
-        rep.quick_stop = 1;
-        rep.supply_bar = 5.5;
+        let mut rep = Reply {
+            quick_stop: 1,
+            supply_bar: 5.5,
+            system_errors: 2,
+            ..Reply::default()
+        };
         rep.joints[3].error_word = 9;
         rep.joints[0].angle_deg = 30.0;
-        rep.system_errors = 2;
         let r = Reading::from_reply(&rep, &WireMap::identity());
         assert!(r.quick_stop);
         assert_eq!(r.supply_bar, 5.5);
