@@ -1,26 +1,26 @@
 //! An external vision process publishing ball measurements through a shared-memory
 //! region with the loop's layout, and another process reading them back.
 //!
-//! `cargo run -p lbic-runtime --example shm_echo -- producer [PATH] [N]` creates the region
-//! (default `/dev/shm/lbic-shm-echo`) and publishes N (default 90) measurements of a ballistic
-//! flight at 180 Hz into the `vision` slot (a ring of the last 32, so a slower reader misses
-//! none); `... -- consumer [PATH]` opens it and prints every new measurement until none has
-//! arrived for 2 s; `... -- demo` (the default) runs the consumer as a child process of the
-//! producer.
+//! `cargo run -p lbic-runtime --example shm_echo -- producer [NAME] [N]` creates the region
+//! `/dev/shm/NAME` (default `lbic-shm-echo`) and publishes N (default 90) measurements of a
+//! ballistic flight at 180 Hz into the `vision` slot (a ring of the last 32, so a slower reader
+//! misses none), leaving the file in place; `... -- consumer [NAME]` opens it and prints every
+//! new measurement until none has arrived for 2 s; `... -- demo` (the default) runs the
+//! consumer as a child process of the producer and removes the region at the end.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use lbic_runtime::messages::{Measurement, VisionWindow};
-use lbic_runtime::shm::{ShmError, ShmLayout, ShmRegion};
+use lbic_runtime::shm::{ShmError, ShmLayout, ShmName, ShmRegion};
 
 const PERIOD_NS: i64 = 1_000_000_000 / 180;
 
-fn producer(path: &PathBuf, n: i64) {
-    let region = ShmRegion::create(path, &ShmLayout::loop_layout()).unwrap();
+fn producer(name: &ShmName, n: i64, keep: bool) {
+    let region = ShmRegion::create_named(name, &ShmLayout::loop_layout()).unwrap();
+    region.set_keep(keep);
     let vision = region.bus().unwrap().loop_slots().unwrap().vision;
-    println!("producer: created {}", path.display());
+    println!("producer: created {}", region.path().display());
     let mut window = VisionWindow::default();
     let start = Instant::now();
     for i in 0..n {
@@ -38,11 +38,11 @@ fn producer(path: &PathBuf, n: i64) {
     println!("producer: published {n} measurements");
 }
 
-fn consumer(path: &PathBuf) {
+fn consumer(name: &ShmName) {
     let layout = ShmLayout::loop_layout();
     let t_open = Instant::now();
     let region = loop {
-        match ShmRegion::open(path, &layout) {
+        match ShmRegion::open_named(name, &layout) {
             Ok(r) => break r,
             Err(ShmError::Missing { .. }) if t_open.elapsed() < Duration::from_secs(5) => {
                 std::thread::sleep(Duration::from_millis(50));
@@ -80,24 +80,21 @@ fn consumer(path: &PathBuf) {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let mode = args.get(1).map_or("demo", String::as_str);
-    let path = args
-        .get(2)
-        .map_or_else(|| ShmRegion::default_path("lbic-shm-echo"), PathBuf::from);
+    let name = ShmName::new(args.get(2).map_or("lbic-shm-echo", String::as_str)).unwrap();
     let n: i64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(90);
     match mode {
-        "producer" => producer(&path, n),
-        "consumer" => consumer(&path),
+        "producer" => producer(&name, n, true),
+        "consumer" => consumer(&name),
         "demo" => {
             // A region left by an earlier run would be opened (and never written) first.
-            let _ = std::fs::remove_file(&path);
+            let _ = std::fs::remove_file(name.path());
             let mut child = std::process::Command::new(std::env::current_exe().unwrap())
                 .arg("consumer")
-                .arg(&path)
+                .arg(name.as_str())
                 .spawn()
                 .unwrap();
-            producer(&path, n);
+            producer(&name, n, false);
             child.wait().unwrap();
-            let _ = std::fs::remove_file(&path);
         }
         other => eprintln!("unknown mode {other}: use producer, consumer or demo"),
     }

@@ -8,8 +8,8 @@
 //! ([`controller`]: feedforward + FACTS tracking PID). They share only latest values with
 //! the time they are valid for, through lock-free seqlock [`slot`]s on a [`messages::Bus`].
 //! The bus lives on the heap ([`messages::Bus::new`]) or in a memory-mapped [`shm`]
-//! region shared with other processes (`Bus::create_shm(ShmRegion::default_path(name))`
-//! for `/dev/shm/name`); the task code is the same for both.
+//! region shared with other processes (`Bus::create_shm_named(&ShmName::new(name)?, keep)`
+//! for `/dev/shm/name`, removed at the end unless kept); the task code is the same for both.
 //!
 //! Two runners call the same task ticks ([`tasks`]):
 //! - [`round::run_round`]: deterministic, single-threaded, simulated time (integer ns),
@@ -20,7 +20,7 @@
 //!
 //! Both take a bus in their `_on` form ([`round::run_round_on`],
 //! [`realtime::run_round_realtime_on`]); over a shared-memory bus an external vision or
-//! robot process opens the region (`ShmRegion::open(ShmRegion::default_path(name),
+//! robot process opens the region (`ShmRegion::open_named(&name,
 //! &ShmLayout::loop_layout())`, then `region.bus()?.loop_slots()?`) and reads or writes
 //! the loop's slots while it runs.
 //!
@@ -58,6 +58,6 @@ pub use realtime::{
 };
 pub use round::{LoopComponents, RoundConfig, replay_round, run_round, run_round_on};
 pub use schedule::{Rates, Schedule, Task};
-pub use shm::{LoopSlots, ShmBus, ShmError, ShmLayout, ShmMessage, ShmRegion};
+pub use shm::{LoopSlots, ShmBus, ShmError, ShmLayout, ShmMessage, ShmName, ShmRegion};
 pub use slot::{Latest, ReadError, Slot, SlotView};
 pub use world::{BallSensor, BallWorld, ContactBallWorld, ReplaySensor, TimedMeasurement};

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use lbic_core::{NUM_DOFS, TimeNs};
 
 use crate::impl_words;
-use crate::shm::{ShmError, ShmLayout, ShmRegion, names};
+use crate::shm::{ShmError, ShmLayout, ShmName, ShmRegion, names};
 use crate::slot::Slot;
 
 /// Longest reference (and feedforward) a slot carries: 400 samples = 4 s at 100 Hz.
@@ -259,10 +259,22 @@ impl Bus {
     }
 
     /// Creates (or replaces, see [`ShmRegion::create`]) the region at `path` with
-    /// [`ShmLayout::loop_layout`], every slot empty, and returns its bus. E.g.
-    /// `Bus::create_shm(ShmRegion::default_path("lbic-loop"))` for `/dev/shm/lbic-loop`.
+    /// [`ShmLayout::loop_layout`], every slot empty, and returns its bus. `path` must be
+    /// `/dev/shm/<plain name>` (prefer [`Self::create_shm_named`]). The file is removed
+    /// when the bus and its clones are dropped, unless
+    /// `bus.shm_region().map(|r| r.set_keep(true))` asked to keep it.
     pub fn create_shm(path: impl AsRef<Path>) -> Result<Self, ShmError> {
         let region = ShmRegion::create(path, &ShmLayout::loop_layout())?;
+        Self::from_shm(Arc::new(region))
+    }
+
+    /// Creates (or replaces) the region `/dev/shm/<name>` with
+    /// [`ShmLayout::loop_layout`] and returns its bus; `keep`: leave the file in place
+    /// when the bus is dropped (else it is removed then). E.g.
+    /// `Bus::create_shm_named(&ShmName::new("lbic-loop")?, false)`.
+    pub fn create_shm_named(name: &ShmName, keep: bool) -> Result<Self, ShmError> {
+        let region = ShmRegion::create_named(name, &ShmLayout::loop_layout())?;
+        region.set_keep(keep);
         Self::from_shm(Arc::new(region))
     }
 

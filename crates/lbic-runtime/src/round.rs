@@ -7,7 +7,7 @@
 //! caller seeded.
 //!
 //! The slots: [`run_round`] uses a fresh heap [`Bus`]; [`run_round_on`] takes one, e.g. a
-//! shared-memory bus in `/dev/shm` (`Bus::create_shm(ShmRegion::default_path(name))`,
+//! shared-memory bus in `/dev/shm` (`Bus::create_shm_named(&name, keep)`,
 //! see [`crate::shm`]) that other processes map to watch the round (the log is the
 //! same bit for bit: the slots only change where the words live).
 

@@ -32,24 +32,37 @@
 //! The loop over `/dev/shm`: [`ShmLayout::loop_layout`] holds the slots of
 //! [`crate::messages::Bus`] under the same names ([`names`]). The program running the
 //! loop makes the region and its bus with
-//! `Bus::create_shm(ShmRegion::default_path(name))` (or [`crate::messages::Bus::from_shm`]
+//! `Bus::create_shm_named(&ShmName::new(name)?, keep)` (or [`crate::messages::Bus::from_shm`]
 //! on a region it created) and passes the bus to [`crate::round::run_round_on`] or
 //! [`crate::realtime::run_round_realtime_on`]; every task then reads and writes the
 //! mapped file. An external process (vision, robot, a monitor) opens the same file:
 //! ```text
-//! let region = ShmRegion::open(ShmRegion::default_path(name), &ShmLayout::loop_layout())?;
+//! let region = ShmRegion::open_named(&ShmName::new(name)?, &ShmLayout::loop_layout())?;
 //! let slots = region.bus()?.loop_slots()?;
 //! slots.command.read()          // the loop's latest command (robot / monitor)
 //! slots.vision.write(&window, t_ns) // measurements (vision; the loop's sensor stays silent)
 //! ```
 //! Its reads and writes are the loop's, with no copy and no lock on either side.
 //!
+//! Names and places: a region file lives directly in [`DEFAULT_DIR`] (`/dev/shm`) under
+//! a plain name ([`ShmName`]: `[A-Za-z0-9._-]`, not starting with '.', at most
+//! [`MAX_SHM_NAME_BYTES`] bytes), so a name can never reach a file elsewhere
+//! ([`ShmRegion::create`] refuses any other path, [`ShmError::OutsideShmDir`]).
+//!
 //! Re-creation: [`ShmRegion::create`] writes a fresh file next to the target and renames
 //! it over the target, so an opener sees either the old or the new complete region,
 //! never a half-written one; processes still attached to the old file keep reading the
-//! old (no longer written) region and must re-open (their values go stale). A program
+//! old (no longer written) region and must re-open (their values go stale). Only an lbic
+//! region is ever replaced: an existing file without the region magic (or a symlink, a
+//! directory) is left untouched and reported ([`ShmError::NotARegion`]). A program
 //! running several rounds over `/dev/shm` creates the region afresh for each round
 //! (`Bus::create_shm`): a round must start from empty slots to behave as on the heap.
+//!
+//! Removal: the region made by [`ShmRegion::create`] removes its file when it is dropped
+//! (for a bus, when its last slot is dropped), unless [`ShmRegion::set_keep`] asked to
+//! keep it (e.g. for a monitor that reads the last values after the run). It removes only
+//! the file it created: one renamed over it since (another producer) stays. Regions
+//! attached with [`ShmRegion::open`] never remove anything.
 //!
 //! Memory ordering across processes: the region is accessed only through `AtomicU64`
 //! operations, which are lock-free and address-free on 64-bit targets, so the seqlock's
@@ -57,10 +70,10 @@
 //! between threads.
 
 use std::fs::{File, OpenOptions};
-use std::io;
+use std::io::{self, Read};
 use std::path::{Path, PathBuf};
 use std::ptr::NonNull;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use memmap2::MmapMut;
 
@@ -71,8 +84,13 @@ use crate::messages::{
 use crate::slot::{HEADER_WORDS, LayoutError, SlotView, atomic_words, layout_tag};
 use crate::words::Words;
 
-/// Default directory of shared regions (a tmpfs on Linux).
+/// The directory of shared regions (a tmpfs on Linux); every region file lives directly
+/// in it.
 pub const DEFAULT_DIR: &str = "/dev/shm";
+
+/// Longest [`ShmName`], bytes (leaves room for the temporary file name of
+/// [`ShmRegion::create`] within the 255-byte file-name limit).
+pub const MAX_SHM_NAME_BYTES: usize = 128;
 
 /// First word of a region: `b"LBICSHM\0"` little-endian.
 pub const MAGIC: u64 = u64::from_le_bytes(*b"LBICSHM\0");
@@ -260,6 +278,38 @@ pub enum ShmError {
         #[source]
         source: LayoutError,
     },
+    /// A shared-memory name is not a plain name ([`ShmName`]).
+    #[error(
+        "shared-memory name '{name}': {reason} (a region name is a plain file name in {DEFAULT_DIR}: letters, digits, '.', '_', '-', not starting with '.', at most {MAX_SHM_NAME_BYTES} bytes)"
+    )]
+    InvalidName {
+        /// The name as given.
+        name: String,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
+    /// A region path that is not a plain name directly in [`DEFAULT_DIR`].
+    #[error(
+        "shared region {}: regions are created only directly in {DEFAULT_DIR} under a plain name: {reason}",
+        .path.display()
+    )]
+    OutsideShmDir {
+        /// The path given.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The file at the region's path exists and is not an lbic region: it is not replaced.
+    #[error(
+        "{} exists and is not an lbic shared region ({reason}); refusing to replace it (remove it or choose another name)",
+        .path.display()
+    )]
+    NotARegion {
+        /// The existing file.
+        path: PathBuf,
+        /// Why it is not a region (no magic, too short, a symlink, a directory, ...).
+        reason: String,
+    },
     /// The layout itself is invalid.
     #[error("layout slot {index} '{name}': {reason}")]
     InvalidLayout {
@@ -270,6 +320,164 @@ pub enum ShmError {
         /// What is wrong (empty, too long, NUL byte, duplicate).
         reason: &'static str,
     },
+}
+
+/// A validated shared-memory region name: a plain file name of `[A-Za-z0-9._-]`, not
+/// starting with '.', at most [`MAX_SHM_NAME_BYTES`] bytes (so no '/', no `..`, no
+/// absolute path, no hidden or temporary file). Its region file is
+/// `DEFAULT_DIR/name` ([`Self::path`]).
+///
+/// ```
+/// use lbic_runtime::shm::ShmName;
+/// assert_eq!(ShmName::new("lbic-loop").unwrap().path().to_str(), Some("/dev/shm/lbic-loop"));
+/// assert!(ShmName::new("../../tmp/victim.txt").is_err());
+/// assert!(ShmName::new("/tmp/victim.txt").is_err());
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct ShmName(String);
+
+impl ShmName {
+    /// Checks `name` (see the type's doc); the error names the name and the rule.
+    pub fn new(name: &str) -> Result<Self, ShmError> {
+        let invalid = |reason| ShmError::InvalidName {
+            name: name.to_string(),
+            reason,
+        };
+        if name.is_empty() {
+            return Err(invalid("empty"));
+        }
+        if name.len() > MAX_SHM_NAME_BYTES {
+            return Err(invalid("too long"));
+        }
+        if name.contains('/') {
+            return Err(invalid("contains '/' (a path, not a name)"));
+        }
+        if name.starts_with('.') {
+            return Err(invalid("starts with '.' (hidden, '.' or '..')"));
+        }
+        if !name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'))
+        {
+            return Err(invalid("contains a character other than A-Z a-z 0-9 . _ -"));
+        }
+        Ok(Self(name.to_string()))
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// The region file, `DEFAULT_DIR/name`.
+    pub fn path(&self) -> PathBuf {
+        Path::new(DEFAULT_DIR).join(&self.0)
+    }
+}
+
+impl std::fmt::Display for ShmName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::str::FromStr for ShmName {
+    type Err = ShmError;
+
+    /// [`ShmName::new`] (e.g. a clap `value_parser`).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::new(s)
+    }
+}
+
+impl AsRef<Path> for ShmName {
+    /// Only the name; use [`ShmName::path`] for the region file.
+    fn as_ref(&self) -> &Path {
+        Path::new(&self.0)
+    }
+}
+
+/// Checks that `path` is `DEFAULT_DIR/<plain name>` and returns the name.
+fn region_name_of(path: &Path) -> Result<ShmName, ShmError> {
+    let outside = |reason: String| ShmError::OutsideShmDir {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let parent = path.parent().unwrap_or(Path::new(""));
+    if parent != Path::new(DEFAULT_DIR) {
+        return Err(outside(format!(
+            "the directory is '{}', not {DEFAULT_DIR}",
+            parent.display()
+        )));
+    }
+    let file = path
+        .file_name()
+        .and_then(|f| f.to_str())
+        .ok_or_else(|| outside("no file name".to_string()))?;
+    // `Path::parent` / `file_name` normalise away a trailing "/." or "/" and repeated
+    // separators: only the exact spelling `DEFAULT_DIR/name` is accepted.
+    if Path::new(DEFAULT_DIR).join(file).as_os_str() != path.as_os_str() {
+        return Err(outside("not a plain file name".to_string()));
+    }
+    ShmName::new(file).map_err(|e| outside(e.to_string()))
+}
+
+/// Refuses to replace anything at `path` that is not an lbic region: a symlink, a
+/// directory or other non-regular file, or a regular file without [`MAGIC`] at its start.
+fn check_replaceable(path: &Path) -> Result<(), ShmError> {
+    let not_region = |reason: String| ShmError::NotARegion {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let meta = match std::fs::symlink_metadata(path) {
+        Ok(m) => m,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io_err(path, "metadata")(e)),
+    };
+    let ft = meta.file_type();
+    if ft.is_symlink() {
+        return Err(not_region("a symbolic link".to_string()));
+    }
+    if !ft.is_file() {
+        return Err(not_region("not a regular file".to_string()));
+    }
+    let mut head = [0u8; 8];
+    let mut f = File::open(path).map_err(io_err(path, "open"))?;
+    let mut got = 0;
+    while got < head.len() {
+        match f.read(&mut head[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(io_err(path, "read")(e)),
+        }
+    }
+    if got < head.len() {
+        return Err(not_region(format!("{got} bytes, shorter than the magic")));
+    }
+    let found = u64::from_le_bytes(head);
+    if found != MAGIC {
+        return Err(not_region(format!(
+            "magic {found:#018x}, expected {MAGIC:#018x}"
+        )));
+    }
+    Ok(())
+}
+
+/// Device and inode of the file at `path` (`None` where unknown).
+fn file_identity(path: &Path) -> Option<(u64, u64)> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::symlink_metadata(path)
+            .ok()
+            .map(|m| (m.dev(), m.ino()))
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        None
+    }
 }
 
 type SlotFn = fn(&[AtomicU64], u64) -> Result<(), LayoutError>;
@@ -531,6 +739,37 @@ pub struct ShmRegion {
     path: PathBuf,
     layout: ShmLayout,
     map: Mapping,
+    /// `Some` for a region this process created: it removes its file on drop.
+    owner: Option<Owner>,
+}
+
+/// What the creator of a region needs to remove its file at the end.
+#[derive(Debug)]
+struct Owner {
+    /// Device and inode of the created file (`None` where unknown): a file renamed over
+    /// the path since is another producer's and stays.
+    identity: Option<(u64, u64)>,
+    /// Keep the file when the region is dropped.
+    keep: AtomicBool,
+}
+
+impl Drop for ShmRegion {
+    fn drop(&mut self) {
+        let Some(owner) = &self.owner else {
+            return;
+        };
+        if owner.keep.load(Ordering::Relaxed) {
+            return;
+        }
+        let ours = match owner.identity {
+            Some(id) => file_identity(&self.path) == Some(id),
+            None => true,
+        };
+        if ours {
+            // Best effort: a drop cannot report; a file already gone is fine.
+            let _ = std::fs::remove_file(&self.path);
+        }
+    }
 }
 
 /// A read-write mapping and its bytes as atomic words. The word pointer is taken once,
@@ -599,32 +838,56 @@ fn map_file(path: &Path, file: &File) -> Result<MmapMut, ShmError> {
 }
 
 impl ShmRegion {
-    /// `DEFAULT_DIR/name`, e.g. `/dev/shm/lbic-loop`.
+    /// `DEFAULT_DIR/name`, e.g. `/dev/shm/lbic-loop`, without checking `name`: a name
+    /// that is not a plain name ([`ShmName`]) gives a path that [`Self::create`] refuses
+    /// (prefer [`ShmName::path`], which cannot fail later).
     pub fn default_path(name: &str) -> PathBuf {
         Path::new(DEFAULT_DIR).join(name)
+    }
+
+    /// Creates (or replaces) the region `DEFAULT_DIR/name` with `layout`
+    /// ([`Self::create`] on [`ShmName::path`]).
+    pub fn create_named(name: &ShmName, layout: &ShmLayout) -> Result<Self, ShmError> {
+        Self::create(name.path(), layout)
+    }
+
+    /// Opens the existing region `DEFAULT_DIR/name` ([`Self::open`] on [`ShmName::path`]).
+    pub fn open_named(name: &ShmName, layout: &ShmLayout) -> Result<Self, ShmError> {
+        Self::open(name.path(), layout)
     }
 
     /// Creates (or replaces) the region at `path` with `layout`: writes a new file next to
     /// `path`, initialises every slot ([`SlotView::init`], empty), stores the magic last
     /// and renames the file over `path`.
+    ///
+    /// `path` must be `DEFAULT_DIR/<name>` with a plain [`ShmName`] (else
+    /// [`ShmError::OutsideShmDir`], nothing written); an existing file there is replaced
+    /// only when it is an lbic region (else [`ShmError::NotARegion`], the file untouched).
+    /// The region removes its file when dropped unless [`Self::set_keep`] says otherwise.
     pub fn create(path: impl AsRef<Path>, layout: &ShmLayout) -> Result<Self, ShmError> {
         let path = path.as_ref().to_path_buf();
         layout.validate()?;
-        let file_name = path.file_name().ok_or_else(|| ShmError::Io {
-            path: path.clone(),
-            op: "create",
-            source: io::Error::new(io::ErrorKind::InvalidInput, "path has no file name"),
-        })?;
-        let mut tmp_name = std::ffi::OsString::from(".");
-        tmp_name.push(file_name);
-        tmp_name.push(format!(".{}.tmp", std::process::id()));
-        let tmp = path.with_file_name(tmp_name);
+        let name = region_name_of(&path)?;
+        check_replaceable(&path)?;
+        static COUNTER: AtomicU64 = AtomicU64::new(0);
+        let tmp = path.with_file_name(format!(
+            ".{name}.{}.{}.tmp",
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
         let result = Self::create_at(&tmp, layout).and_then(|map| {
+            // Re-checked just before the rename: the window for a foreign file to appear
+            // is the region's initialisation only.
+            check_replaceable(&path)?;
             std::fs::rename(&tmp, &path).map_err(io_err(&path, "rename"))?;
             Ok(map)
         });
         match result {
             Ok(map) => Ok(Self {
+                owner: Some(Owner {
+                    identity: file_identity(&path),
+                    keep: AtomicBool::new(false),
+                }),
                 path,
                 layout: layout.clone(),
                 map,
@@ -637,12 +900,32 @@ impl ShmRegion {
         }
     }
 
+    /// Whether the file is kept when this region (the one that created it) is dropped;
+    /// default `false` (removed). No effect on a region attached with [`Self::open`].
+    pub fn set_keep(&self, keep: bool) {
+        if let Some(o) = &self.owner {
+            o.keep.store(keep, Ordering::Relaxed);
+        }
+    }
+
+    /// True when dropping this region leaves its file in place (attached with
+    /// [`Self::open`], or created and asked to keep it).
+    pub fn keeps_file(&self) -> bool {
+        self.owner
+            .as_ref()
+            .is_none_or(|o| o.keep.load(Ordering::Relaxed))
+    }
+
+    /// True when this process created the region ([`Self::create`]).
+    pub fn is_owner(&self) -> bool {
+        self.owner.is_some()
+    }
+
     fn create_at(tmp: &Path, layout: &ShmLayout) -> Result<Mapping, ShmError> {
         let file = OpenOptions::new()
             .read(true)
             .write(true)
-            .create(true)
-            .truncate(true)
+            .create_new(true)
             .open(tmp)
             .map_err(io_err(tmp, "create"))?;
         file.set_len(layout.total_bytes())
@@ -752,6 +1035,7 @@ impl ShmRegion {
             path,
             layout: layout.clone(),
             map,
+            owner: None,
         })
     }
 

@@ -6,19 +6,24 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use lbic_runtime::impl_words;
+use lbic_runtime::messages::Bus;
 use lbic_runtime::messages::{
     CommandMsg, FeedforwardMsg, Measurement, ObservationMsg, PredictionMsg, ReferenceMsg,
     VisionWindow,
 };
-use lbic_runtime::shm::{FORMAT_VERSION, MAGIC, ShmError, ShmLayout, ShmMessage, ShmRegion, names};
+use lbic_runtime::shm::{
+    FORMAT_VERSION, MAGIC, ShmError, ShmLayout, ShmMessage, ShmName, ShmRegion, names,
+};
 use lbic_runtime::slot::ReadError;
 
-/// A file path unique to this test process and test, removed on drop.
+/// A region path in /dev/shm unique to this test process and test, removed on drop.
 struct TempRegion(PathBuf);
 
 impl TempRegion {
     fn new(test: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("lbic-shm-{}-{test}", std::process::id()));
+        let p = ShmName::new(&format!("lbic-test-{}-{test}", std::process::id()))
+            .unwrap()
+            .path();
         let _ = std::fs::remove_file(&p);
         Self(p)
     }
@@ -293,8 +298,9 @@ fn header_errors_are_distinct_and_named() {
         "{e}"
     );
     assert!(e.to_string().contains("magic 0xabababababababab"), "{e}");
+    std::fs::remove_file(path).unwrap();
 
-    drop(ShmRegion::create(path, &layout).unwrap());
+    ShmRegion::create(path, &layout).unwrap().set_keep(true);
     let f = std::fs::OpenOptions::new().write(true).open(path).unwrap();
     f.write_at(&99u64.to_le_bytes(), 8).unwrap();
     let e = ShmRegion::open(path, &layout).unwrap_err();
@@ -310,7 +316,8 @@ fn header_errors_are_distinct_and_named() {
         "{e}"
     );
 
-    drop(ShmRegion::create(path, &layout).unwrap());
+    std::fs::remove_file(path).unwrap();
+    ShmRegion::create(path, &layout).unwrap().set_keep(true);
     let f = std::fs::OpenOptions::new().write(true).open(path).unwrap();
     f.set_len(layout.total_bytes() - 8).unwrap();
     let e = ShmRegion::open(path, &layout).unwrap_err();
@@ -326,7 +333,8 @@ fn header_errors_are_distinct_and_named() {
     );
 
     // Consumers built with another layout.
-    drop(ShmRegion::create(path, &layout).unwrap());
+    std::fs::remove_file(path).unwrap();
+    ShmRegion::create(path, &layout).unwrap().set_keep(true);
     let fewer = ShmLayout::new().with::<VisionWindow>(names::VISION);
     let e = ShmRegion::open(path, &fewer).unwrap_err();
     assert!(matches!(e, ShmError::LayoutMismatch { .. }), "{e}");
@@ -428,4 +436,228 @@ fn cross_process_round_trip() {
     assert_eq!((l.sequence, l.valid_for_t_ns), (1, m.t_capture_ns));
     assert_eq!(l.value.u, [m.p_m[0], m.p_m[1], m.p_m[2], 35.0]);
     assert_eq!((l.value.t_ns, l.value.obs_t_ns), (m.t_capture_ns, 1));
+}
+
+/// A scratch directory outside /dev/shm holding a victim file, removed on drop.
+struct Victim {
+    dir: PathBuf,
+    file: PathBuf,
+}
+
+const VICTIM_TEXT: &str = "precious data, not a region\n";
+
+impl Victim {
+    fn new(test: &str) -> Self {
+        let dir =
+            std::env::temp_dir().join(format!("lbic-shm-victim-{}-{test}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("victim.txt");
+        std::fs::write(&file, VICTIM_TEXT).unwrap();
+        Self { dir, file }
+    }
+    fn untouched(&self) -> bool {
+        std::fs::read_to_string(&self.file).ok().as_deref() == Some(VICTIM_TEXT)
+            && std::fs::read_dir(&self.dir).unwrap().count() == 1
+    }
+}
+
+impl Drop for Victim {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+#[test]
+fn names_are_plain_names() {
+    for ok in ["lbic-loop", "a", "x.y_z-1", &"n".repeat(128)] {
+        let n = ShmName::new(ok).unwrap();
+        assert_eq!(n.as_str(), ok);
+        assert_eq!(n.path(), Path::new("/dev/shm").join(ok));
+        assert_eq!(ok.parse::<ShmName>().unwrap(), n);
+    }
+    for (bad, why) in [
+        ("", "empty"),
+        ("../../tmp/x/victim.txt", "'/'"),
+        ("/tmp/x/victim.txt", "'/'"),
+        ("a/b", "'/'"),
+        ("..", "starts with '.'"),
+        (".", "starts with '.'"),
+        (".hidden", "starts with '.'"),
+        ("sp ace", "character"),
+        ("nul\0", "character"),
+        ("ünï", "character"),
+        (&"n".repeat(129), "too long"),
+    ] {
+        let e = ShmName::new(bad).unwrap_err();
+        assert!(matches!(e, ShmError::InvalidName { .. }), "{bad:?}: {e}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains(why) && msg.contains(&format!("'{bad}'")),
+            "{msg}"
+        );
+        assert_eq!(msg.lines().count(), 1, "{msg}");
+    }
+}
+
+#[test]
+fn a_name_cannot_escape_dev_shm() {
+    let v = Victim::new("escape");
+    let layout = ShmLayout::loop_layout();
+    // The probe of the issue: a relative escape from /dev/shm onto an existing file, and
+    // onto a file that does not exist yet (it must not be created).
+    let escape_existing = format!("../..{}", v.file.display());
+    let escape_new = format!("../..{}", v.dir.join("new.txt").display());
+    for name in [&escape_existing, &escape_new] {
+        let e = ShmRegion::create(ShmRegion::default_path(name), &layout).unwrap_err();
+        assert!(matches!(e, ShmError::OutsideShmDir { .. }), "{e}");
+        assert!(e.to_string().contains("/dev/shm"), "{e}");
+        let e = Bus::create_shm(ShmRegion::default_path(name))
+            .err()
+            .unwrap();
+        assert!(matches!(e, ShmError::OutsideShmDir { .. }), "{e}");
+        assert!(ShmName::new(name).is_err());
+    }
+    assert!(v.untouched(), "nothing written outside /dev/shm");
+}
+
+#[test]
+fn an_absolute_path_is_refused() {
+    let v = Victim::new("absolute");
+    let layout = ShmLayout::loop_layout();
+    let absolute = v.file.display().to_string();
+    // `Path::join` with an absolute name replaces the directory: still refused.
+    for path in [
+        ShmRegion::default_path(&absolute),
+        v.file.clone(),
+        v.dir.join("new.txt"),
+        PathBuf::from("/dev/shm/sub/x"),
+        PathBuf::from("/dev/shm//x"),
+        PathBuf::from("/dev/shm/x/."),
+        PathBuf::from("/dev/shm/.hidden"),
+        PathBuf::from("/dev/shm"),
+        PathBuf::from("relative-name"),
+    ] {
+        let e = ShmRegion::create(&path, &layout).unwrap_err();
+        assert!(
+            matches!(e, ShmError::OutsideShmDir { .. }),
+            "{}: {e}",
+            path.display()
+        );
+    }
+    assert!(v.untouched());
+}
+
+#[test]
+fn a_foreign_file_in_dev_shm_is_left_untouched() {
+    let tmp = TempRegion::new("foreign");
+    let layout = ShmLayout::loop_layout();
+    for content in [&b"someone else's data, long enough"[..], b"", b"LBICSH"] {
+        std::fs::write(tmp.path(), content).unwrap();
+        let e = ShmRegion::create(tmp.path(), &layout).unwrap_err();
+        assert!(matches!(e, ShmError::NotARegion { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(msg.contains(&tmp.path().display().to_string()), "{msg}");
+        assert!(msg.contains("refusing to replace"), "{msg}");
+        assert_eq!(
+            std::fs::read(tmp.path()).unwrap(),
+            content,
+            "file untouched"
+        );
+    }
+    // No temporary file left behind either.
+    let stem = tmp
+        .path()
+        .file_name()
+        .unwrap()
+        .to_str()
+        .unwrap()
+        .to_string();
+    let leftovers: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(&stem))
+        .map(|e| e.file_name())
+        .collect();
+    assert_eq!(leftovers.len(), 1, "{leftovers:?}");
+    // A symlink is not followed nor replaced.
+    std::fs::remove_file(tmp.path()).unwrap();
+    let v = Victim::new("symlink");
+    std::os::unix::fs::symlink(&v.file, tmp.path()).unwrap();
+    let e = ShmRegion::create(tmp.path(), &layout).unwrap_err();
+    assert!(e.to_string().contains("symbolic link"), "{e}");
+    assert!(
+        std::fs::symlink_metadata(tmp.path())
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    assert!(v.untouched());
+    // An lbic region (a leftover of an earlier run) is replaced.
+    std::fs::remove_file(tmp.path()).unwrap();
+    ShmRegion::create(tmp.path(), &layout)
+        .unwrap()
+        .set_keep(true);
+    let again = ShmRegion::create(tmp.path(), &layout).unwrap();
+    assert!(again.is_owner() && !again.keeps_file());
+}
+
+#[test]
+fn a_region_removes_its_file_when_dropped() {
+    let tmp = TempRegion::new("removal");
+    let layout = ShmLayout::loop_layout();
+    let region = ShmRegion::create(tmp.path(), &layout).unwrap();
+    assert!(tmp.path().exists());
+    let reader = ShmRegion::open(tmp.path(), &layout).unwrap();
+    assert!(reader.keeps_file() && !reader.is_owner());
+    drop(reader);
+    assert!(tmp.path().exists(), "an attached reader removes nothing");
+    drop(region);
+    assert!(!tmp.path().exists(), "the creator removes its file");
+
+    // The bus keeps the region (and its file) while any slot lives.
+    let name = ShmName::new(tmp.path().file_name().unwrap().to_str().unwrap()).unwrap();
+    let bus = Bus::create_shm_named(&name, false).unwrap();
+    let command = bus.command.clone();
+    drop(bus);
+    assert!(tmp.path().exists());
+    drop(command);
+    assert!(
+        !tmp.path().exists(),
+        "removed with the last slot of the bus"
+    );
+
+    // A region renamed over ours by another producer is theirs: we leave it.
+    let ours = ShmRegion::create(tmp.path(), &layout).unwrap();
+    let theirs = ShmRegion::create(tmp.path(), &layout).unwrap();
+    drop(ours);
+    assert!(tmp.path().exists(), "the newer region stays");
+    drop(theirs);
+    assert!(!tmp.path().exists());
+}
+
+#[test]
+fn a_kept_region_stays_for_later_readers() {
+    let tmp = TempRegion::new("keep");
+    let name = ShmName::new(tmp.path().file_name().unwrap().to_str().unwrap()).unwrap();
+    let bus = Bus::create_shm_named(&name, true).unwrap();
+    assert!(bus.shm_region().unwrap().keeps_file());
+    bus.command.write(&CommandMsg::default(), 42);
+    drop(bus);
+    let later = ShmRegion::open_named(&name, &ShmLayout::loop_layout()).unwrap();
+    let l = later
+        .bus()
+        .unwrap()
+        .loop_slots()
+        .unwrap()
+        .command
+        .read()
+        .unwrap();
+    assert_eq!((l.valid_for_t_ns, l.sequence), (42, 1));
+    // set_keep(false) on a kept region restores the removal.
+    let region = ShmRegion::create_named(&name, &ShmLayout::loop_layout()).unwrap();
+    region.set_keep(true);
+    region.set_keep(false);
+    drop(region);
+    assert!(!tmp.path().exists());
 }

@@ -5,6 +5,7 @@
 
 mod common;
 
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -12,31 +13,36 @@ use std::time::{Duration, Instant};
 use lbic_core::time::s_to_ns;
 use lbic_core::{Feedforward, TimeNs};
 use lbic_runtime::messages::{Measurement, VisionWindow};
-use lbic_runtime::shm::{ShmError, ShmLayout, ShmRegion, names};
+use lbic_runtime::shm::{ShmError, ShmLayout, ShmName, ShmRegion, names};
 use lbic_runtime::world::{BallTruth, Landing, RacketHit, RacketSweep};
 use lbic_runtime::{
     BallSensor, BallWorld, Bus, ContactBallWorld, LoopComponents, RealtimeConfig, RoundConfig,
     run_round, run_round_on, run_round_realtime_on,
 };
 
-/// A directory unique to this test process and test, removed with its files on drop.
-struct TempDir(PathBuf);
+/// Region paths in /dev/shm unique to this test process and test, removed on drop.
+struct TempDir(String, RefCell<Vec<PathBuf>>);
 
 impl TempDir {
     fn new(test: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("lbic-shm-round-{}-{test}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        Self(p)
+        Self(
+            format!("lbic-test-round-{}-{test}", std::process::id()),
+            RefCell::new(Vec::new()),
+        )
     }
     fn file(&self, name: &str) -> PathBuf {
-        self.0.join(name)
+        let p = ShmName::new(&format!("{}-{name}", self.0)).unwrap().path();
+        let _ = std::fs::remove_file(&p);
+        self.1.borrow_mut().push(p.clone());
+        p
     }
 }
 
 impl Drop for TempDir {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+        for p in self.1.borrow().iter() {
+            let _ = std::fs::remove_file(p);
+        }
     }
 }
 
@@ -144,6 +150,8 @@ fn a_bus_needs_the_loop_layout() {
     let path = dir.file("vision-only");
     let region =
         ShmRegion::create(&path, &ShmLayout::new().with::<VisionWindow>(names::VISION)).unwrap();
+    // Kept for the open below (the failed bus drops the region); the guard removes it.
+    region.set_keep(true);
     let e = Bus::from_shm(std::sync::Arc::new(region)).err().unwrap();
     assert!(
         matches!(e, ShmError::UnknownSlot { ref name, .. } if name == names::PREDICTION),
