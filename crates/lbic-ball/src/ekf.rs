@@ -29,6 +29,10 @@ use serde::{Deserialize, Serialize};
 use crate::error::ParamError;
 use crate::model::BallModel;
 
+/// Longest gap between measurements the filter may bridge, s ([`EkfParams::max_gap_s`]
+/// is at most this): a ball flight lasts a second or two, so a longer gap is a lost ball.
+pub const MAX_GAP_S: f64 = 1.0;
+
 /// EKF parameters. `Default` = the authors' filter (FACTS.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -145,6 +149,12 @@ impl EkfParams {
             "ekf.nominal_rate_hz",
             self.nominal_rate_hz,
             "> 0",
+        )?;
+        ParamError::check(
+            self.max_gap_s() <= MAX_GAP_S,
+            "ekf.lost_after_missing / ekf.nominal_rate_hz",
+            self.max_gap_s(),
+            "at most 1 s (the longest gap the filter bridges, MAX_GAP_S)",
         )
     }
 

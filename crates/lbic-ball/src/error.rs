@@ -90,6 +90,30 @@ pub enum BallError {
         /// Which trajectory.
         what: String,
     },
+    /// A time stamp of a trajectory is unusable.
+    #[error("{what}: time stamp {index} = {t_s} s: {reason}")]
+    BadTimeStamp {
+        /// Which trajectory.
+        what: String,
+        /// Index of the sample.
+        index: usize,
+        /// The time stamp, s (relative to the first sample).
+        t_s: f64,
+        /// What is wrong.
+        reason: &'static str,
+    },
+    /// The samples of a trajectory are further apart than the filter may bridge.
+    #[error(
+        "{what}: median sample interval {median_s} s is longer than the maximum gap {max_gap_s} s (time stamps not in seconds?)"
+    )]
+    SampleInterval {
+        /// Which trajectory.
+        what: String,
+        /// Median interval between samples, s.
+        median_s: f64,
+        /// The maximum gap, s.
+        max_gap_s: f64,
+    },
     /// A numerical step failed (singular matrix and the like).
     #[error("numerical failure: {0}")]
     Numerical(String),

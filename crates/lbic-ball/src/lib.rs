@@ -38,7 +38,7 @@ pub use ekf::{Ekf, EkfParams, EkfState, UpdateOutcome};
 pub use error::{BallError, ParamError};
 pub use flight::BallState;
 pub use impact_fit::{FitOptions, FitReport, Regularisation, fit_impact};
-pub use model::BallModel;
+pub use model::{BallModel, MAX_PROPAGATION_S, PropagationError};
 pub use offline::{PredictOptions, TrajectoryPrediction, observed_apex};
 pub use params::{FlightParams, ImpactModel, TableGeometry};
 pub use predict::{ApexPrediction, PredictParams, predict_apex};

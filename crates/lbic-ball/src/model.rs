@@ -10,6 +10,40 @@ use crate::error::ParamError;
 use crate::flight::{BallState, locate_root, rk4_step};
 use crate::params::{FlightParams, ImpactModel, TableGeometry};
 
+/// Longest interval [`BallModel::try_propagate`] integrates, s: a ball flight lasts a
+/// second or two, so a longer interval is a wrong time stamp (or a wrong unit).
+pub const MAX_PROPAGATION_S: f64 = 10.0;
+
+/// Smallest allowed [`BallModel::max_step_s`], s (bounds the sub-steps of one interval
+/// to `MAX_PROPAGATION_S / MIN_STEP_S` = 1e6).
+pub const MIN_STEP_S: f64 = 1e-5;
+
+/// Most sub-steps [`BallModel::propagate`] takes for one interval (whatever its length).
+pub const MAX_SUBSTEPS: usize = 1_000_000;
+
+/// Why [`BallModel::try_propagate`] refused an interval.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum PropagationError {
+    /// The start time or the interval is NaN or infinite.
+    #[error("ball propagation from t = {t_s} s over {dt_s} s: time not finite")]
+    NonFiniteTime {
+        /// Start time, s.
+        t_s: f64,
+        /// Interval, s.
+        dt_s: f64,
+    },
+    /// The interval is negative or longer than [`MAX_PROPAGATION_S`].
+    #[error(
+        "ball propagation over {dt_s} s: the interval must be in [0, {max_s}] s (a ball flight lasts seconds; time stamps in another unit?)"
+    )]
+    IntervalOutOfRange {
+        /// Interval, s.
+        dt_s: f64,
+        /// [`MAX_PROPAGATION_S`].
+        max_s: f64,
+    },
+}
+
 /// Motion model of the EKF and of the apex prediction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -70,10 +104,10 @@ impl BallModel {
         self.table.validate()?;
         self.impact.validate()?;
         ParamError::check(
-            self.max_step_s.is_finite() && self.max_step_s > 0.0 && self.max_step_s <= 0.05,
+            self.max_step_s.is_finite() && self.max_step_s >= MIN_STEP_S && self.max_step_s <= 0.05,
             "model.max_step_s",
             self.max_step_s,
-            "in (0, 0.05]",
+            "in [1e-5, 0.05] s",
         )
     }
 
@@ -146,12 +180,37 @@ impl BallModel {
         Vector6::new(x[0], x[1], x[2], v.x, v.y, v.z)
     }
 
-    /// Propagates `x` from `t_s` by `dt_s` (any length; sub-steps of at most
-    /// `max_step_s`), bouncing on the table at the located contact time (only when
-    /// descending and over the table). Returns the end state, the Jacobian and the
-    /// bounce time. Rate: called once per measurement (180 Hz) by the EKF.
+    /// [`Self::propagate`] for a finite interval in `[0, MAX_PROPAGATION_S]` from a finite
+    /// time; any other interval is refused with a [`PropagationError`].
+    pub fn try_propagate(
+        &self,
+        x: &Vector6<f64>,
+        t_s: f64,
+        dt_s: f64,
+    ) -> Result<ModelStep, PropagationError> {
+        if !(t_s.is_finite() && dt_s.is_finite()) {
+            return Err(PropagationError::NonFiniteTime { t_s, dt_s });
+        }
+        if !(0.0..=MAX_PROPAGATION_S).contains(&dt_s) {
+            return Err(PropagationError::IntervalOutOfRange {
+                dt_s,
+                max_s: MAX_PROPAGATION_S,
+            });
+        }
+        Ok(self.propagate(x, t_s, dt_s))
+    }
+
+    /// Propagates `x` from `t_s` by `dt_s` (sub-steps of at most `max_step_s`), bouncing
+    /// on the table at the located contact time (only when descending and over the
+    /// table). Returns the end state, the Jacobian and the bounce time. Rate: called once
+    /// per measurement (180 Hz) by the EKF.
+    ///
+    /// The number of sub-steps is capped at [`MAX_SUBSTEPS`], so any interval returns
+    /// promptly; beyond [`MAX_PROPAGATION_S`] (or with a non-finite interval) the result
+    /// is meaningless: use [`Self::try_propagate`] to have such an interval refused.
     pub fn propagate(&self, x: &Vector6<f64>, t_s: f64, dt_s: f64) -> ModelStep {
-        let n = ((dt_s / self.max_step_s).ceil() as usize).max(1);
+        // `as usize` saturates (NaN -> 0), so the count is always in 1..=MAX_SUBSTEPS.
+        let n = ((dt_s / self.max_step_s).ceil() as usize).clamp(1, MAX_SUBSTEPS);
         let h = dt_s / n as f64;
         let zc = self.bounce_plane_z_m();
         let mut cur = *x;
@@ -237,5 +296,47 @@ mod tests {
         assert!(st.bounce_t_s.is_some());
         let err = (st.f - num_jac(&m, &fall, 0.02)).abs().max();
         assert!(err < 1e-4, "saltation Jacobian off by {err}");
+    }
+}
+
+#[cfg(test)]
+mod bound_tests {
+    use super::*;
+
+    #[test]
+    fn long_or_non_finite_intervals_are_refused_and_never_hang() {
+        let m = BallModel::default();
+        let x = Vector6::new(0.3, 2.0, 1.1, 0.4, -4.5, 1.0);
+        for dt in [5555.0, 1e300, f64::MAX, -0.01, 10.0 + 1e-9] {
+            let e = m.try_propagate(&x, 0.0, dt).unwrap_err();
+            assert!(
+                matches!(e, PropagationError::IntervalOutOfRange { .. }),
+                "{dt}: {e}"
+            );
+            assert!(e.to_string().contains("[0, 10] s"), "{e}");
+        }
+        for (t, dt) in [(0.0, f64::NAN), (0.0, f64::INFINITY), (f64::NAN, 0.01)] {
+            assert!(matches!(
+                m.try_propagate(&x, t, dt),
+                Err(PropagationError::NonFiniteTime { .. })
+            ));
+        }
+        // The unchecked form returns (capped sub-steps) instead of looping for ages.
+        for dt in [1e300, f64::INFINITY, f64::NAN] {
+            let _ = m.propagate(&x, 0.0, dt);
+        }
+        // In range: the same numbers as the unchecked form.
+        let a = m.try_propagate(&x, 0.0, 0.02).unwrap();
+        assert_eq!(a, m.propagate(&x, 0.0, 0.02));
+    }
+
+    #[test]
+    fn max_step_has_a_lower_bound() {
+        let m = BallModel {
+            max_step_s: 1e-300,
+            ..BallModel::default()
+        };
+        let e = m.validate().unwrap_err();
+        assert_eq!(e.field, "model.max_step_s");
     }
 }

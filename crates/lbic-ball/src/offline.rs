@@ -25,7 +25,7 @@ use crate::segment::{SegmentParams, find_bounce, fit_arc};
 /// `ekf.model.flight.g_mps2`, fitted from the flights before the bounce with
 /// [`crate::segment::fit_effective_g`] (on the recorded sets it cut the apex-time
 /// error from about 25 ms to 4 ms, `examples/real_data.rs`).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PredictOptions {
     /// Filter parameters (its model's table is replaced as below).
@@ -42,6 +42,54 @@ pub struct PredictOptions {
     pub predict: PredictParams,
     /// Segmentation settings (for the table estimate).
     pub segment: SegmentParams,
+    /// Longest gap between samples the filter bridges, s, whatever the file's own rate
+    /// (default 0.25; at most [`crate::ekf::MAX_GAP_S`]). The filter loses the ball after
+    /// `ekf.lost_after_missing` median sample intervals or after this, whichever is
+    /// shorter; a file whose median interval is longer is refused.
+    pub max_gap_s: f64,
+}
+
+impl Default for PredictOptions {
+    fn default() -> Self {
+        Self {
+            ekf: EkfParams::default(),
+            table_top_z_m: None,
+            bounded_table: false,
+            gamma: None,
+            predict: PredictParams::default(),
+            segment: SegmentParams::default(),
+            max_gap_s: 0.25,
+        }
+    }
+}
+
+/// Checks the time stamps of `tr`: as many as positions, finite, strictly increasing.
+pub fn check_times(tr: &Trajectory) -> Result<(), BallError> {
+    let bad = |index: usize, t_s: f64, reason: &'static str| BallError::BadTimeStamp {
+        what: tr.source.clone(),
+        index,
+        t_s,
+        reason,
+    };
+    if tr.t_s.len() != tr.p_m.len() {
+        return Err(bad(
+            tr.t_s.len().min(tr.p_m.len()),
+            f64::NAN,
+            "as many time stamps as positions needed",
+        ));
+    }
+    if !tr.t_offset_s.is_finite() {
+        return Err(bad(0, tr.t_offset_s, "the file clock offset is not finite"));
+    }
+    for (i, &t) in tr.t_s.iter().enumerate() {
+        if !t.is_finite() {
+            return Err(bad(i, t, "not finite"));
+        }
+        if i > 0 && t <= tr.t_s[i - 1] {
+            return Err(bad(i, t, "not after the previous sample"));
+        }
+    }
+    Ok(())
 }
 
 /// A prediction on a trajectory file.
@@ -103,8 +151,11 @@ fn frame_model(opts: &PredictOptions, bounce_plane_z_m: f64, heading_rad: f64) -
 
 /// Filters `tr` up to `until_s` seconds after its first sample and predicts the
 /// apex after the first bounce (same frame and clock as the file).
-/// This is `lbic ball predict`. The nominal rate of the loss criterion is set
-/// from the trajectory's median sample interval.
+/// This is `lbic ball predict`. The ball is lost after a gap of
+/// `ekf.lost_after_missing` median sample intervals, but never later than
+/// `opts.max_gap_s` (an absolute bound, so scaled time stamps cannot stretch it); the
+/// time stamps must be finite and increasing ([`check_times`]) and the median interval
+/// at most `opts.max_gap_s`.
 pub fn predict_apex(
     tr: &Trajectory,
     until_s: f64,
@@ -123,12 +174,31 @@ pub fn predict_apex(
         None => estimate_bounce_plane(tr, &opts.segment)
             .unwrap_or_else(|_| tr.layout.default_bounce_plane_z_m()),
     };
+    check_times(tr)?;
+    if !(opts.max_gap_s.is_finite()
+        && opts.max_gap_s > 0.0
+        && opts.max_gap_s <= crate::ekf::MAX_GAP_S)
+    {
+        return Err(BallError::Param(crate::error::ParamError {
+            field: "max_gap_s",
+            value: opts.max_gap_s,
+            bound: "in (0, 1] s",
+        }));
+    }
     let mut dts: Vec<f64> = tr.t_s.windows(2).map(|w| w[1] - w[0]).collect();
     dts.sort_by(f64::total_cmp);
     let med_dt = dts[dts.len() / 2];
+    if med_dt > opts.max_gap_s {
+        return Err(BallError::SampleInterval {
+            what: tr.source.clone(),
+            median_s: med_dt,
+            max_gap_s: opts.max_gap_s,
+        });
+    }
     // First pass with a provisional model to learn the heading, then the real pass.
     let mut ep = opts.ekf;
-    ep.nominal_rate_hz = 1.0 / med_dt;
+    // The loss criterion: `lost_after_missing` median intervals, at most `max_gap_s`.
+    ep.nominal_rate_hz = (1.0 / med_dt).max(f64::from(ep.lost_after_missing) / opts.max_gap_s);
     ep.model = frame_model(opts, zc, -std::f64::consts::FRAC_PI_2);
     let ekf0 = Ekf::new(ep)?;
     let st0 = filter_until(tr, until_s, &ekf0);

@@ -45,10 +45,10 @@ impl PredictParams {
     /// Checks the step and horizon.
     pub fn validate(&self) -> Result<(), ParamError> {
         ParamError::check(
-            self.dt_s.is_finite() && self.dt_s > 0.0 && self.dt_s <= 0.02,
+            self.dt_s.is_finite() && self.dt_s >= 1e-5 && self.dt_s <= 0.02,
             "predict.dt_s",
             self.dt_s,
-            "in (0, 0.02]",
+            "in [1e-5, 0.02] s",
         )?;
         ParamError::check(
             self.horizon_s.is_finite() && self.horizon_s > 0.0 && self.horizon_s <= 10.0,
