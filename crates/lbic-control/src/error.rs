@@ -28,6 +28,21 @@ pub enum ControlError {
         /// The offending value.
         value: f64,
     },
+    /// A lifted horizon longer than [`crate::lifted::MAX_HORIZON`] (its `q x q` matrices
+    /// would not fit in a sane amount of memory).
+    #[error(
+        "lifted horizon q = {q} samples is longer than the bound of {max} samples ({max_s} s at 100 Hz): its q x q matrices would need {mb} MB each"
+    )]
+    HorizonTooLong {
+        /// The requested horizon, samples.
+        q: usize,
+        /// The bound, samples.
+        max: usize,
+        /// The bound, s at 100 Hz.
+        max_s: f64,
+        /// Memory of one `q x q` matrix at the requested horizon, MB.
+        mb: u64,
+    },
     /// A parameter is outside its allowed range.
     #[error("parameter `{field}` = {value} is invalid: {reason}")]
     InvalidParameter {

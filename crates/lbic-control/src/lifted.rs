@@ -25,6 +25,25 @@ use crate::error::ControlError;
 use crate::linalg::{self, Matrix};
 use crate::tf::{TfState, TransferFunction};
 
+/// Longest lifted horizon, samples (15 s at 100 Hz; an interception reference is about
+/// 2.6 s): one `q x q` matrix is then 18 MB, and the ILC holds a few per DoF.
+pub const MAX_HORIZON: usize = 1500;
+
+/// Checks `q <= MAX_HORIZON` before `q x q` matrices are allocated.
+pub fn check_horizon(q: usize) -> Result<(), ControlError> {
+    if q <= MAX_HORIZON {
+        Ok(())
+    } else {
+        let bytes = (q as u128) * (q as u128) * 8;
+        Err(ControlError::HorizonTooLong {
+            q,
+            max: MAX_HORIZON,
+            max_s: MAX_HORIZON as f64 / crate::tf::SAMPLE_RATE_HZ,
+            mb: u64::try_from(bytes / 1_000_000).unwrap_or(u64::MAX),
+        })
+    }
+}
+
 /// The lifted matrices of one DoF over a horizon `q`.
 #[derive(Debug, Clone)]
 pub struct LiftedModel {
@@ -44,7 +63,7 @@ pub struct LiftedModel {
 }
 
 impl LiftedModel {
-    /// Builds the lifted matrices of `tf` for the horizon `q >= 1`.
+    /// Builds the lifted matrices of `tf` for the horizon `1 <= q <= MAX_HORIZON`.
     pub fn new(tf: &TransferFunction, q: usize) -> Result<Self, ControlError> {
         if q == 0 {
             return Err(ControlError::InvalidParameter {
@@ -53,6 +72,7 @@ impl LiftedModel {
                 reason: "lifted horizon must be at least 1 sample",
             });
         }
+        check_horizon(q)?;
         let bu_col = input_toeplitz_column(tf, q);
         let bd_col = tf.disturbance_markov_parameters(q);
         let n = tf.state_dim();

@@ -10,6 +10,20 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::PlanError;
 
+/// Latest interception time a plan accepts, s (plan time from the launch; a ball flight
+/// lasts a second or two).
+pub const MAX_T_HIT_S: f64 = 10.0;
+
+/// Longest return (`t_back_s`) and hold (`t_hold_s`) segments, s.
+pub const MAX_SEGMENT_S: f64 = 10.0;
+
+/// Shortest and longest reference sample period `dt_s`, s (10 kHz .. 10 Hz).
+pub const DT_RANGE_S: (f64, f64) = (1e-4, 0.1);
+
+/// Most samples one joint reference may hold (about 130 MB of samples): with the bounds
+/// above a plan holds at most 300 001.
+pub const MAX_REFERENCE_SAMPLES: usize = 1_000_000;
+
 /// Penalty weights alpha (1/s) per segment and per cylinder coordinate `[theta, eta, xi]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -156,11 +170,33 @@ impl PlanConfig {
                 ))
             }
         };
+        let at_most = |field: &str, v: f64, max: f64, unit: &str| -> Result<(), PlanError> {
+            if v <= max {
+                Ok(())
+            } else {
+                Err(PlanError::invalid(
+                    field,
+                    v,
+                    &format!("must be at most {max} {unit}"),
+                ))
+            }
+        };
         nonneg("v_hit_mps", self.v_hit_mps, "m/s")?;
+        at_most("v_hit_mps", self.v_hit_mps, 50.0, "m/s")?;
         pos("t_back_s", self.t_back_s, "s")?;
+        at_most("t_back_s", self.t_back_s, MAX_SEGMENT_S, "s")?;
         nonneg("t_hold_s", self.t_hold_s, "s")?;
-        pos("dt_s", self.dt_s, "s")?;
+        at_most("t_hold_s", self.t_hold_s, MAX_SEGMENT_S, "s")?;
+        let (dt_lo, dt_hi) = DT_RANGE_S;
+        if !(self.dt_s.is_finite() && self.dt_s >= dt_lo && self.dt_s <= dt_hi) {
+            return Err(PlanError::invalid(
+                "dt_s",
+                self.dt_s,
+                &format!("must be in [{dt_lo}, {dt_hi}] s (the sample period)"),
+            ));
+        }
         nonneg("min_segment_s", self.min_segment_s, "s")?;
+        at_most("min_segment_s", self.min_segment_s, MAX_T_HIT_S, "s")?;
         pos("min_eta_m", self.min_eta_m, "m")?;
         for (name, row) in [
             ("alpha.go", self.alpha.go),
@@ -226,6 +262,66 @@ mod tests {
             ..PlanConfig::default()
         };
         assert!(c.validate().unwrap_err().to_string().contains("t_back_s"));
+    }
+
+    #[test]
+    fn unbounded_times_and_periods_are_refused_with_their_range() {
+        for (c, field, range) in [
+            (
+                PlanConfig {
+                    dt_s: 1e-9,
+                    ..PlanConfig::default()
+                },
+                "dt_s",
+                "[0.0001, 0.1] s",
+            ),
+            (
+                PlanConfig {
+                    dt_s: 1.0,
+                    ..PlanConfig::default()
+                },
+                "dt_s",
+                "[0.0001, 0.1] s",
+            ),
+            (
+                PlanConfig {
+                    t_back_s: 1e7,
+                    ..PlanConfig::default()
+                },
+                "t_back_s",
+                "at most 10 s",
+            ),
+            (
+                PlanConfig {
+                    t_hold_s: 1e7,
+                    ..PlanConfig::default()
+                },
+                "t_hold_s",
+                "at most 10 s",
+            ),
+            (
+                PlanConfig {
+                    v_hit_mps: 1e9,
+                    ..PlanConfig::default()
+                },
+                "v_hit_mps",
+                "at most 50 m/s",
+            ),
+            (
+                PlanConfig {
+                    min_segment_s: 1e9,
+                    ..PlanConfig::default()
+                },
+                "min_segment_s",
+                "at most 10 s",
+            ),
+        ] {
+            let msg = c.validate().unwrap_err().to_string();
+            assert!(
+                msg.contains(&format!("`{field}`")) && msg.contains(range),
+                "{msg}"
+            );
+        }
     }
 
     #[test]

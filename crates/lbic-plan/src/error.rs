@@ -87,6 +87,20 @@ pub enum PlanError {
         /// Plan time, s.
         t_s: f64,
     },
+    /// The plan's span holds more reference samples than a reference may.
+    #[error(
+        "plan span {t_start_s}..{t_end_s} s at dt_s = {dt_s} s needs more than {max} reference samples"
+    )]
+    TooManySamples {
+        /// Plan start, s.
+        t_start_s: f64,
+        /// Plan end, s.
+        t_end_s: f64,
+        /// Sample period, s.
+        dt_s: f64,
+        /// [`crate::config::MAX_REFERENCE_SAMPLES`].
+        max: usize,
+    },
     /// A re-plan time outside the previous plan's time span.
     #[error("time {t_s} s outside the plan's span {t_start_s}..{t_end_s} s")]
     OutOfSpan {

@@ -38,7 +38,10 @@ pub mod reference;
 pub mod segment;
 pub mod ydes;
 
-pub use config::{AlphaTable, PlanConfig, SwingDirection};
+pub use config::{
+    AlphaTable, DT_RANGE_S, MAX_REFERENCE_SAMPLES, MAX_SEGMENT_S, MAX_T_HIT_S, PlanConfig,
+    SwingDirection,
+};
 pub use error::{BallTrajectoryError, LoadError, PlanError};
 pub use plan::{CylinderPlan, HitTarget, Plan, PlanSegment, Planner, SegmentKind};
 pub use reference::{CSV_HEADER, JointReference, RefSample};

@@ -21,7 +21,7 @@
 use lbic_arm::Kin3;
 use lbic_arm::cylinder::{cylinder_from_joint, cylinder_from_world, joint_from_cylinder};
 
-use crate::config::PlanConfig;
+use crate::config::{MAX_REFERENCE_SAMPLES, MAX_T_HIT_S, PlanConfig};
 use crate::error::PlanError;
 use crate::reference::{JointReference, RefSample};
 use crate::segment::{Kin1, Segment};
@@ -226,6 +226,15 @@ impl Planner {
                 "t_hit_s",
                 target.t_hit_s,
                 "must be finite (s)",
+            ));
+        }
+        if target.t_hit_s > MAX_T_HIT_S {
+            return Err(PlanError::invalid(
+                "t_hit_s",
+                target.t_hit_s,
+                &format!(
+                    "must be at most {MAX_T_HIT_S} s (plan time from the launch; a ball flight lasts a second or two)"
+                ),
             ));
         }
         let left = target.t_hit_s - t_now_s;
@@ -450,6 +459,19 @@ impl Planner {
     /// against the joint ranges (at the samples). The worst violation is reported.
     pub fn reference(&self, plan: &CylinderPlan) -> Result<JointReference, PlanError> {
         let dt = self.cfg.dt_s;
+        // The sample count before anything is allocated (a plan built from a validated
+        // configuration holds at most ~300 001; this guards any other span).
+        let n_f = (plan.t_end_s() / dt + GRID_EPS).floor()
+            - (plan.t_start_s() / dt - GRID_EPS).ceil()
+            + 1.0;
+        if !(n_f.is_finite() && n_f <= MAX_REFERENCE_SAMPLES as f64) {
+            return Err(PlanError::TooManySamples {
+                t_start_s: plan.t_start_s(),
+                t_end_s: plan.t_end_s(),
+                dt_s: dt,
+                max: MAX_REFERENCE_SAMPLES,
+            });
+        }
         let k_of = |t: f64| (t / dt - GRID_EPS).ceil() as i64;
         let k0 = k_of(plan.t_start_s());
         let k_last = (plan.t_end_s() / dt + GRID_EPS).floor() as i64;
@@ -730,6 +752,42 @@ mod tests {
             Err(PlanError::OutOfSpan { .. })
         ));
     }
+
+    #[test]
+    fn hit_times_beyond_the_flight_bound_are_refused_before_sampling() {
+        let p = planner();
+        for t in [1e9, 1e5, 10.0 + 1e-9] {
+            let e = p
+                .plan(&HitTarget {
+                    point_world_m: [0.65, 0.1, 1.07],
+                    t_hit_s: t,
+                })
+                .unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                msg.contains("`t_hit_s`") && msg.contains("at most 10 s"),
+                "{msg}"
+            );
+        }
+        // The longest plan a validated configuration allows still samples (at 100 Hz:
+        // 10 + 10 + 10 s) and stays well under the sample bound.
+        let long = Planner::new(PlanConfig {
+            t_back_s: MAX_SEGMENT_S_TEST,
+            t_hold_s: MAX_SEGMENT_S_TEST,
+            ..PlanConfig::default()
+        })
+        .unwrap();
+        let c = long
+            .plan_cylinder(&HitTarget {
+                point_world_m: [0.65, 0.1, 1.07],
+                t_hit_s: MAX_T_HIT_S,
+            })
+            .unwrap();
+        let n = ((c.t_end_s() - c.t_start_s()) / long.config().dt_s).round() as usize + 1;
+        assert!(n <= MAX_REFERENCE_SAMPLES, "{n}");
+    }
+
+    const MAX_SEGMENT_S_TEST: f64 = crate::config::MAX_SEGMENT_S;
 
     #[test]
     fn unreachable_and_limit_errors_say_by_how_much() {

@@ -97,6 +97,12 @@ impl Default for IlcConfig {
     }
 }
 
+/// Most trials per reference (the paper runs 30).
+pub const MAX_ITERATIONS: usize = 1000;
+
+/// Longest `return_to_rest_s`, s.
+pub const MAX_RETURN_TO_REST_S: f64 = 60.0;
+
 fn invalid(field: impl Into<String>, value: impl ToString, reason: &'static str) -> IlcError {
     IlcError::InvalidConfig {
         field: field.into(),
@@ -110,6 +116,13 @@ impl IlcConfig {
     pub fn validate(&self) -> Result<(), IlcError> {
         if self.iterations == 0 {
             return Err(invalid("iterations", 0, "run at least one trial"));
+        }
+        if self.iterations > MAX_ITERATIONS {
+            return Err(invalid(
+                "iterations",
+                self.iterations,
+                "must be in 1..=1000 (trials per reference)",
+            ));
         }
         let vars: [(&str, &[f64; NUM_LEARNED_DOFS], bool); 4] = [
             ("sigma_d2", &self.sigma_d2, false),
@@ -165,8 +178,12 @@ impl IlcConfig {
                 "must be finite and >= 0",
             ));
         }
-        if self.diverge_iterations == 0 {
-            return Err(invalid("diverge_iterations", 0, "must be >= 1"));
+        if self.diverge_iterations == 0 || self.diverge_iterations > MAX_ITERATIONS {
+            return Err(invalid(
+                "diverge_iterations",
+                self.diverge_iterations,
+                "must be in 1..=1000",
+            ));
         }
         if !(self.diverge_ratio.is_finite() && self.diverge_ratio >= 1.0) {
             return Err(invalid(
@@ -175,11 +192,13 @@ impl IlcConfig {
                 "must be finite and >= 1",
             ));
         }
-        if !(self.return_to_rest_s.is_finite() && self.return_to_rest_s >= 0.0) {
+        if !(self.return_to_rest_s.is_finite()
+            && (0.0..=MAX_RETURN_TO_REST_S).contains(&self.return_to_rest_s))
+        {
             return Err(invalid(
                 "return_to_rest_s",
                 self.return_to_rest_s,
-                "must be finite and >= 0",
+                "must be in [0, 60] s",
             ));
         }
         Ok(())
@@ -226,5 +245,43 @@ mod tests {
             serde_json::from_str(r#"{"dof3": {"pid": {"kp": 1.0, "ki": 0.0, "kd": 0.0}}}"#)
                 .unwrap();
         assert_eq!(c.dof3, Dof3Hold::Pid(PidGains::new(1.0, 0.0, 0.0)));
+    }
+
+    #[test]
+    fn unbounded_counts_and_times_are_refused_with_their_range() {
+        for (c, field, range) in [
+            (
+                IlcConfig {
+                    iterations: 1_000_000_000,
+                    ..IlcConfig::default()
+                },
+                "`iterations` = 1000000000",
+                "1..=1000",
+            ),
+            (
+                IlcConfig {
+                    diverge_iterations: usize::MAX,
+                    ..IlcConfig::default()
+                },
+                "`diverge_iterations`",
+                "1..=1000",
+            ),
+            (
+                IlcConfig {
+                    return_to_rest_s: 1e9,
+                    ..IlcConfig::default()
+                },
+                "`return_to_rest_s`",
+                "[0, 60] s",
+            ),
+        ] {
+            let msg = c.validate().unwrap_err().to_string();
+            assert!(msg.contains(field) && msg.contains(range), "{msg}");
+        }
+        let ok = IlcConfig {
+            iterations: MAX_ITERATIONS,
+            ..IlcConfig::default()
+        };
+        assert!(ok.validate().is_ok());
     }
 }

@@ -45,6 +45,7 @@ impl DisturbanceFilter {
         sigma_w2: f64,
         sigma_02: f64,
     ) -> Result<Self, ControlError> {
+        crate::lifted::check_horizon(bd_col.len())?;
         let bd = linalg::lower_toeplitz(bd_col);
         let mut r = linalg::mat_mul_t(&bd, &bd)?;
         let q = bd_col.len();

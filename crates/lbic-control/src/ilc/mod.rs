@@ -211,6 +211,7 @@ impl Ilc {
             });
         }
         let q = y_des[0].len();
+        crate::lifted::check_horizon(q)?;
         for (dof, y) in y_des.iter().enumerate() {
             if y.len() != q || q == 0 {
                 return Err(IlcError::InvalidReference {

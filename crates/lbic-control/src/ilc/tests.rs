@@ -245,6 +245,28 @@ fn rejects_bad_inputs_by_name() {
 }
 
 #[test]
+fn horizons_beyond_the_bound_are_refused_before_allocating() {
+    use crate::error::ControlError;
+    use crate::lifted::{LiftedModel, MAX_HORIZON};
+    let models = set_a();
+    let q = MAX_HORIZON + 1;
+    let e = Ilc::new(&IlcConfig::default(), &models, &bump_reference(q, [0.1; 3])).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            IlcError::Control(ControlError::HorizonTooLong { q: got, .. }) if got == q
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("1500 samples"), "{e}");
+    // 1e9 samples: refused from the length alone (nothing of that size is allocated).
+    let e = LiftedModel::new(&models[0], 1_000_000_000).unwrap_err();
+    assert!(e.to_string().contains("q = 1000000000"), "{e}");
+    let e = crate::ilc::DisturbanceFilter::new(&vec![0.0; q], 1e-9, 1e-3, 1e-9, 1e-7).unwrap_err();
+    assert!(matches!(e, ControlError::HorizonTooLong { .. }), "{e}");
+}
+
+#[test]
 fn set_a_is_minimum_phase() {
     // FACTS.md: set A is minimum phase; a zero outside the unit circle is detected.
     for tf in &set_a()[..3] {

@@ -181,6 +181,29 @@ impl Default for SysidConfig {
     }
 }
 
+/// Longest multisine period, samples (1000 s at 100 Hz).
+pub const MAX_PERIOD_SAMPLES: usize = 100_000;
+
+/// Most realisations, kept periods or transient periods.
+pub const MAX_COUNT: usize = 1000;
+
+/// Most samples the kept records of one DoF hold, `signals x periods x period_samples`
+/// (an input and an output each: 160 MB at the bound).
+pub const MAX_RECORD_SAMPLES: usize = 10_000_000;
+
+/// Most plant steps of one identification ([`SysidConfig::total_steps`]; 11.6 days of
+/// robot time at 100 Hz; the default takes 480 000).
+pub const MAX_TOTAL_STEPS: u64 = 100_000_000;
+
+/// Largest delay and model orders the fit tries.
+pub const MAX_FIT_DELAY: usize = 100;
+
+/// Largest numerator or denominator order the fit tries.
+pub const MAX_FIT_ORDER: usize = 20;
+
+/// Most Sanathanan-Koerner passes.
+pub const MAX_SK_ITERATIONS: usize = 1000;
+
 fn invalid(field: impl Into<String>, value: impl ToString, reason: &'static str) -> SysidError {
     SysidError::InvalidConfig {
         field: field.into(),
@@ -208,11 +231,41 @@ impl SysidConfig {
                 return Err(invalid(format!("peak_u[{i}]"), p, "must be finite and > 0"));
             }
         }
-        if self.period_samples < 4 {
+        if !(4..=MAX_PERIOD_SAMPLES).contains(&self.period_samples) {
             return Err(invalid(
                 "period_samples",
                 self.period_samples,
-                "must be >= 4",
+                "must be in 4..=100000 (samples per period)",
+            ));
+        }
+        for (field, v) in [
+            ("signals", self.signals),
+            ("periods", self.periods),
+            ("transient_periods", self.transient_periods),
+        ] {
+            if v > MAX_COUNT {
+                return Err(invalid(field, v, "must be at most 1000"));
+            }
+        }
+        let records = self
+            .signals
+            .checked_mul(self.periods)
+            .and_then(|x| x.checked_mul(self.period_samples));
+        if records.is_none_or(|r| r > MAX_RECORD_SAMPLES) {
+            return Err(invalid(
+                "signals x periods x period_samples",
+                format!(
+                    "{} x {} x {}",
+                    self.signals, self.periods, self.period_samples
+                ),
+                "must be at most 10000000 recorded samples per DoF",
+            ));
+        }
+        if self.total_steps() > MAX_TOTAL_STEPS {
+            return Err(invalid(
+                "dofs x signals x (transient_periods + periods) x period_samples",
+                self.total_steps(),
+                "must be at most 100000000 plant steps (11.6 days of robot time)",
             ));
         }
         if self.k_min == 0 {
@@ -221,7 +274,11 @@ impl SysidConfig {
         if self.k_max < self.k_min {
             return Err(invalid("k_max", self.k_max, "must be >= k_min"));
         }
-        if 2 * self.k_max >= self.period_samples {
+        if self
+            .k_max
+            .checked_mul(2)
+            .is_none_or(|x| x >= self.period_samples)
+        {
             return Err(invalid(
                 "k_max",
                 self.k_max,
@@ -243,6 +300,24 @@ impl SysidConfig {
             ));
         }
         let f = &self.fit;
+        if f.max_delay > MAX_FIT_DELAY {
+            return Err(invalid("fit.max_delay", f.max_delay, "must be at most 100"));
+        }
+        for (field, v) in [
+            ("fit.max_num_order", f.max_num_order),
+            ("fit.max_den_order", f.max_den_order),
+        ] {
+            if v > MAX_FIT_ORDER {
+                return Err(invalid(field, v, "must be at most 20"));
+            }
+        }
+        if f.sk_iterations > MAX_SK_ITERATIONS {
+            return Err(invalid(
+                "fit.sk_iterations",
+                f.sk_iterations,
+                "must be at most 1000",
+            ));
+        }
         if !(f.selection_factor.is_finite() && f.selection_factor >= 1.0) {
             return Err(invalid(
                 "fit.selection_factor",
@@ -275,11 +350,16 @@ impl SysidConfig {
 
     /// Plant steps one call of [`identify`] takes:
     /// `dofs x signals x (transient_periods + periods) x period_samples`.
+    /// Saturates at `u64::MAX` (a configuration that large fails [`Self::validate`]).
     pub fn total_steps(&self) -> u64 {
-        (self.dofs.len()
-            * self.signals
-            * (self.transient_periods + self.periods)
-            * self.period_samples) as u64
+        [
+            self.dofs.len() as u64,
+            self.signals as u64,
+            (self.transient_periods as u64).saturating_add(self.periods as u64),
+            self.period_samples as u64,
+        ]
+        .into_iter()
+        .fold(1u64, u64::saturating_mul)
     }
 }
 
@@ -480,4 +560,106 @@ pub fn identify(
         robot_time_s: done as f64 * CONTROL_DT_S,
         dofs: reports,
     })
+}
+
+#[cfg(test)]
+mod bound_tests {
+    use super::*;
+
+    #[test]
+    fn unbounded_sizes_are_refused_with_the_field_and_range() {
+        let d = SysidConfig::default();
+        assert!(d.validate().is_ok());
+        assert_eq!(d.total_steps(), 480_000);
+        for (c, field, range) in [
+            (
+                SysidConfig {
+                    period_samples: 4_000_000_000,
+                    ..d.clone()
+                },
+                "`period_samples` = 4000000000",
+                "4..=100000",
+            ),
+            (
+                SysidConfig {
+                    signals: 1_000_000,
+                    ..d.clone()
+                },
+                "`signals`",
+                "at most 1000",
+            ),
+            (
+                SysidConfig {
+                    periods: 1000,
+                    signals: 1000,
+                    ..d.clone()
+                },
+                "signals x periods x period_samples",
+                "10000000",
+            ),
+            (
+                SysidConfig {
+                    transient_periods: 1000,
+                    period_samples: 100_000,
+                    periods: 2,
+                    ..d.clone()
+                },
+                "plant steps",
+                "100000000",
+            ),
+            (
+                SysidConfig {
+                    k_max: usize::MAX,
+                    ..d.clone()
+                },
+                "`k_max`",
+                "Nyquist",
+            ),
+            (
+                SysidConfig {
+                    fit: FitConfig {
+                        max_delay: 1_000_000,
+                        ..FitConfig::default()
+                    },
+                    ..d.clone()
+                },
+                "`fit.max_delay`",
+                "at most 100",
+            ),
+            (
+                SysidConfig {
+                    fit: FitConfig {
+                        max_den_order: 1_000,
+                        ..FitConfig::default()
+                    },
+                    ..d.clone()
+                },
+                "`fit.max_den_order`",
+                "at most 20",
+            ),
+            (
+                SysidConfig {
+                    fit: FitConfig {
+                        sk_iterations: usize::MAX,
+                        ..FitConfig::default()
+                    },
+                    ..d.clone()
+                },
+                "`fit.sk_iterations`",
+                "at most 1000",
+            ),
+        ] {
+            let msg = c.validate().unwrap_err().to_string();
+            assert!(msg.contains(field) && msg.contains(range), "{msg}");
+        }
+        let huge = SysidConfig {
+            signals: usize::MAX,
+            periods: usize::MAX,
+            transient_periods: usize::MAX,
+            period_samples: usize::MAX,
+            ..d
+        };
+        assert_eq!(huge.total_steps(), u64::MAX);
+        assert!(huge.validate().is_err());
+    }
 }
