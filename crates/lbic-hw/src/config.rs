@@ -535,6 +535,14 @@ mod tests {
         assert_eq!(c.pressures.ant_max[3], 21900.0);
         assert_eq!(c.timing.exchange_period_us, 2000);
         assert_eq!(c.min_pressures()[1], [15000.0, 16000.0]);
+        // Admissible pressure differences with lbic's anchors (docs/hardware.md).
+        assert_eq!(
+            c.pressures.u_ranges(),
+            (
+                [-2500.0, -5700.0, -3000.0, -2000.0],
+                [1500.0, 300.0, 3000.0, 2000.0]
+            )
+        );
     }
 
     #[test]

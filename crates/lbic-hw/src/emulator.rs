@@ -1,7 +1,8 @@
 //! A Pamy2 emulator: a UDP server that serves any [`Plant`] with the robot's telegrams.
 //!
 //! Every exchange period (2 ms, 500 Hz) it reads the command telegrams that arrived (the
-//! sender of the latest valid one is the client) and sends the client one reply; every
+//! sender of the latest valid one is the client) and sends the client one reply (until
+//! the client has sent nothing for 1 s); every
 //! `exchange_ticks_per_step` ticks (5: 10 ms) it steps the plant with the pressure
 //! difference of the latest command. Replies carry the latest observation: angles and
 //! speeds in the robot's degrees through the inverse of the configuration's
@@ -179,6 +180,9 @@ pub struct LoggedCommand {
     /// The decoded telegram.
     pub command: Command,
 }
+
+/// A client that sent no command for this long gets no more replies.
+const CLIENT_TIMEOUT: Duration = Duration::from_secs(1);
 
 /// Most recent commands kept in the log.
 const LOG_CAPACITY: usize = 20_000;
@@ -435,7 +439,10 @@ impl Server {
                     }
                 }
             }
-            // One reply per tick to the client.
+            // One reply per tick to the client, while it keeps commanding.
+            if last_cmd.is_some_and(|(at, _)| now.saturating_duration_since(at) > CLIENT_TIMEOUT) {
+                client = None;
+            }
             if let Some(dst) = client {
                 telegram_index = telegram_index.wrapping_add(1);
                 rep.replies_made += 1;

@@ -262,37 +262,61 @@ fn steps_track_the_plant() {
     eprintln!("steps_track_the_plant: link {link:?}");
 }
 
+/// A stall of the whole machine (other work on its two cores holds every thread back,
+/// seen here as ~100 ms) shows in the driver's own counters as a late exchange tick.
+fn stalled(driver: &Pamy2Driver) -> bool {
+    driver.link_stats().max_lateness_us > 10_000
+}
+
 #[test]
 fn silent_robot_stops_within_50_ms_and_ramps_down() {
     let _g = serial();
     let mut cfg = fast_config();
     cfg.timing.reply_deadline_ms = RobotConfig::pamy2().timing.reply_deadline_ms;
     assert_eq!(cfg.timing.reply_deadline_ms, 20.0);
-    let (emu, mut driver) = start_with(Faults::default(), cfg);
-    driver.reset().unwrap();
     let u = [200.0, 100.0, -300.0, 50.0];
-    for _ in 0..20 {
-        driver.step(&u).unwrap();
+    // A run is repeated only when the driver itself saw the machine stall (up to 5 runs).
+    for attempt in 1..=5 {
+        let (emu, mut driver) = start_with(Faults::default(), cfg.clone());
+        let warm = driver.reset().is_ok() && (0..20).all(|_| driver.step(&u).is_ok());
+        if !warm {
+            assert!(
+                stalled(&driver),
+                "tripped before the silence without a stall: {:?}",
+                driver.stop_reason()
+            );
+            eprintln!("silent robot: run {attempt} stalled before the silence, again");
+            continue;
+        }
+        emu.control().set_silent(true);
+        let e = run_until_error(&mut driver, &u, 50);
+        assert!(e.to_string().contains("no reply from the robot"), "{e}");
+        let reason = driver.stop_reason().unwrap();
+        assert_eq!(reason.code(), "no_reply");
+        let latency = driver.stop_instant().unwrap() - emu.control().silenced_at().unwrap();
+        eprintln!(
+            "silent robot: stop {:.1} ms after the robot went silent ({reason}), run {attempt}",
+            latency.as_secs_f64() * 1e3
+        );
+        if latency >= Duration::from_millis(50) && stalled(&driver) {
+            continue;
+        }
+        assert!(
+            latency < Duration::from_millis(50),
+            "stop after {latency:?}"
+        );
+        assert!(
+            latency >= Duration::from_millis(15),
+            "not before the deadline: {latency:?}"
+        );
+        assert_ramped_down(&emu, &mut driver);
+        // Further steps fail with the reason.
+        let e = driver.step(&u).unwrap_err();
+        assert!(e.to_string().contains("no reply"), "{e}");
+        assert!(driver.reset().is_err());
+        return;
     }
-    emu.control().set_silent(true);
-    let e = run_until_error(&mut driver, &u, 50);
-    assert!(e.to_string().contains("no reply from the robot"), "{e}");
-    let reason = driver.stop_reason().unwrap();
-    assert_eq!(reason.code(), "no_reply");
-    let latency = driver.stop_instant().unwrap() - emu.control().silenced_at().unwrap();
-    eprintln!(
-        "silent robot: stop {:.1} ms after the robot went silent ({reason})",
-        latency.as_secs_f64() * 1e3
-    );
-    assert!(
-        latency < Duration::from_millis(50),
-        "stop after {latency:?}"
-    );
-    assert_ramped_down(&emu, &mut driver);
-    // Further steps fail with the reason.
-    let e = driver.step(&u).unwrap_err();
-    assert!(e.to_string().contains("no reply"), "{e}");
-    assert!(driver.reset().is_err());
+    panic!("the machine stalled in every run");
 }
 
 #[test]
