@@ -59,8 +59,16 @@ impl From<TransferFunction> for TransferFunctionRaw {
     }
 }
 
+/// Longest input delay of a transfer function, samples (10 s at 100 Hz): the recursion
+/// state and the lifted columns hold `delay` entries.
+pub const MAX_DELAY: usize = 1000;
+
+/// Most coefficients of a numerator or denominator.
+pub const MAX_COEFFICIENTS: usize = 64;
+
 impl TransferFunction {
-    /// Builds and validates a transfer function.
+    /// Builds and validates a transfer function (at most [`MAX_COEFFICIENTS`] coefficients
+    /// each, a delay of at most [`MAX_DELAY`] samples).
     ///
     /// `num = [b0, ..., b_nb]` (real values, pressure units -> rad), `den = [1, a1, ..., a_na]`,
     /// `delay = nd` samples. Errors name the offending field and value.
@@ -82,6 +90,22 @@ impl TransferFunction {
         }
         if d0 != 1.0 {
             return Err(ControlError::DenominatorNotMonic { value: d0 });
+        }
+        for (field, len) in [("num", num.len()), ("den", den.len())] {
+            if len > MAX_COEFFICIENTS {
+                return Err(ControlError::InvalidParameter {
+                    field: format!("{field} (length)"),
+                    value: len as f64,
+                    reason: "at most 64 coefficients",
+                });
+            }
+        }
+        if delay > MAX_DELAY {
+            return Err(ControlError::InvalidParameter {
+                field: "delay".into(),
+                value: delay as f64,
+                reason: "must be at most 1000 samples (10 s at 100 Hz)",
+            });
         }
         Ok(Self { num, den, delay })
     }

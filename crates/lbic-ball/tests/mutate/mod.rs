@@ -1,0 +1,97 @@
+//! Mutations of valid input files for the parser property tests (fixed seed).
+
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+/// Tokens that break parsers and validators: extreme, negative, non-finite and huge
+/// integer values, wrong types and stray syntax.
+const NASTY: &[&str] = &[
+    "1e308",
+    "-1e308",
+    "1e300",
+    "1e-300",
+    "nan",
+    "inf",
+    "-inf",
+    "NaN",
+    "-1",
+    "0",
+    "-0",
+    "4000000000",
+    "1000000000",
+    "18446744073709551615",
+    "99999999999999999999999",
+    "1e9",
+    "0.0",
+    "\"x\"",
+    "true",
+    "[",
+    "]",
+    "{",
+    "}",
+    ",",
+    "=",
+    ":",
+    "\"",
+    "\n",
+    "",
+    "[[]]",
+    "#",
+];
+
+/// One edit of a text: at a position (fraction of the length), replace the next number
+/// with a token, insert a token, or delete a few bytes.
+pub type Edit = (f64, u8, usize, usize);
+
+pub fn edits() -> impl Strategy<Value = Vec<Edit>> {
+    prop::collection::vec((0.0f64..1.0, 0u8..3, 0..NASTY.len(), 0usize..8), 1..5)
+}
+
+pub fn boundary(s: &str, mut i: usize) -> usize {
+    i = i.min(s.len());
+    while !s.is_char_boundary(i) {
+        i -= 1;
+    }
+    i
+}
+
+pub fn mutate(base: &str, edits: &[Edit]) -> String {
+    let mut s = base.to_string();
+    for &(at, kind, tok, del) in edits {
+        let i = boundary(&s, (at * s.len() as f64) as usize);
+        let token = NASTY[tok];
+        match kind {
+            0 => {
+                let bytes = s.as_bytes();
+                let start = (i..s.len()).find(|&j| bytes[j].is_ascii_digit());
+                if let Some(start) = start {
+                    let end = (start..s.len())
+                        .find(|&j| {
+                            !matches!(bytes[j], b'0'..=b'9' | b'.' | b'e' | b'E' | b'+' | b'-')
+                        })
+                        .unwrap_or(s.len());
+                    s.replace_range(start..end, token);
+                }
+            }
+            1 => s.insert_str(i, token),
+            _ => {
+                let j = boundary(&s, i + del);
+                s.replace_range(i..j, "");
+            }
+        }
+    }
+    s
+}
+
+pub fn runner(cases: u32) -> TestRunner {
+    let config = Config {
+        cases,
+        failure_persistence: None,
+        rng_algorithm: RngAlgorithm::ChaCha,
+        ..Config::default()
+    };
+    TestRunner::new_with_rng(
+        config,
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[18u8; 32]),
+    )
+}
