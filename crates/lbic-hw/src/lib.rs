@@ -6,7 +6,10 @@
 //! - [`driver`]: [`Pamy2Driver`], the robot behind `lbic_core::Plant` (500 Hz exchange
 //!   thread, 100 Hz steps, ramps to the anchors and down to the minimum pressures);
 //! - [`emulator`]: [`Emulator`], a UDP server that serves any plant with the same
-//!   telegrams, with fault injection.
+//!   telegrams, with fault injection;
+//! - [`tennicam`]: the ball-vision stream's frames, frame transform and de-duplication
+//!   (pure); `tennicam_zmq` (feature `tennicam`): its ZeroMQ SUB source and a PUB
+//!   emulator of the vision host.
 //!
 //! Unlike the algorithm crates, this one reads the wall clock and spawns threads: it
 //! talks to hardware. Facts about the robot and their origin: `docs/hardware.md`.
@@ -16,6 +19,9 @@ pub mod driver;
 pub mod emulator;
 pub mod supervisor;
 pub mod telegram;
+pub mod tennicam;
+#[cfg(feature = "tennicam")]
+pub mod tennicam_zmq;
 
 pub use config::{ConfigError, RobotConfig, WireMap, parse_robot_url};
 pub use driver::{HwError, LinkStats, Pamy2Driver, RunReport};

@@ -545,3 +545,26 @@ fn step_before_reset_is_refused() {
     assert!(e.to_string().contains("call reset first"), "{e}");
     assert!(driver.stop_reason().is_none());
 }
+
+#[test]
+fn serve_ends_on_the_stop_flag() {
+    let _g = serial();
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = Arc::clone(&stop);
+    let mut opts = EmulatorOptions::new("127.0.0.1:0");
+    opts.config = fast_config();
+    let h = std::thread::spawn(move || Emulator::serve(Box::new(FirstOrder::new()), opts, s2));
+    std::thread::sleep(Duration::from_millis(100));
+    stop.store(true, Ordering::SeqCst);
+    let report = h.join().unwrap().unwrap();
+    assert_eq!(report.commands, 0);
+    // A bad bind address is an error naming it.
+    let e = Emulator::serve(
+        Box::new(FirstOrder::new()),
+        EmulatorOptions::new("256.0.0.1:0"),
+        Arc::new(AtomicBool::new(false)),
+    )
+    .err()
+    .unwrap();
+    assert!(e.to_string().contains("256.0.0.1:0"), "{e}");
+}
