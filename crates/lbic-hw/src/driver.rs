@@ -17,6 +17,13 @@
 //! The [`Supervisor`] sees every datagram, every exchange tick and every command;
 //! [`LinkStats`] counts what went over the link.
 //!
+//! Observations: angles (rad) and rates (rad/s) through the configuration's
+//! [`WireMap`](crate::config::WireMap), measured pressures in units, and `t_ns` the arrival
+//! time of the latest reply in ns since the last `reset` on this computer's clock (the
+//! robot's own time stamps are in [`Pamy2Driver::latest_reply`]). A step that fails
+//! because the robot stopped returns `PlantError::Io("robot stopped: <reason>")`; the
+//! typed reason is [`Pamy2Driver::stop_reason`], the whole account [`Pamy2Driver::finish`].
+//!
 //! `reset` ramps the pressures back to the anchors; it has no posture controller (a
 //! closed loop on the joint angles that brings the arm to rest), which is still to be built.
 
@@ -562,6 +569,17 @@ fn begin_stop(g: &mut Inner, config: &RobotConfig, t_ns: TimeNs, at: Instant, re
     }
 }
 
+/// The telegram for logical pressures `p` (units): wire order and bar through the wire
+/// map, then clamped by the encoder into the configured limits.
+fn telegram_for(
+    config: &RobotConfig,
+    encoder: &mut CommandEncoder,
+    p: &[[f64; 2]; NUM_DOFS],
+    client_time_us: u32,
+) -> [u8; crate::telegram::COMMAND_LEN] {
+    encoder.encode(&config.wire.units_to_wire_bar(p), client_time_us)
+}
+
 /// The exchange thread's own data.
 struct Exchange {
     socket: UdpSocket,
@@ -756,8 +774,7 @@ impl Exchange {
                 g.reached_minimum = true;
             }
             drop(g);
-            let bar = self.config.wire.units_to_wire_bar(&p);
-            let bytes = encoder.encode(&bar, (now / 1000) as u32);
+            let bytes = telegram_for(&self.config, &mut encoder, &p, (now / 1000) as u32);
             let sent = self.socket.send(&bytes);
             let mut g = self.shared.lock();
             match sent {
@@ -801,5 +818,71 @@ impl Exchange {
             })),
             pressures: Some(w.wire_bar_to_units(&bar)),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::telegram::{Command, bar_to_units};
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+    /// The driver's whole command path (clip, muscle pressures, ramps between commands,
+    /// wire map, encoder) never puts a pressure outside the configured limits on the wire.
+    #[test]
+    fn no_command_path_leaves_the_limits() {
+        let cfg = RobotConfig::pamy2();
+        let wl = cfg.wire_limits();
+        let min = cfg.min_pressures();
+        let max: [[f64; 2]; NUM_DOFS] =
+            std::array::from_fn(|d| [cfg.pressures.ago_max[d], cfg.pressures.ant_max[d]]);
+        let any = prop_oneof![
+            -1e7f64..1e7,
+            -3000.0f64..3000.0,
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY)
+        ];
+        let u = [any.clone(), any.clone(), any.clone(), any];
+        let mut runner = TestRunner::new_with_rng(
+            Config {
+                cases: 3000,
+                failure_persistence: None,
+                ..Config::default()
+            },
+            TestRng::from_seed(RngAlgorithm::ChaCha, &[31; 32]),
+        );
+        runner
+            .run(&(u.clone(), u, 0.0f64..=1.0), |(a, b, s)| {
+                let (ca, _) = cfg.pressures.clip(&a);
+                let (cb, _) = cfg.pressures.clip(&b);
+                let pa = cfg.pressures.muscle_pressures(&ca);
+                let pb = cfg.pressures.muscle_pressures(&cb);
+                let mut enc = CommandEncoder::new(wl);
+                for p in [pa, pb, lerp(&pa, &pb, s), lerp(&pa, &min, s), min] {
+                    let c = Command::decode(&telegram_for(&cfg, &mut enc, &p, 0))
+                        .map_err(|e| TestCaseError::fail(e.to_string()))?;
+                    let wire: [[f32; 2]; NUM_DOFS] = std::array::from_fn(|d| {
+                        [c.joints[d].pressure_ago_bar, c.joints[d].pressure_ant_bar]
+                    });
+                    let logical = cfg.wire.from_wire(wire);
+                    for d in 0..NUM_DOFS {
+                        for m in 0..2 {
+                            let units = bar_to_units(f64::from(logical[d][m]));
+                            prop_assert!(
+                                units >= min[d][m] - 0.1 && units <= max[d][m] + 0.1,
+                                "DoF{} muscle {}: {} units",
+                                d,
+                                m,
+                                units
+                            );
+                        }
+                    }
+                }
+                Ok(())
+            })
+            .map_err(|e| e.to_string())
+            .unwrap_or_else(|e| panic!("{e}"));
     }
 }
