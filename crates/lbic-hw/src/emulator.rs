@@ -73,6 +73,40 @@ impl Default for Faults {
     }
 }
 
+impl Faults {
+    /// Checks the probabilities (0..=1), delay and times (finite, >= 0) and pressures; the
+    /// error names the field.
+    pub fn validate(&self) -> Result<(), crate::config::ConfigError> {
+        let bad = |field: &str, reason: String| {
+            Err(crate::config::ConfigError::Invalid {
+                path: None,
+                field: format!("faults.{field}"),
+                reason,
+            })
+        };
+        for (name, p) in [("loss", self.loss), ("duplicate", self.duplicate)] {
+            if !(0.0..=1.0).contains(&p) {
+                return bad(name, format!("must be a probability in 0..=1, got {p}"));
+            }
+        }
+        for (name, v) in [
+            ("delay_ms", Some(self.delay_ms)),
+            ("silent_after_s", self.silent_after_s),
+            ("quick_stop_after_s", self.quick_stop_after_s),
+            ("low_supply_after_s", self.low_supply_after_s),
+            ("supply_bar", Some(self.supply_bar)),
+            ("low_supply_bar", Some(self.low_supply_bar)),
+        ] {
+            if let Some(v) = v
+                && !(v.is_finite() && v >= 0.0)
+            {
+                return bad(name, format!("must be finite and >= 0, got {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// How to run the emulator.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EmulatorOptions {
@@ -231,6 +265,14 @@ impl Emulator {
     /// Binds `opts.bind` and serves `plant` in a new thread until [`stop`](Self::stop).
     pub fn spawn(plant: Box<dyn Plant + Send>, opts: EmulatorOptions) -> Result<Self, HwError> {
         opts.config.validate()?;
+        opts.faults.validate()?;
+        if opts.exchange_ticks_per_step == 0 {
+            return Err(HwError::Config(crate::config::ConfigError::Invalid {
+                path: None,
+                field: "exchange_ticks_per_step".into(),
+                reason: "must be at least 1".into(),
+            }));
+        }
         let socket = bind(&opts.bind)?;
         let addr = socket.local_addr().map_err(|e| HwError::Socket {
             what: "local address".into(),
@@ -556,6 +598,92 @@ impl Server {
             supply_bar: supply,
             ring_bar: supply,
             ..Reply::default()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faults_are_checked_by_field() {
+        assert!(Faults::default().validate().is_ok());
+        let f = Faults {
+            loss: 1.5,
+            ..Faults::default()
+        };
+        assert!(
+            f.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("faults.loss")
+        );
+        let f = Faults {
+            silent_after_s: Some(-1.0),
+            ..Faults::default()
+        };
+        assert!(
+            f.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("faults.silent_after_s")
+        );
+        let f = Faults {
+            delay_ms: f64::NAN,
+            ..Faults::default()
+        };
+        assert!(
+            f.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("faults.delay_ms")
+        );
+        let mut o = EmulatorOptions::new("127.0.0.1:0");
+        o.exchange_ticks_per_step = 0;
+        let e = Emulator::spawn(Box::new(Zero), o)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("exchange_ticks_per_step"), "{e}");
+    }
+
+    #[test]
+    fn draws_repeat_from_the_seed() {
+        let mut a = Draws(derive_seed(3, "emulator.loss"));
+        let mut b = Draws(derive_seed(3, "emulator.loss"));
+        let xs: Vec<f64> = (0..100).map(|_| a.next_f64()).collect();
+        assert!(xs.iter().all(|x| (0.0..1.0).contains(x)));
+        assert!(
+            xs.iter()
+                .zip((0..100).map(|_| b.next_f64()))
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        let mean = xs.iter().sum::<f64>() / 100.0;
+        assert!((mean - 0.5).abs() < 0.15, "{mean}");
+    }
+
+    struct Zero;
+    impl Plant for Zero {
+        fn reset(&mut self) -> Result<Observation, lbic_core::PlantError> {
+            self.step(&[0.0; NUM_DOFS])
+        }
+        fn step(&mut self, _u: &[f64; NUM_DOFS]) -> Result<Observation, lbic_core::PlantError> {
+            Ok(Observation {
+                t_ns: 0,
+                q_rad: lbic_arm::REST_Q_RAD,
+                dq_radps: None,
+                pressures: None,
+            })
+        }
+        fn rest_q_rad(&self) -> [f64; NUM_DOFS] {
+            lbic_arm::REST_Q_RAD
+        }
+        fn stats(&self) -> lbic_core::PlantStats {
+            lbic_core::PlantStats::default()
+        }
+        fn name(&self) -> String {
+            "zero".into()
         }
     }
 }
