@@ -1,8 +1,10 @@
-//! Shared foundations of `lbic`: time, seeds, the plant seam, atomic file writes.
+//! Shared foundations of `lbic`: time, seeds, the plant seam, atomic file writes, the
+//! data-folder lookup.
 //!
 //! Everything here is plain data and small pure functions; no crate below
 //! `lbic` or `lbic-runtime` reads the wall clock or spawns threads.
 
+pub mod data;
 pub mod feedforward;
 pub mod fsio;
 pub mod plant;

@@ -16,6 +16,16 @@ pub enum PolicyError {
     /// A data set or reference is unusable (empty, ragged, not finite).
     #[error("invalid data: {0}")]
     InvalidData(String),
+    /// Training diverged: a validation loss became non-finite.
+    #[error(
+        "training diverged at epoch {epoch} (validation loss {val_loss:?}); lower the learning rate"
+    )]
+    Diverged {
+        /// The epoch at which the loss became non-finite.
+        epoch: usize,
+        /// The validation loss per network at that epoch.
+        val_loss: [f64; 3],
+    },
     /// A weights file lacks a tensor the architecture needs.
     #[error("weights file {path}: tensor `{name}` missing (expected shape {expected:?})")]
     MissingTensor {

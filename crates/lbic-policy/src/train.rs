@@ -397,9 +397,10 @@ pub fn train(
         progress(&report);
         history.push(report);
         if val.iter().any(|v| !v.is_finite()) {
-            return Err(PolicyError::InvalidData(format!(
-                "training diverged at epoch {epoch} (validation loss {val:?}); lower the learning rate"
-            )));
+            return Err(PolicyError::Diverged {
+                epoch,
+                val_loss: val,
+            });
         }
         since_improved = if improved { 0 } else { since_improved + 1 };
         if since_improved >= cfg.patience.max(1) {

@@ -1,10 +1,9 @@
 //! `lbic`: learning-based iterative control of a PAM table-tennis arm.
 //!
-//! The command-line program: system identification, planning, ball filtering and
-//! speed figures. Every subcommand has `--help`.
+//! The command-line program over the `lbic-experiments` library: every stage of the
+//! pipeline, planning, ball filtering and speed figures. Every subcommand has `--help`.
 
 mod cmd;
-mod labels;
 mod plot;
 mod progress;
 
@@ -53,7 +52,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Ilc(a) => cmd::ilc::run(&a),
         Command::Train(a) => cmd::train::run(&a),
         Command::Evaluate(a) => cmd::evaluate::run(&a),
-        Command::Intercept(a) => cmd::intercept::run(&a).map(|_| ()),
+        Command::Intercept(a) => cmd::intercept::run(&a),
         Command::Reproduce(a) => cmd::reproduce::run(&a),
         Command::Plan(a) => cmd::plan::run(&a),
         Command::Ball(a) => cmd::ball::run(&a),

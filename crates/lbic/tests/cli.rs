@@ -297,11 +297,12 @@ fn intercept_over_shared_memory_leaves_the_last_values_for_other_processes() {
         "1",
         "--shm",
         &name,
+        "--shm-keep",
         "--out",
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let path = lbic_runtime::ShmRegion::default_path(&name);
+    let path = lbic_runtime::ShmName::new(&name).unwrap().path();
     let region =
         lbic_runtime::ShmRegion::open(&path, &lbic_runtime::ShmLayout::loop_layout()).unwrap();
     let slots = region.bus().unwrap().loop_slots().unwrap();

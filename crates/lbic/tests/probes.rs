@@ -200,7 +200,6 @@ fn shm_region_is_removed_when_the_run_ends() {
 }
 
 #[test]
-#[ignore = "needs CLI wiring: intercept --shm-keep (Bus::create_shm_named(&name, args.shm_keep))"]
 fn shm_region_is_kept_when_asked() {
     let sb = Sandbox::new("shm-keep");
     let tag = shm_tag("keep");
@@ -218,7 +217,6 @@ fn shm_region_is_kept_when_asked() {
 }
 
 #[test]
-#[ignore = "needs CLI wiring: --shm parsed as ShmName before the run folder is claimed"]
 fn shm_bad_name_fails_before_the_run_folder_is_claimed() {
     let sb = Sandbox::new("shm-early");
     let o = intercept_shm(&sb, "../escape", &[]);
@@ -346,7 +344,6 @@ fn ilc_unbounded_iterations_flag_is_refused() {
 }
 
 #[test]
-#[ignore = "needs CLI wiring: a bound on LabelConfig::references in LabelConfig::validate"]
 fn ilc_unbounded_references_flag_is_refused() {
     let sb = Sandbox::new("ilc-references");
     let o = lbic_in(

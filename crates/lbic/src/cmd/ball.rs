@@ -217,35 +217,3 @@ fn predict(a: &PredictArgs) -> Result<()> {
     crate::emit(&serde_json::to_string_pretty(&json)?)?;
     Ok(())
 }
-
-/// `ball_predict_us`: one 60 Hz interception prediction (the apex after the bounce with
-/// its uncertainty) from a filter state on a simulated flight; `ekf_update_us`: one
-/// EKF measurement update.
-pub fn benches(reps: usize) -> Result<Vec<(String, f64)>> {
-    use lbic_ball::{BallModel, Ekf, EkfParams, EkfState, PredictParams};
-    use nalgebra::{Matrix6, Vector6};
-    let model = BallModel::default();
-    // A ball 0.2 s before its bounce, flying towards the robot.
-    let x = Vector6::new(0.0, 2.3, 1.15, 0.0, -3.6, 0.2);
-    let p = Matrix6::from_diagonal(&Vector6::new(1e-5, 1e-5, 1e-5, 1e-2, 1e-2, 1e-2));
-    let pp = PredictParams::default();
-    lbic_ball::predict_apex(&model, &x, &p, 0.0, false, &pp)
-        .context("benchmark prediction failed")?;
-    let predict_s = crate::cmd::bench::median_s(reps, || {
-        let _ = std::hint::black_box(lbic_ball::predict_apex(&model, &x, &p, 0.0, false, &pp));
-    });
-    let ekf = Ekf::new(EkfParams::default())?;
-    let mut st = EkfState::default();
-    let n = 2000;
-    let update_s = crate::cmd::bench::median_s(reps.clamp(1, 50), || {
-        st = EkfState::default();
-        for k in 0..n {
-            let t = k as f64 / 180.0;
-            let _ = ekf.update(&mut st, t, [0.0, 3.0 - 4.0 * t, 1.2 + t * (1.0 - 4.9 * t)]);
-        }
-    }) / n as f64;
-    Ok(vec![
-        ("ball_predict_us".into(), predict_s * 1e6),
-        ("ekf_update_us".into(), update_s * 1e6),
-    ])
-}

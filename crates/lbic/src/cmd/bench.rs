@@ -1,7 +1,5 @@
 //! `lbic bench`: speed figures measured on this machine, printed as one JSON object.
 
-use std::time::Instant;
-
 use anyhow::Result;
 use clap::Args;
 
@@ -16,19 +14,6 @@ pub struct BenchArgs {
     pub reps: usize,
 }
 
-/// Median wall time of `f` over `reps` calls, in seconds.
-pub fn median_s(reps: usize, mut f: impl FnMut()) -> f64 {
-    let mut t: Vec<f64> = (0..reps.max(1))
-        .map(|_| {
-            let t0 = Instant::now();
-            f();
-            t0.elapsed().as_secs_f64()
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
-}
-
 /// Runs `lbic bench`.
 pub fn run(args: &BenchArgs) -> Result<()> {
     let mut out = serde_json::Map::new();
@@ -41,7 +26,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         }
         .into(),
     );
-    for (k, v) in crate::cmd::benches(args.reps)? {
+    for (k, v) in lbic_experiments::bench::all(args.reps)? {
         out.insert(k, v.into());
     }
     crate::emit(&serde_json::Value::Object(out).to_string())?;

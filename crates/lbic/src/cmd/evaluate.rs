@@ -1,20 +1,18 @@
-//! `lbic evaluate`: eq. (8) tracking errors of ILC (u* replayed), the CNN feedforward alone
-//! and LBIC (CNN feedforward + PID) on every train and validation reference, with the
-//! paper's Fig. 4 and Fig. 5.
+//! `lbic evaluate`: eq. (8) tracking errors of ILC, the CNN feedforward alone and LBIC on
+//! every reference (the library's `lbic_experiments::evaluate`), with the paper's Fig. 4
+//! and Fig. 5.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
-use lbic_control::tracking::{TrackingConfig, TrackingMode, TrackingRun, replay, run_tracking};
-use lbic_core::fsio::write_atomic;
-use lbic_policy::Policy;
-use serde::Serialize;
+use lbic_control::tracking::TrackingRun;
+use lbic_experiments::PlantKind;
+use lbic_experiments::evaluate::{EvaluateOptions, EvaluateOutcome, RefErrors, run_evaluate};
+use lbic_experiments::labels::store::{DataRef, DataSet};
 
-use crate::cmd::sysid::{PlantKind, make_plant};
-use crate::cmd::train::{DataRef, DataSet, load_data};
 use crate::plot::{self, Panel, Series, Style};
-use crate::progress;
+use crate::progress::Bars;
 
 /// Evaluate ILC, feedforward only and LBIC (feedforward + PID) on every reference.
 ///
@@ -42,138 +40,12 @@ pub struct EvaluateArgs {
     pub fig5_index: Option<usize>,
 }
 
-/// Errors of one reference, m.
-#[derive(Debug, Clone, Serialize)]
-struct RefErrors {
-    index: usize,
-    split: String,
-    q: usize,
-    ilc_m: f64,
-    ff_m: f64,
-    lbic_m: f64,
-    ilc_recorded_m: Option<f64>,
-}
-
-fn plant_kind(name: &str) -> Result<PlantKind> {
-    Ok(match name.to_ascii_lowercase().as_str() {
-        "sim" => PlantKind::Sim,
-        "seta" => PlantKind::SetA,
-        "setb" => PlantKind::SetB,
-        other => bail!("data set plant `{other}` unknown (sim, seta, setb): pass --plant"),
-    })
-}
-
-/// Eq. (8) error of a run against its reference, m.
-fn ee_error(data: &DataSet, r: &DataRef, run: &TrackingRun) -> f64 {
-    let geom = lbic_arm::ArmGeometry::default();
-    let rest = data.rest_q_rad;
-    let abs = |y: &[f64]| [rest[0] + y[0], rest[1] + y[1], rest[2] + y[2]];
-    let q_des: Vec<[f64; 3]> = r.y_des.iter().map(|y| abs(y)).collect();
-    let q_meas: Vec<[f64; 3]> = run.y_rad.iter().map(|y| abs(&y[..3])).collect();
-    crate::labels::metric::mean_ee_error_m(&geom, &q_des, &q_meas)
-}
-
-fn mean(v: impl Iterator<Item = f64>) -> f64 {
-    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    if n == 0 { f64::NAN } else { s / n as f64 }
-}
-
-/// Runs `lbic evaluate`.
-pub fn run(args: &EvaluateArgs) -> Result<()> {
-    let data = load_data(&args.data)?;
-    let policy = Policy::load(&args.policy)
-        .with_context(|| format!("loading the policy from {}", args.policy.display()))?;
-    let kind = match args.plant {
-        Some(k) => k,
-        None => plant_kind(&data.plant)?,
-    };
-    let (lo, hi) = lbic_arm::PressureLimits::default().u_ranges();
-    let cfg = TrackingConfig {
-        u_min: lo,
-        u_max: hi,
-        ..TrackingConfig::default()
-    };
-    std::fs::create_dir_all(&args.out)?;
-    let pb = progress::bar(data.refs.len() as u64, "evaluate");
-    let mut rows = Vec::with_capacity(data.refs.len());
-    let mut runs = Vec::with_capacity(data.refs.len());
-    let mut ff_ms = Vec::new();
-    for r in &data.refs {
-        let t0 = std::time::Instant::now();
-        let u_ff = policy
-            .feedforward(&r.y_des)
-            .with_context(|| format!("feedforward of reference {}", r.index))?;
-        ff_ms.push(t0.elapsed().as_secs_f64() * 1e3);
-        let mut plant = make_plant(kind, r.plant_seed)?;
-        let ilc = replay(plant.as_mut(), &r.u_star, &cfg)
-            .with_context(|| format!("ILC replay of reference {}", r.index))?;
-        let ff = run_tracking(
-            plant.as_mut(),
-            &r.y_des,
-            &u_ff,
-            TrackingMode::FeedforwardOnly,
-            &cfg,
-        )
-        .with_context(|| format!("feedforward-only run of reference {}", r.index))?;
-        let lbic = run_tracking(
-            plant.as_mut(),
-            &r.y_des,
-            &u_ff,
-            TrackingMode::FeedforwardPlusPid,
-            &cfg,
-        )
-        .with_context(|| format!("LBIC run of reference {}", r.index))?;
-        rows.push(RefErrors {
-            index: r.index,
-            split: r.split.clone(),
-            q: r.y_des.len(),
-            ilc_m: ee_error(&data, r, &ilc),
-            ff_m: ee_error(&data, r, &ff),
-            lbic_m: ee_error(&data, r, &lbic),
-            ilc_recorded_m: r.ilc_recorded_m,
-        });
-        runs.push((ilc, lbic));
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
-    let split_mean = |split: &str, f: &dyn Fn(&RefErrors) -> f64| {
-        mean(rows.iter().filter(|e| e.split == split).map(f))
-    };
-    let metrics = serde_json::json!({
-        "ff_train_m": split_mean("train", &|e| e.ff_m),
-        "ff_validation_m": split_mean("validation", &|e| e.ff_m),
-        "ilc_train_m": split_mean("train", &|e| e.ilc_m),
-        "ilc_validation_m": split_mean("validation", &|e| e.ilc_m),
-        "lbic_train_m": split_mean("train", &|e| e.lbic_m),
-        "lbic_validation_m": split_mean("validation", &|e| e.lbic_m),
-        "ilc_recorded_train_m": split_mean("train", &|e| e.ilc_recorded_m.unwrap_or(f64::NAN)),
-        "ilc_recorded_validation_m": split_mean("validation", &|e| e.ilc_recorded_m.unwrap_or(f64::NAN)),
-        "train_references": rows.iter().filter(|e| e.split == "train").count(),
-        "validation_references": rows.iter().filter(|e| e.split == "validation").count(),
-        "synthetic_labels": data.synthetic,
-        "plant": format!("{kind:?}"),
-        "policy": {
-            "dir": args.policy.display().to_string(),
-            "kernel_height": policy.net_config().kernel_height,
-        },
-        "feedforward_ms_mean": mean(ff_ms.iter().copied()),
-        "metric": "eq. (8): mean Euclidean end-effector distance over the reference, m; ilc = u* replayed open loop on a fresh plant, ff = CNN feedforward alone, lbic = CNN feedforward + tracking PID; ilc_recorded = the ILC run's own figure",
-        "per_reference": rows,
-    });
-    write_atomic(
-        &args.out.join("metrics.json"),
-        serde_json::to_string_pretty(&metrics)?.as_bytes(),
-    )?;
-    let mut csv = String::from("index,split,q,ilc_m,ff_m,lbic_m\n");
-    for e in &rows {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{}\n",
-            e.index, e.split, e.q, e.ilc_m, e.ff_m, e.lbic_m
-        ));
-    }
-    write_atomic(&args.out.join("per_reference.csv"), csv.as_bytes())?;
-    fig4(&args.out.join("fig4_errors.png"), &rows)?;
-    let fig5_pos = match args.fig5_index {
+/// Fig. 4 (DIR/fig4_errors.png) and Fig. 5 of reference `fig5_index` (default: the first
+/// validation reference); returns the Fig. 5 path.
+pub fn figures(out: &Path, e: &EvaluateOutcome, fig5_index: Option<usize>) -> Result<PathBuf> {
+    fig4(&out.join("fig4_errors.png"), &e.metrics.per_reference)?;
+    let data = &e.data;
+    let fig5_pos = match fig5_index {
         Some(i) => data
             .refs
             .iter()
@@ -185,18 +57,36 @@ pub fn run(args: &EvaluateArgs) -> Result<()> {
             .position(|r| r.split == "validation")
             .unwrap_or(0),
     };
-    let r = &data.refs[fig5_pos];
-    let fig5_path = args.out.join(format!("fig5_ref_{:03}.png", r.index));
-    fig5(&fig5_path, &data, r, &runs[fig5_pos].0, &runs[fig5_pos].1)?;
+    let (Some(r), Some((ilc, lbic))) = (data.refs.get(fig5_pos), e.runs.get(fig5_pos)) else {
+        anyhow::bail!("the data set has no references");
+    };
+    let fig5_path = out.join(format!("fig5_ref_{:03}.png", r.index));
+    fig5(&fig5_path, data, r, ilc, lbic)?;
+    Ok(fig5_path)
+}
+
+/// Runs `lbic evaluate`.
+pub fn run(args: &EvaluateArgs) -> Result<()> {
+    let e = run_evaluate(
+        &EvaluateOptions {
+            data: args.data.clone(),
+            policy: args.policy.clone(),
+            out: args.out.clone(),
+            plant: args.plant,
+        },
+        &Bars::new(),
+    )?;
+    let fig5_path = figures(&args.out, &e, args.fig5_index)?;
+    let m = &e.metrics;
     crate::emit(&format!(
         "eq. (8) mean error, train / validation: ILC {:.4} / {:.4} m, feedforward only {:.4} / {:.4} m, LBIC {:.4} / {:.4} m{}; wrote {}/{{metrics.json,per_reference.csv,fig4_errors.png,{}}}",
-        metrics["ilc_train_m"].as_f64().unwrap_or(f64::NAN),
-        metrics["ilc_validation_m"].as_f64().unwrap_or(f64::NAN),
-        metrics["ff_train_m"].as_f64().unwrap_or(f64::NAN),
-        metrics["ff_validation_m"].as_f64().unwrap_or(f64::NAN),
-        metrics["lbic_train_m"].as_f64().unwrap_or(f64::NAN),
-        metrics["lbic_validation_m"].as_f64().unwrap_or(f64::NAN),
-        if data.synthetic {
+        m.ilc_train_m,
+        m.ilc_validation_m,
+        m.ff_train_m,
+        m.ff_validation_m,
+        m.lbic_train_m,
+        m.lbic_validation_m,
+        if e.data.synthetic {
             " (SYNTHETIC labels)"
         } else {
             ""

@@ -1,31 +1,20 @@
-//! `lbic intercept`: consecutive launcher balls played through the online loop
-//! (ball prediction 60 Hz, planning 30 Hz, feedforward 10 Hz, control 100 Hz) on the
-//! simulator, with the paper's Fig. 7, 8 and 9.
-//!
-//! Per trial `i` (deterministic per `--seed`): ball `i` of the simulated launcher (streams
-//! of `derive_seed(seed, "ball-world")`), a fresh arm at rest (`derive_seed(seed, "arm{i}")`),
-//! one round of [`lbic_runtime::run_round`] (or the real-time runner). Results are written
-//! after every trial (atomically) and a re-run with the same configuration resumes.
+//! `lbic intercept`: consecutive launcher balls played through the online loop (the
+//! library's `lbic_experiments::intercept`), with the paper's Fig. 7, 8 and 9.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
-use clap::{Args, ValueEnum};
-use lbic_arm::{ArmGeometry, PressureLimits};
-use lbic_core::fsio::write_atomic;
+use anyhow::Result;
+use clap::Args;
+use lbic_arm::ArmGeometry;
 use lbic_core::time::ns_to_s;
-use lbic_core::{Feedforward, ZeroFeedforward, derive_seed};
-use lbic_policy::Policy;
-use lbic_runtime::{
-    Bus, ContactBallWorld, InverseModelFeedforward, LoopComponents, RealtimeConfig, RoundConfig,
-    RoundLog, ShmRegion, TaskTiming, TimedMeasurement, run_round_on, run_round_realtime_on,
+use lbic_experiments::PlantKind;
+use lbic_experiments::intercept::{
+    FeedforwardKind, InterceptOptions, InterceptOutcome, LauncherKind, TrialRow, run_intercept,
 };
-use lbic_sim::ballworld::{BallWorldParams, LauncherParams, simulate_ball};
-use serde::{Deserialize, Serialize};
+use lbic_runtime::{RoundConfig, RoundLog};
 
-use crate::cmd::sysid::{PlantKind, make_plant};
 use crate::plot::{self, Panel, Series, Style};
-use crate::progress;
+use crate::progress::Bars;
 
 /// Play launcher balls through the online interception loop and report the paper's figures.
 ///
@@ -83,500 +72,69 @@ pub struct InterceptArgs {
     /// `[controller]\nracket_roll_rad = 0.05` or `[planning.plan]\nv_hit_mps = 4.0`.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Run the loop's latest-value slots in the shared-memory file /dev/shm/NAME (re-created
-    /// for every trial), so that another process can watch or feed the loop: it opens the
-    /// file with `ShmRegion::open(path, &ShmLayout::loop_layout())` (lbic-runtime).
+    /// Run the loop's latest-value slots in the shared-memory file /dev/shm/NAME (NAME a
+    /// plain name of letters, digits, `.`, `_`, `-`; re-created for every trial), so that
+    /// another process can watch or feed the loop: it opens the file with
+    /// `ShmRegion::open_named(&name, &ShmLayout::loop_layout())` (lbic-runtime). The file is
+    /// removed at the end of the run unless --shm-keep; a file there that is not an lbic
+    /// region is never replaced.
     #[arg(long)]
-    pub shm: Option<String>,
+    pub shm: Option<lbic_runtime::ShmName>,
+    /// Keep the shared-memory file of the last trial after the run.
+    #[arg(long, requires = "shm")]
+    pub shm_keep: bool,
 }
 
-/// Feedforward used in the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum FeedforwardKind {
-    /// The CNN policy from `lbic train` (LBIC: CNN feedforward + PID).
-    Cnn,
-    /// The inverse of the nominal model (set A), i.e. the ILC's first iteration.
-    Inverse,
-    /// No feedforward: PID only.
-    Zero,
-}
-
-/// Launcher setting.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum LauncherKind {
-    /// One setting ([`LauncherParams::default`]).
-    Fixed,
-    /// Re-aimed between shots ([`LauncherParams::paper_spread`]).
-    Spread,
-}
-
-/// The resolved configuration of a run (written to config.json; a resume needs it equal).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct RunConfig {
-    seed: u64,
-    feedforward: FeedforwardKind,
-    policy: Option<String>,
-    launcher: LauncherKind,
-    plant: String,
-    realtime: bool,
-    round: RoundConfig,
-    ball_world: BallWorldParams,
-}
-
-/// One trial's figures (a row of trials.csv).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrialRow {
-    /// Trial index.
-    pub trial: u64,
-    /// A plan was made.
-    pub planned: bool,
-    /// The racket touched the ball.
-    pub intercepted: bool,
-    /// The returned ball landed on the opponent's half.
-    pub returned: bool,
-    /// Planned interception point vs the ball at the hit, m.
-    pub distance_m: Option<f64>,
-    /// Eq. (8) over the round: mean end-effector distance between the final reference and
-    /// the arm, from the reference's origin to its end, m (the paper's Fig. 9).
-    pub tracking_error_m: Option<f64>,
-    /// End effector vs the planned point at the planned hit time, m.
-    pub ee_to_target_m: Option<f64>,
-    /// Plans made (first + re-plans).
-    pub plans: u64,
-    /// Planned interception time from launch, s.
-    pub t_hit_s: Option<f64>,
-    /// Planned interception point, m.
-    pub target_m: Option<[f64; 3]>,
-    /// First table contact of the returned ball, m.
-    pub landing_m: Option<[f64; 3]>,
-    /// Feedforward failures in the round.
-    pub feedforward_failures: u64,
-    /// Simulated length of the round, s.
-    pub duration_s: f64,
-    /// Per-component timing (real-time runner only).
-    pub timing: Option<Vec<TaskTiming>>,
-    /// The ball's first contact (without the racket) is the robot's half of the table: a
-    /// legal incoming ball. A ball that misses the table cannot be hit after its bounce.
-    #[serde(default = "playable_default")]
-    pub playable: bool,
-}
-
-fn playable_default() -> bool {
-    true
-}
-
-/// The summary of a run (metrics.json without the per-trial rows).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct InterceptMetrics {
-    /// Trials played.
-    pub trials: u64,
-    /// Rounds with a plan.
-    pub planned: u64,
-    /// Balls whose first contact is the robot's half of the table (legal incoming balls).
-    pub playable: u64,
-    /// Playable balls the racket touched.
-    pub intercepted_playable: u64,
-    /// Playable balls returned onto the opponent's half.
-    pub returned_playable: u64,
-    /// Balls the racket touched.
-    pub intercepted: u64,
-    /// Balls returned onto the opponent's half.
-    pub returned: u64,
-    /// Mean over intercepted balls of the distance between the planned interception point
-    /// and the ball at the hit, m.
-    pub mean_distance_m: Option<f64>,
-    /// Mean over planned rounds of the eq. (8) tracking error (the paper's Fig. 9), m.
-    pub mean_tracking_error_m: Option<f64>,
-    /// Mean end effector vs planned point at the planned hit time, m.
-    pub mean_ee_to_target_m: Option<f64>,
-    /// Feedforward name.
-    pub feedforward: String,
-    /// Wall time of the trials, s.
-    pub wall_s: f64,
-    /// Simulated time of the trials, s.
-    pub simulated_s: f64,
-    /// Per component over all rounds (real-time runner only): worst p99 and max jitter,
-    /// mean jitter, total deadline misses.
-    pub realtime: Option<Vec<TaskTiming>>,
-}
-
-fn launcher(kind: LauncherKind) -> LauncherParams {
-    match kind {
-        LauncherKind::Spread => LauncherParams::paper_spread(),
-        LauncherKind::Fixed => LauncherParams::default(),
-    }
-}
-
-/// The runtime's ball world for simulated ball `index` (truth with racket contact + vision)
-/// and whether the ball is playable: its first contact without the racket is the robot's
-/// half of the table.
-pub fn ball_world(
-    params: &BallWorldParams,
-    seed: u64,
-    index: u64,
-) -> Result<(ContactBallWorld, bool)> {
-    let ball = simulate_ball(params, seed, index, None)
-        .with_context(|| format!("simulating ball {index}"))?;
-    let meas = ball
-        .measurements
-        .iter()
-        .map(|s| TimedMeasurement::from_seconds(s.t_s, s.available_s, s.p_m))
-        .collect();
-    let t = &ball.truth;
-    let playable = t.first_contact_on_robot_half();
-    let world = ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas)
-        .map_err(|e| anyhow::anyhow!("ball {index}: {e}"))?;
-    Ok((world, playable))
-}
-
-/// Eq. (8) over a round: mean distance between the end effector of the final reference and
-/// the measured end effector at the same ticks (from the reference origin to its end), m.
-pub fn round_tracking_error_m(log: &RoundLog, geom: &ArmGeometry, rest: &[f64; 4]) -> Option<f64> {
-    let reference = log.reference_ee_world(geom, rest);
-    let t0 = reference.first()?.0;
-    let period = lbic_core::CONTROL_PERIOD_NS;
-    let (mut sum, mut n) = (0.0, 0usize);
-    for r in &log.physics {
-        if r.t_ns < t0 || (r.t_ns - t0) % period != 0 {
-            continue;
-        }
-        let k = ((r.t_ns - t0) / period) as usize;
-        let Some((_, p)) = reference.get(k) else {
-            break;
+impl InterceptArgs {
+    /// The library's options.
+    pub fn options(&self) -> Result<InterceptOptions> {
+        let round = match &self.config {
+            Some(p) => lbic_experiments::files::read_toml::<RoundConfig>(p, "loop config")?,
+            None => RoundConfig::default(),
         };
-        sum +=
-            ((r.ee_m[0] - p[0]).powi(2) + (r.ee_m[1] - p[1]).powi(2) + (r.ee_m[2] - p[2]).powi(2))
-                .sqrt();
-        n += 1;
-    }
-    (n > 0).then(|| sum / n as f64)
-}
-
-fn row_of(
-    trial: u64,
-    log: &RoundLog,
-    geom: &ArmGeometry,
-    rest: &[f64; 4],
-    playable: bool,
-) -> TrialRow {
-    let o = &log.outcome;
-    TrialRow {
-        trial,
-        planned: o.planned,
-        intercepted: o.intercepted,
-        returned: o.returned,
-        distance_m: o.distance_m,
-        tracking_error_m: round_tracking_error_m(log, geom, rest),
-        ee_to_target_m: o.ee_to_target_at_planned_hit_m,
-        plans: o.plans,
-        t_hit_s: o.planned_t_hit_s,
-        target_m: o.planned_point_m,
-        landing_m: o.landing.map(|l| l.ball_m),
-        feedforward_failures: o.feedforward_failures,
-        duration_s: o.duration_s,
-        timing: None,
-        playable,
+        Ok(InterceptOptions {
+            policy: self.policy.clone(),
+            trials: self.trials,
+            out: self.out.clone(),
+            seed: self.seed,
+            realtime: self.realtime,
+            feedforward: self.feedforward,
+            launcher: self.launcher,
+            plant: self.plant,
+            fig_trial: self.fig_trial,
+            fresh: self.fresh,
+            round,
+            shm: self.shm.clone(),
+            shm_keep: self.shm_keep,
+        })
     }
 }
 
-fn mean_of(v: impl Iterator<Item = f64>) -> Option<f64> {
-    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    (n > 0).then(|| s / n as f64)
-}
-
-/// Aggregates per-round timing: per task, ticks and misses summed, mean jitter averaged
-/// over rounds, p99 and max the worst round's.
-fn aggregate_timing(rows: &[TrialRow]) -> Option<Vec<TaskTiming>> {
-    let all: Vec<&Vec<TaskTiming>> = rows.iter().filter_map(|r| r.timing.as_ref()).collect();
-    let first = all.first()?;
-    Some(
-        first
-            .iter()
-            .enumerate()
-            .map(|(k, t0)| {
-                let per: Vec<&TaskTiming> = all.iter().filter_map(|v| v.get(k)).collect();
-                let n = per.len().max(1) as f64;
-                TaskTiming {
-                    task: t0.task.clone(),
-                    rate_hz: t0.rate_hz,
-                    ticks: per.iter().map(|t| t.ticks).sum(),
-                    mean_jitter_us: per.iter().map(|t| t.mean_jitter_us).sum::<f64>() / n,
-                    p99_jitter_us: per.iter().map(|t| t.p99_jitter_us).fold(0.0, f64::max),
-                    max_jitter_us: per.iter().map(|t| t.max_jitter_us).fold(0.0, f64::max),
-                    mean_exec_us: per.iter().map(|t| t.mean_exec_us).sum::<f64>() / n,
-                    max_exec_us: per.iter().map(|t| t.max_exec_us).fold(0.0, f64::max),
-                    deadline_misses: per.iter().map(|t| t.deadline_misses).sum(),
-                }
-            })
-            .collect(),
-    )
-}
-
-fn make_feedforward(
-    kind: FeedforwardKind,
-    policy: Option<&Policy>,
-) -> Result<Box<dyn Feedforward + Send>> {
-    Ok(match kind {
-        FeedforwardKind::Cnn => match policy {
-            Some(p) => Box::new(p.clone()),
-            None => {
-                bail!("--feedforward cnn needs --policy DIR (a folder written by `lbic train`)")
-            }
-        },
-        FeedforwardKind::Inverse => Box::new(
-            InverseModelFeedforward::new(
-                &lbic_control::presets::set_a()[..3],
-                &PressureLimits::default(),
-                "inverse set A",
-            )
-            .map_err(|e| anyhow::anyhow!("{e}"))?,
-        ),
-        FeedforwardKind::Zero => Box::new(ZeroFeedforward),
-    })
-}
-
-fn trials_csv(rows: &[TrialRow]) -> String {
-    let f = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6}"));
-    let p = |v: Option<[f64; 3]>, i: usize| v.map_or(String::new(), |x| format!("{:.4}", x[i]));
-    let mut s = String::from(
-        "trial,planned,intercepted,returned,distance_m,tracking_error_m,ee_to_target_m,plans,t_hit_s,target_x_m,target_y_m,target_z_m,landing_x_m,landing_y_m,feedforward_failures,playable\n",
-    );
-    for r in rows {
-        s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            r.trial,
-            u8::from(r.planned),
-            u8::from(r.intercepted),
-            u8::from(r.returned),
-            f(r.distance_m),
-            f(r.tracking_error_m),
-            f(r.ee_to_target_m),
-            r.plans,
-            f(r.t_hit_s),
-            p(r.target_m, 0),
-            p(r.target_m, 1),
-            p(r.target_m, 2),
-            p(r.landing_m, 0),
-            p(r.landing_m, 1),
-            r.feedforward_failures,
-            u8::from(r.playable)
-        ));
-    }
-    s
-}
-
-/// Loads the rows of an earlier run in `out` if its config.json equals `cfg`.
-fn resume_rows(out: &Path, cfg: &RunConfig) -> Result<Vec<TrialRow>> {
-    let (cfg_path, rows_path) = (out.join("config.json"), out.join("trials.json"));
-    let (Ok(old_cfg), Ok(old_rows)) = (
-        std::fs::read_to_string(&cfg_path),
-        std::fs::read_to_string(&rows_path),
-    ) else {
-        return Ok(Vec::new());
-    };
-    let old: RunConfig = match serde_json::from_str(&old_cfg) {
-        Ok(c) => c,
-        Err(_) => return Ok(Vec::new()),
-    };
-    if &old != cfg {
-        bail!(
-            "{} holds results of a different configuration ({}); pass --fresh to start again or choose another --out",
-            out.display(),
-            cfg_path.display()
-        );
-    }
-    serde_json::from_str(&old_rows).with_context(|| {
-        format!(
-            "{} is corrupted; pass --fresh to start again",
-            rows_path.display()
-        )
-    })
-}
-
-/// Runs `lbic intercept`; returns the summary (also written to DIR/metrics.json).
-pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
-    if args.trials == 0 {
-        bail!("--trials must be at least 1");
-    }
-    let policy = match (&args.policy, args.feedforward) {
-        (Some(dir), FeedforwardKind::Cnn) => Some(
-            Policy::load(dir)
-                .with_context(|| format!("loading the policy from {}", dir.display()))?,
-        ),
-        (None, FeedforwardKind::Cnn) => {
-            bail!("--feedforward cnn needs --policy DIR (a folder written by `lbic train`)")
-        }
-        _ => None,
-    };
-    let round_cfg = match &args.config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading loop config {}", p.display()))?;
-            toml::from_str::<RoundConfig>(&text)
-                .with_context(|| format!("parsing loop config {}", p.display()))?
-        }
-        None => RoundConfig::default(),
-    };
-    let parts = LoopComponents::new(round_cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let bw = BallWorldParams {
-        launcher: launcher(args.launcher),
-        ..BallWorldParams::default()
-    };
-    bw.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let cfg = RunConfig {
-        seed: args.seed,
-        feedforward: args.feedforward,
-        policy: args
-            .policy
-            .as_ref()
-            .filter(|_| args.feedforward == FeedforwardKind::Cnn)
-            .map(|p| p.display().to_string()),
-        launcher: args.launcher,
-        plant: format!("{:?}", args.plant),
-        realtime: args.realtime,
-        round: round_cfg,
-        ball_world: bw,
-    };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let mut rows = if args.fresh {
-        Vec::new()
-    } else {
-        resume_rows(&args.out, &cfg)?
-    };
-    rows.retain(|r| r.trial < args.trials);
-    write_atomic(
-        &args.out.join("config.json"),
-        serde_json::to_string_pretty(&cfg)?.as_bytes(),
-    )?;
+/// Fig. 9 of every trial, Fig. 7 and Fig. 8 of the round kept.
+pub fn figures(out: &Path, r: &InterceptOutcome) -> Result<()> {
+    let round_cfg = &r.config.round;
     let geom = round_cfg.geometry();
     let rest = round_cfg.controller.rest_q_rad;
-    let ball_seed = derive_seed(args.seed, "ball-world");
-    let log_path = args.out.join("round_log.json");
-    let mut fig_log: Option<(u64, RoundLog)> = std::fs::read_to_string(&log_path)
-        .ok()
-        .filter(|_| !rows.is_empty())
-        .and_then(|t| serde_json::from_str::<(u64, RoundLog)>(&t).ok());
-    // The name for the report (without cloning the policy for it).
-    let ff_name = match policy.as_ref() {
-        Some(p) => Feedforward::name(p),
-        None => make_feedforward(args.feedforward, None)?.name(),
-    };
-    let pb = progress::bar(args.trials, "intercept");
-    pb.set_position(rows.len() as u64);
-    let t_wall = std::time::Instant::now();
-    for i in rows.len() as u64..args.trials {
-        let (mut world, playable) = ball_world(&bw, ball_seed, i)?;
-        let mut plant = make_plant(args.plant, derive_seed(args.seed, &format!("arm{i}")))?;
-        let ff = make_feedforward(args.feedforward, policy.as_ref())?;
-        let plant_ref = plant.as_mut();
-        // A fresh bus per trial: the tasks read whatever the slots hold.
-        let bus = match &args.shm {
-            Some(name) => {
-                let path = ShmRegion::default_path(name);
-                Bus::create_shm(&path).map_err(|e| anyhow::anyhow!("--shm {name}: {e}"))?
-            }
-            None => Bus::new(),
-        };
-        let (log, timing) = if args.realtime {
-            let r = run_round_realtime_on(
-                &bus,
-                &parts,
-                &RealtimeConfig::default(),
-                plant_ref,
-                &mut world,
-                ff,
-                None,
-            )
-            .with_context(|| format!("trial {i}"))?;
-            (r.log, Some(r.timing))
-        } else {
-            (
-                run_round_on(&bus, &parts, plant_ref, &mut world, ff, None)
-                    .with_context(|| format!("trial {i}"))?,
-                None,
-            )
-        };
-        let mut row = row_of(i, &log, &geom, &rest, playable);
-        row.timing = timing;
-        let wanted = match args.fig_trial {
-            Some(k) => k == i,
-            None => fig_log.is_none() && row.intercepted,
-        };
-        if wanted || (fig_log.is_none() && i + 1 == args.trials) {
-            write_atomic(&log_path, serde_json::to_string(&(i, &log))?.as_bytes())?;
-            fig_log = Some((i, log));
-        }
-        rows.push(row);
-        write_atomic(
-            &args.out.join("trials.json"),
-            serde_json::to_string(&rows)?.as_bytes(),
-        )?;
-        write_atomic(&args.out.join("trials.csv"), trials_csv(&rows).as_bytes())?;
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
-    let count = |f: &dyn Fn(&TrialRow) -> bool| rows.iter().filter(|r| f(r)).count() as u64;
-    let metrics = InterceptMetrics {
-        trials: rows.len() as u64,
-        planned: count(&|r| r.planned),
-        playable: count(&|r| r.playable),
-        intercepted_playable: count(&|r| r.playable && r.intercepted),
-        returned_playable: count(&|r| r.playable && r.returned),
-        intercepted: count(&|r| r.intercepted),
-        returned: count(&|r| r.returned),
-        mean_distance_m: mean_of(rows.iter().filter_map(|r| r.distance_m)),
-        mean_tracking_error_m: mean_of(rows.iter().filter_map(|r| r.tracking_error_m)),
-        mean_ee_to_target_m: mean_of(rows.iter().filter_map(|r| r.ee_to_target_m)),
-        feedforward: ff_name,
-        wall_s: t_wall.elapsed().as_secs_f64(),
-        simulated_s: rows.iter().map(|r| r.duration_s).sum(),
-        realtime: aggregate_timing(&rows),
-    };
-    let json = serde_json::json!({
-        "summary": &metrics,
-        "trials": metrics.trials,
-        "intercepted": metrics.intercepted,
-        "returned": metrics.returned,
-        "playable": metrics.playable,
-        "intercepted_playable": metrics.intercepted_playable,
-        "returned_playable": metrics.returned_playable,
-        "mean_distance_m": metrics.mean_distance_m,
-        "mean_tracking_error_m": metrics.mean_tracking_error_m,
-        "paper": {
-            "intercepted": "60/60",
-            "returned": "107/107",
-            "mean_distance_m": 0.07,
-            "note": "the paper's 0.07 m (Fig. 9) is the eq. (8) end-effector tracking error over an interception round: compare with mean_tracking_error_m"
-        },
-        "definitions": {
-            "intercepted": "the racket blade (0.149 x 0.188 m) touched the ball",
-            "playable": "balls whose first contact (without the racket) is the robot's half of the table; the launcher's recorded spread sends a few past the table's near edge, and those cannot be hit after a bounce",
-            "returned": "the ball's first table contact after the hit lies beyond the net (y > net_y_m)",
-            "mean_distance_m": "planned interception point vs the ball centre at the racket contact, over intercepted balls",
-            "mean_tracking_error_m": "eq. (8) over the round: mean end-effector distance between the final stitched reference and the arm, over planned rounds",
-            "mean_ee_to_target_m": "end effector vs planned point at the tick nearest the planned hit time",
-        },
-        "config": &cfg,
-    });
-    write_atomic(
-        &args.out.join("metrics.json"),
-        serde_json::to_string_pretty(&json)?.as_bytes(),
-    )?;
-    fig9(&args.out.join("fig9_distance_errors.png"), &rows)?;
-    if let Some((k, log)) = &fig_log {
-        fig7(&args.out.join("fig7_joint_tracking.png"), *k, log, &rest)?;
+    fig9(&out.join("fig9_distance_errors.png"), &r.rows)?;
+    if let Some((k, log)) = &r.fig_log {
+        fig7(&out.join("fig7_joint_tracking.png"), *k, log, &rest)?;
         fig8(
-            &args.out.join("fig8_round.png"),
+            &out.join("fig8_round.png"),
             *k,
             log,
             &geom,
             &rest,
-            &round_cfg,
+            round_cfg,
         )?;
     }
+    Ok(())
+}
+
+/// Runs `lbic intercept`.
+pub fn run(args: &InterceptArgs) -> Result<()> {
+    let r = run_intercept(&args.options()?, &Bars::new())?;
+    figures(&args.out, &r)?;
+    let metrics = &r.metrics;
     crate::emit(&format!(
         "{} trials ({}): planned {}, intercepted {}, returned {} ({} playable: intercepted {}, returned {}); mean distance (plan vs ball at the hit) {} m, mean eq. (8) tracking error {} m; wrote {}/{{metrics.json,trials.csv,fig7_joint_tracking.png,fig8_round.png,fig9_distance_errors.png}}",
         metrics.trials,
@@ -609,7 +167,7 @@ pub fn run(args: &InterceptArgs) -> Result<InterceptMetrics> {
             ))?;
         }
     }
-    Ok(metrics)
+    Ok(())
 }
 
 /// Fig. 7: joint tracking in one round: the final stitched reference (dashed) and the
@@ -856,29 +414,4 @@ fn fig9(path: &Path, rows: &[TrialRow]) -> Result<()> {
         1,
         (1000, 520),
     )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_ball_is_playable_when_it_first_bounces_on_the_robots_half() {
-        let bw = BallWorldParams::default();
-        let (_, playable) = ball_world(&bw, 7, 0).unwrap();
-        assert!(
-            playable,
-            "the default launcher's nominal ball lands on the table"
-        );
-        // Launched too fast and flat, the ball flies past the table's near edge.
-        let mut fast = bw;
-        fast.launcher.velocity_mps = [0.0, -9.0, 2.6];
-        let (_, playable) = ball_world(&fast, 7, 0).unwrap();
-        assert!(!playable);
-        // Too slow: the first contact is the opponent's half (or the net).
-        let mut slow = bw;
-        slow.launcher.velocity_mps = [0.0, -1.5, 1.0];
-        let (_, playable) = ball_world(&slow, 7, 0).unwrap();
-        assert!(!playable);
-    }
 }

@@ -397,12 +397,12 @@ pub fn online_references(
         "labels-online",
         ONLINE_TRIES_PER_REFERENCE,
         |split, master, ball| {
-            let (mut world, playable) = crate::cmd::intercept::ball_world(&balls, master, ball)?;
+            let (mut world, playable) = crate::intercept::ball_world(&balls, master, ball)?;
             if !playable {
                 return Ok(None);
             }
-            let mut plant = crate::cmd::sysid::make_plant(
-                crate::cmd::sysid::PlantKind::Sim,
+            let mut plant = crate::plant::make_plant(
+                crate::plant::PlantKind::Sim,
                 lbic_core::derive_seed(master, &format!("arm{ball}")),
             )?;
             let log = lbic_runtime::run_round(

@@ -8,7 +8,6 @@
 //! reference is written at once ([`store`]); a rerun with the same configuration hash
 //! skips finished references (resume), a different hash is refused.
 
-pub mod metric;
 pub mod references;
 pub mod store;
 
@@ -25,6 +24,9 @@ use serde::{Deserialize, Serialize};
 
 use references::LabelReference;
 use store::{HistoryRow, ReferenceSummary, Series};
+
+/// Most references a data set may hold (the paper's has 43; each is 30 trials of robot time).
+pub const MAX_REFERENCES: usize = 10_000;
 
 /// Configuration of a labelled data set (serde; `Default` = the paper's setting).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,7 +55,8 @@ pub struct LabelConfig {
 }
 
 /// Where the references' interceptions come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum ReferenceSource {
     /// The authors' recorded interceptions (`pamy1_interceptions.csv`, their 30 / 13 split),
@@ -95,9 +98,10 @@ impl Default for LabelConfig {
 impl LabelConfig {
     /// Checks the fields (and the nested configs); errors name the field.
     pub fn validate(&self) -> Result<()> {
-        if self.references == 0 {
+        if !(1..=MAX_REFERENCES).contains(&self.references) {
             return Err(anyhow!(
-                "label config `references` = 0: need at least one reference"
+                "label config `references` = {} must be within 1..={MAX_REFERENCES}",
+                self.references
             ));
         }
         if !(0.0..=1.0).contains(&self.train_fraction) {
@@ -252,7 +256,11 @@ pub fn run_reference(
 
 /// Eq. (8) error of measured deviations `y` against reference `r`, m.
 pub fn ee_error(geom: &ArmGeometry, r: &LabelReference, y: &[Vec<f64>]) -> f64 {
-    metric::mean_ee_error_m(geom, &r.q_des_rad, &metric::absolute_q(&r.rest_q_rad, y))
+    crate::metric::mean_ee_error_m(
+        geom,
+        &r.q_des_rad,
+        &crate::metric::absolute_q(&r.rest_q_rad, y),
+    )
 }
 
 /// Learns every unfinished reference of `refs` with up to `jobs` workers (module doc)

@@ -1,0 +1,593 @@
+//! The interception stage (paper Sect. 4.2, Fig. 7-9): consecutive launcher balls played
+//! through the online loop (ball prediction 60 Hz, planning 30 Hz, feedforward 10 Hz,
+//! control 100 Hz) on a plant.
+//!
+//! Per trial `i` (deterministic per seed): ball `i` of the simulated launcher (streams of
+//! `derive_seed(seed, "ball-world")`), a fresh arm at rest (`derive_seed(seed, "arm{i}")`),
+//! one round of [`lbic_runtime::run_round_on`] (or the real-time runner). Results are
+//! written after every trial (atomically: DIR/trials.json, DIR/trials.csv, the round shown
+//! in DIR/round_log.json) and a re-run with the same configuration resumes; DIR/metrics.json
+//! and DIR/config.json at the end.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use lbic_arm::{ArmGeometry, PressureLimits};
+use lbic_core::fsio::write_atomic;
+use lbic_core::{Feedforward, ZeroFeedforward, derive_seed};
+use lbic_policy::Policy;
+use lbic_runtime::{
+    Bus, ContactBallWorld, InverseModelFeedforward, LoopComponents, RealtimeConfig, RoundConfig,
+    RoundLog, ShmName, TaskTiming, TimedMeasurement, run_round_on, run_round_realtime_on,
+};
+use lbic_sim::ballworld::{BallWorldParams, LauncherParams, simulate_ball};
+use serde::{Deserialize, Serialize};
+
+use crate::plant::{PlantKind, make_plant};
+use crate::progress::Progress;
+
+/// Options of the stage.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InterceptOptions {
+    /// The policy folder written by the training stage (required with the CNN feedforward).
+    pub policy: Option<PathBuf>,
+    /// Number of consecutive launcher balls.
+    pub trials: u64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Master seed (balls, arm noise).
+    pub seed: u64,
+    /// Run each round on the real-time runner (threads on wall-clock deadlines).
+    pub realtime: bool,
+    /// Feedforward in the loop.
+    pub feedforward: FeedforwardKind,
+    /// Launcher setting.
+    pub launcher: LauncherKind,
+    /// Plant.
+    pub plant: PlantKind,
+    /// The trial whose round log is kept for the figures (default: the first intercepted).
+    pub fig_trial: Option<u64>,
+    /// Ignore earlier results in `out` and start again.
+    pub fresh: bool,
+    /// The loop's configuration.
+    pub round: RoundConfig,
+    /// Run the loop's latest-value slots in the shared-memory file /dev/shm/NAME (a plain
+    /// name: `lbic_runtime::ShmName`), re-created for every trial.
+    pub shm: Option<ShmName>,
+    /// Keep the shared-memory file after the run (default: removed at the end).
+    pub shm_keep: bool,
+}
+
+impl InterceptOptions {
+    /// `trials` balls of the default launcher through the loop with the CNN policy in
+    /// `policy`, on the simulated arm, deterministic runner.
+    pub fn new(
+        policy: impl Into<PathBuf>,
+        trials: u64,
+        out: impl Into<PathBuf>,
+        seed: u64,
+    ) -> Self {
+        Self {
+            policy: Some(policy.into()),
+            trials,
+            out: out.into(),
+            seed,
+            realtime: false,
+            feedforward: FeedforwardKind::Cnn,
+            launcher: LauncherKind::Fixed,
+            plant: PlantKind::Sim,
+            fig_trial: None,
+            fresh: false,
+            round: RoundConfig::default(),
+            shm: None,
+            shm_keep: false,
+        }
+    }
+}
+
+/// Feedforward used in the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum FeedforwardKind {
+    /// The CNN policy from `lbic train` (LBIC: CNN feedforward + PID).
+    Cnn,
+    /// The inverse of the nominal model (set A), i.e. the ILC's first iteration.
+    Inverse,
+    /// No feedforward: PID only.
+    Zero,
+}
+
+/// Launcher setting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum LauncherKind {
+    /// One setting ([`LauncherParams::default`]).
+    Fixed,
+    /// Re-aimed between shots ([`LauncherParams::paper_spread`]).
+    Spread,
+}
+
+/// The resolved configuration of a run (written to config.json; a resume needs it equal).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// Master seed.
+    pub seed: u64,
+    /// Feedforward kind.
+    pub feedforward: FeedforwardKind,
+    /// The policy folder (CNN feedforward only).
+    pub policy: Option<String>,
+    /// Launcher setting.
+    pub launcher: LauncherKind,
+    /// Plant (`Sim`, `SetA`, `SetB`).
+    pub plant: String,
+    /// Real-time runner.
+    pub realtime: bool,
+    /// The loop's configuration.
+    pub round: RoundConfig,
+    /// The ball world's parameters.
+    pub ball_world: BallWorldParams,
+}
+
+/// One trial's figures (a row of trials.csv).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRow {
+    /// Trial index.
+    pub trial: u64,
+    /// A plan was made.
+    pub planned: bool,
+    /// The racket touched the ball.
+    pub intercepted: bool,
+    /// The returned ball landed on the opponent's half.
+    pub returned: bool,
+    /// Planned interception point vs the ball at the hit, m.
+    pub distance_m: Option<f64>,
+    /// Eq. (8) over the round: mean end-effector distance between the final reference and
+    /// the arm, from the reference's origin to its end, m (the paper's Fig. 9).
+    pub tracking_error_m: Option<f64>,
+    /// End effector vs the planned point at the planned hit time, m.
+    pub ee_to_target_m: Option<f64>,
+    /// Plans made (first + re-plans).
+    pub plans: u64,
+    /// Planned interception time from launch, s.
+    pub t_hit_s: Option<f64>,
+    /// Planned interception point, m.
+    pub target_m: Option<[f64; 3]>,
+    /// First table contact of the returned ball, m.
+    pub landing_m: Option<[f64; 3]>,
+    /// Feedforward failures in the round.
+    pub feedforward_failures: u64,
+    /// Simulated length of the round, s.
+    pub duration_s: f64,
+    /// Per-component timing (real-time runner only).
+    pub timing: Option<Vec<TaskTiming>>,
+    /// The ball's first contact (without the racket) is the robot's half of the table: a
+    /// legal incoming ball. A ball that misses the table cannot be hit after its bounce.
+    #[serde(default = "playable_default")]
+    pub playable: bool,
+}
+
+fn playable_default() -> bool {
+    true
+}
+
+/// The summary of a run (metrics.json without the per-trial rows).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct InterceptMetrics {
+    /// Trials played.
+    pub trials: u64,
+    /// Rounds with a plan.
+    pub planned: u64,
+    /// Balls whose first contact is the robot's half of the table (legal incoming balls).
+    pub playable: u64,
+    /// Playable balls the racket touched.
+    pub intercepted_playable: u64,
+    /// Playable balls returned onto the opponent's half.
+    pub returned_playable: u64,
+    /// Balls the racket touched.
+    pub intercepted: u64,
+    /// Balls returned onto the opponent's half.
+    pub returned: u64,
+    /// Mean over intercepted balls of the distance between the planned interception point
+    /// and the ball at the hit, m.
+    pub mean_distance_m: Option<f64>,
+    /// Mean over planned rounds of the eq. (8) tracking error (the paper's Fig. 9), m.
+    pub mean_tracking_error_m: Option<f64>,
+    /// Mean end effector vs planned point at the planned hit time, m.
+    pub mean_ee_to_target_m: Option<f64>,
+    /// Feedforward name.
+    pub feedforward: String,
+    /// Wall time of the trials, s.
+    pub wall_s: f64,
+    /// Simulated time of the trials, s.
+    pub simulated_s: f64,
+    /// Per component over all rounds (real-time runner only): worst p99 and max jitter,
+    /// mean jitter, total deadline misses.
+    pub realtime: Option<Vec<TaskTiming>>,
+}
+
+/// The launcher of a setting.
+pub fn launcher(kind: LauncherKind) -> LauncherParams {
+    match kind {
+        LauncherKind::Spread => LauncherParams::paper_spread(),
+        LauncherKind::Fixed => LauncherParams::default(),
+    }
+}
+
+/// The runtime's ball world for simulated ball `index` (truth with racket contact + vision)
+/// and whether the ball is playable: its first contact without the racket is the robot's
+/// half of the table.
+pub fn ball_world(
+    params: &BallWorldParams,
+    seed: u64,
+    index: u64,
+) -> Result<(ContactBallWorld, bool)> {
+    let ball = simulate_ball(params, seed, index, None)
+        .with_context(|| format!("simulating ball {index}"))?;
+    let meas = ball
+        .measurements
+        .iter()
+        .map(|s| TimedMeasurement::from_seconds(s.t_s, s.available_s, s.p_m))
+        .collect();
+    let t = &ball.truth;
+    let playable = t.first_contact_on_robot_half();
+    let world = ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas)
+        .map_err(|e| anyhow::anyhow!("ball {index}: {e}"))?;
+    Ok((world, playable))
+}
+
+fn row_of(
+    trial: u64,
+    log: &RoundLog,
+    geom: &ArmGeometry,
+    rest: &[f64; 4],
+    playable: bool,
+) -> TrialRow {
+    let o = &log.outcome;
+    TrialRow {
+        trial,
+        planned: o.planned,
+        intercepted: o.intercepted,
+        returned: o.returned,
+        distance_m: o.distance_m,
+        tracking_error_m: crate::metric::round_tracking_error_m(log, geom, rest),
+        ee_to_target_m: o.ee_to_target_at_planned_hit_m,
+        plans: o.plans,
+        t_hit_s: o.planned_t_hit_s,
+        target_m: o.planned_point_m,
+        landing_m: o.landing.map(|l| l.ball_m),
+        feedforward_failures: o.feedforward_failures,
+        duration_s: o.duration_s,
+        timing: None,
+        playable,
+    }
+}
+
+fn mean_of(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    (n > 0).then(|| s / n as f64)
+}
+
+/// Aggregates per-round timing: per task, ticks and misses summed, mean jitter averaged
+/// over rounds, p99 and max the worst round's.
+fn aggregate_timing(rows: &[TrialRow]) -> Option<Vec<TaskTiming>> {
+    let all: Vec<&Vec<TaskTiming>> = rows.iter().filter_map(|r| r.timing.as_ref()).collect();
+    let first = all.first()?;
+    Some(
+        first
+            .iter()
+            .enumerate()
+            .map(|(k, t0)| {
+                let per: Vec<&TaskTiming> = all.iter().filter_map(|v| v.get(k)).collect();
+                let n = per.len().max(1) as f64;
+                TaskTiming {
+                    task: t0.task.clone(),
+                    rate_hz: t0.rate_hz,
+                    ticks: per.iter().map(|t| t.ticks).sum(),
+                    mean_jitter_us: per.iter().map(|t| t.mean_jitter_us).sum::<f64>() / n,
+                    p99_jitter_us: per.iter().map(|t| t.p99_jitter_us).fold(0.0, f64::max),
+                    max_jitter_us: per.iter().map(|t| t.max_jitter_us).fold(0.0, f64::max),
+                    mean_exec_us: per.iter().map(|t| t.mean_exec_us).sum::<f64>() / n,
+                    max_exec_us: per.iter().map(|t| t.max_exec_us).fold(0.0, f64::max),
+                    deadline_misses: per.iter().map(|t| t.deadline_misses).sum(),
+                }
+            })
+            .collect(),
+    )
+}
+
+/// The feedforward of a kind (the CNN needs its policy).
+pub fn make_feedforward(
+    kind: FeedforwardKind,
+    policy: Option<&Policy>,
+) -> Result<Box<dyn Feedforward + Send>> {
+    Ok(match kind {
+        FeedforwardKind::Cnn => match policy {
+            Some(p) => Box::new(p.clone()),
+            None => {
+                bail!("--feedforward cnn needs --policy DIR (a folder written by `lbic train`)")
+            }
+        },
+        FeedforwardKind::Inverse => Box::new(
+            InverseModelFeedforward::new(
+                &lbic_control::presets::set_a()[..3],
+                &PressureLimits::default(),
+                "inverse set A",
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))?,
+        ),
+        FeedforwardKind::Zero => Box::new(ZeroFeedforward),
+    })
+}
+
+/// DIR/trials.csv: one row per trial.
+pub fn trials_csv(rows: &[TrialRow]) -> String {
+    let f = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6}"));
+    let p = |v: Option<[f64; 3]>, i: usize| v.map_or(String::new(), |x| format!("{:.4}", x[i]));
+    let mut s = String::from(
+        "trial,planned,intercepted,returned,distance_m,tracking_error_m,ee_to_target_m,plans,t_hit_s,target_x_m,target_y_m,target_z_m,landing_x_m,landing_y_m,feedforward_failures,playable\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.trial,
+            u8::from(r.planned),
+            u8::from(r.intercepted),
+            u8::from(r.returned),
+            f(r.distance_m),
+            f(r.tracking_error_m),
+            f(r.ee_to_target_m),
+            r.plans,
+            f(r.t_hit_s),
+            p(r.target_m, 0),
+            p(r.target_m, 1),
+            p(r.target_m, 2),
+            p(r.landing_m, 0),
+            p(r.landing_m, 1),
+            r.feedforward_failures,
+            u8::from(r.playable)
+        ));
+    }
+    s
+}
+
+/// Loads the rows of an earlier run in `out` if its config.json equals `cfg`.
+fn resume_rows(out: &Path, cfg: &RunConfig) -> Result<Vec<TrialRow>> {
+    let (cfg_path, rows_path) = (out.join("config.json"), out.join("trials.json"));
+    let (Ok(old_cfg), Ok(old_rows)) = (
+        std::fs::read_to_string(&cfg_path),
+        std::fs::read_to_string(&rows_path),
+    ) else {
+        return Ok(Vec::new());
+    };
+    let old: RunConfig = match serde_json::from_str(&old_cfg) {
+        Ok(c) => c,
+        Err(_) => return Ok(Vec::new()),
+    };
+    if &old != cfg {
+        bail!(
+            "{} holds results of a different configuration ({}); pass --fresh to start again or choose another --out",
+            out.display(),
+            cfg_path.display()
+        );
+    }
+    serde_json::from_str(&old_rows).with_context(|| {
+        format!(
+            "{} is corrupted; pass --fresh to start again",
+            rows_path.display()
+        )
+    })
+}
+
+/// What the stage produced.
+#[derive(Debug, Clone)]
+pub struct InterceptOutcome {
+    /// The summary (DIR/metrics.json holds it with definitions and the configuration).
+    pub metrics: InterceptMetrics,
+    /// Every trial's row.
+    pub rows: Vec<TrialRow>,
+    /// The round kept for the figures: (trial, log).
+    pub fig_log: Option<(u64, RoundLog)>,
+    /// The resolved configuration.
+    pub config: RunConfig,
+}
+
+/// Runs the stage (module doc). Progress: task `"intercept"`, one unit per trial.
+pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result<InterceptOutcome> {
+    if opts.trials == 0 {
+        bail!("--trials must be at least 1");
+    }
+    let policy = match (&opts.policy, opts.feedforward) {
+        (Some(dir), FeedforwardKind::Cnn) => Some(
+            Policy::load(dir)
+                .with_context(|| format!("loading the policy from {}", dir.display()))?,
+        ),
+        (None, FeedforwardKind::Cnn) => {
+            bail!("--feedforward cnn needs --policy DIR (a folder written by `lbic train`)")
+        }
+        _ => None,
+    };
+    let round_cfg = opts.round;
+    let parts = LoopComponents::new(round_cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let bw = BallWorldParams {
+        launcher: launcher(opts.launcher),
+        ..BallWorldParams::default()
+    };
+    bw.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let cfg = RunConfig {
+        seed: opts.seed,
+        feedforward: opts.feedforward,
+        policy: opts
+            .policy
+            .as_ref()
+            .filter(|_| opts.feedforward == FeedforwardKind::Cnn)
+            .map(|p| p.display().to_string()),
+        launcher: opts.launcher,
+        plant: format!("{:?}", opts.plant),
+        realtime: opts.realtime,
+        round: round_cfg,
+        ball_world: bw,
+    };
+    let out = &opts.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut rows = if opts.fresh {
+        Vec::new()
+    } else {
+        resume_rows(out, &cfg)?
+    };
+    rows.retain(|r| r.trial < opts.trials);
+    crate::files::write_json(&out.join("config.json"), &cfg)?;
+    let geom = round_cfg.geometry();
+    let rest = round_cfg.controller.rest_q_rad;
+    let ball_seed = derive_seed(opts.seed, "ball-world");
+    let log_path = out.join("round_log.json");
+    let mut fig_log: Option<(u64, RoundLog)> = std::fs::read_to_string(&log_path)
+        .ok()
+        .filter(|_| !rows.is_empty())
+        .and_then(|t| serde_json::from_str::<(u64, RoundLog)>(&t).ok());
+    // The name for the report (without cloning the policy for it).
+    let ff_name = match policy.as_ref() {
+        Some(p) => Feedforward::name(p),
+        None => make_feedforward(opts.feedforward, None)?.name(),
+    };
+    progress.begin("intercept", opts.trials);
+    progress.advance("intercept", rows.len() as u64, "");
+    let t_wall = std::time::Instant::now();
+    for i in rows.len() as u64..opts.trials {
+        let (mut world, playable) = ball_world(&bw, ball_seed, i)?;
+        let mut plant = make_plant(opts.plant, derive_seed(opts.seed, &format!("arm{i}")))?;
+        let ff = make_feedforward(opts.feedforward, policy.as_ref())?;
+        let plant_ref = plant.as_mut();
+        // A fresh bus per trial: the tasks read whatever the slots hold. A region is removed
+        // when its bus is dropped unless kept; the last trial's stays when `shm_keep`.
+        let bus = match &opts.shm {
+            Some(name) => Bus::create_shm_named(name, opts.shm_keep)
+                .map_err(|e| anyhow::anyhow!("--shm {name}: {e}"))?,
+            None => Bus::new(),
+        };
+        let (log, timing) = if opts.realtime {
+            let r = run_round_realtime_on(
+                &bus,
+                &parts,
+                &RealtimeConfig::default(),
+                plant_ref,
+                &mut world,
+                ff,
+                None,
+            )
+            .with_context(|| format!("trial {i}"))?;
+            (r.log, Some(r.timing))
+        } else {
+            (
+                run_round_on(&bus, &parts, plant_ref, &mut world, ff, None)
+                    .with_context(|| format!("trial {i}"))?,
+                None,
+            )
+        };
+        let mut row = row_of(i, &log, &geom, &rest, playable);
+        row.timing = timing;
+        let wanted = match opts.fig_trial {
+            Some(k) => k == i,
+            None => fig_log.is_none() && row.intercepted,
+        };
+        if wanted || (fig_log.is_none() && i + 1 == opts.trials) {
+            write_atomic(&log_path, serde_json::to_string(&(i, &log))?.as_bytes())?;
+            fig_log = Some((i, log));
+        }
+        rows.push(row);
+        write_atomic(
+            &out.join("trials.json"),
+            serde_json::to_string(&rows)?.as_bytes(),
+        )?;
+        write_atomic(&out.join("trials.csv"), trials_csv(&rows).as_bytes())?;
+        progress.advance("intercept", i + 1, "");
+    }
+    progress.end("intercept");
+    let metrics = summarise(&rows, ff_name, t_wall.elapsed().as_secs_f64());
+    crate::files::write_json(&out.join("metrics.json"), &metrics_json(&metrics, &cfg))?;
+    Ok(InterceptOutcome {
+        metrics,
+        rows,
+        fig_log,
+        config: cfg,
+    })
+}
+
+/// The summary of `rows`.
+pub fn summarise(rows: &[TrialRow], feedforward: String, wall_s: f64) -> InterceptMetrics {
+    let count = |f: &dyn Fn(&TrialRow) -> bool| rows.iter().filter(|r| f(r)).count() as u64;
+    InterceptMetrics {
+        trials: rows.len() as u64,
+        planned: count(&|r| r.planned),
+        playable: count(&|r| r.playable),
+        intercepted_playable: count(&|r| r.playable && r.intercepted),
+        returned_playable: count(&|r| r.playable && r.returned),
+        intercepted: count(&|r| r.intercepted),
+        returned: count(&|r| r.returned),
+        mean_distance_m: mean_of(rows.iter().filter_map(|r| r.distance_m)),
+        mean_tracking_error_m: mean_of(rows.iter().filter_map(|r| r.tracking_error_m)),
+        mean_ee_to_target_m: mean_of(rows.iter().filter_map(|r| r.ee_to_target_m)),
+        feedforward,
+        wall_s,
+        simulated_s: rows.iter().map(|r| r.duration_s).sum(),
+        realtime: aggregate_timing(rows),
+    }
+}
+
+/// DIR/metrics.json: the summary, its headline figures at the top level, the paper's
+/// figures beside them, the definitions and the configuration.
+fn metrics_json(metrics: &InterceptMetrics, cfg: &RunConfig) -> serde_json::Value {
+    use crate::paper;
+    serde_json::json!({
+        "summary": metrics,
+        "trials": metrics.trials,
+        "intercepted": metrics.intercepted,
+        "returned": metrics.returned,
+        "playable": metrics.playable,
+        "intercepted_playable": metrics.intercepted_playable,
+        "returned_playable": metrics.returned_playable,
+        "mean_distance_m": metrics.mean_distance_m,
+        "mean_tracking_error_m": metrics.mean_tracking_error_m,
+        "paper": {
+            "intercepted": paper::INTERCEPTED,
+            "returned": paper::RETURNED,
+            "mean_distance_m": paper::ROUND_TRACKING_ERROR_M,
+            "note": "the paper's 0.07 m (Fig. 9) is the eq. (8) end-effector tracking error over an interception round: compare with mean_tracking_error_m"
+        },
+        "definitions": {
+            "intercepted": "the racket blade (0.149 x 0.188 m) touched the ball",
+            "playable": "balls whose first contact (without the racket) is the robot's half of the table; the launcher's recorded spread sends a few past the table's near edge, and those cannot be hit after a bounce",
+            "returned": "the ball's first table contact after the hit lies beyond the net (y > net_y_m)",
+            "mean_distance_m": "planned interception point vs the ball centre at the racket contact, over intercepted balls",
+            "mean_tracking_error_m": "eq. (8) over the round: mean end-effector distance between the final stitched reference and the arm, over planned rounds",
+            "mean_ee_to_target_m": "end effector vs planned point at the tick nearest the planned hit time",
+        },
+        "config": cfg,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ball_is_playable_when_it_first_bounces_on_the_robots_half() {
+        let bw = BallWorldParams::default();
+        let (_, playable) = ball_world(&bw, 7, 0).unwrap();
+        assert!(
+            playable,
+            "the default launcher's nominal ball lands on the table"
+        );
+        // Launched too fast and flat, the ball flies past the table's near edge.
+        let mut fast = bw;
+        fast.launcher.velocity_mps = [0.0, -9.0, 2.6];
+        let (_, playable) = ball_world(&fast, 7, 0).unwrap();
+        assert!(!playable);
+        // Too slow: the first contact is the opponent's half (or the net).
+        let mut slow = bw;
+        slow.launcher.velocity_mps = [0.0, -1.5, 1.0];
+        let (_, playable) = ball_world(&slow, 7, 0).unwrap();
+        assert!(!playable);
+    }
+}

@@ -1,0 +1,400 @@
+//! The reproduction's report: DIR/metrics.json (every stage's figures, robot time as the
+//! paper's Fig. 10, stage times) and the self-contained DIR/report.html (figures embedded,
+//! our numbers beside the paper's, the resolved configuration).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde_json::{Value, json};
+
+use super::{ReproduceSettings, StageLog};
+use crate::files::read_json;
+use crate::paper;
+
+/// A JSON number with `digits` decimals, `-` when it is not a number.
+pub fn fmt_num(v: &Value, digits: usize) -> String {
+    v.as_f64()
+        .map_or_else(|| "-".to_string(), |x| format!("{x:.digits$}"))
+}
+
+/// Gathers every stage's metrics, the robot time and the stage times.
+pub fn collect_metrics(out: &Path, o: &ReproduceSettings, log: &StageLog) -> Result<Value> {
+    let sysid = read_json::<Value>(&out.join("sysid/report.json"))?;
+    let ilc = read_json::<Value>(&out.join("ilc/metrics.json"))?;
+    let mut selection =
+        read_json::<Value>(&out.join("policy/selection.json")).unwrap_or(Value::Null);
+    if let (Some(obj), Ok(online)) = (
+        selection.as_object_mut(),
+        read_json::<Value>(&out.join("policy/online_selection.json")),
+    ) {
+        obj.insert("online_selection".into(), online);
+    }
+    let evaluate = read_json::<Value>(&out.join("evaluate/metrics.json"))?;
+    let intercept = read_json::<Value>(&out.join("intercept/metrics.json"))?;
+    let realtime = read_json::<Value>(&out.join("realtime/metrics.json")).ok();
+    let sysid_s = sysid["robot_time_s"].as_f64().unwrap_or(0.0);
+    let ilc_s = ilc["robot_time_s"].as_f64().unwrap_or(0.0);
+    let mut evaluate_summary = evaluate.clone();
+    if let Some(obj) = evaluate_summary.as_object_mut() {
+        obj.remove("per_reference");
+    }
+    let mut intercept_summary = intercept.clone();
+    if let Some(obj) = intercept_summary.as_object_mut() {
+        obj.remove("config");
+    }
+    let stage_times: serde_json::Map<String, Value> = log
+        .done
+        .iter()
+        .map(|(s, t)| (s.clone(), json!(t)))
+        .collect();
+    Ok(json!({
+        "options": o,
+        "sysid": {
+            "deviation_from_set_a": sysid["deviation_from_set_a"],
+            "robot_time_s": sysid_s,
+        },
+        "ilc": {
+            "ilc_error_first_m": ilc["ilc_error_first_m"],
+            "ilc_error_final_m": ilc["ilc_error_final_m"],
+            "ilc_error_final_train_m": ilc["ilc_error_final_train_m"],
+            "ilc_error_final_validation_m": ilc["ilc_error_final_validation_m"],
+            "ilc_error_final_max_m": ilc["ilc_error_final_max_m"],
+            "ilc_error_per_iteration_m": ilc["ilc_error_per_iteration_m"],
+            "references": ilc["references"],
+            "iterations": ilc["iterations"],
+            "outcomes_converged_limit_diverged": ilc["outcomes"],
+            "robot_time_s": ilc_s,
+        },
+        "policy": selection,
+        "evaluate": evaluate_summary,
+        "intercept": intercept_summary,
+        "realtime": realtime.as_ref().map(|r| json!({
+            "trials": r["trials"],
+            "intercepted": r["intercepted"],
+            "returned": r["returned"],
+            "per_component": r["summary"]["realtime"],
+        })),
+        "robot_time": {
+            "sysid_h": sysid_s / 3600.0,
+            "ilc_h": ilc_s / 3600.0,
+            "total_h": (sysid_s + ilc_s) / 3600.0,
+            "paper_total_h": paper::ROBOT_TIME_H,
+            "feedback_rl_baseline_h": paper::RL_BASELINE_ROBOT_TIME_H,
+            "definition": "as the paper's Fig. 10: system identification plus the ILC trials, in hours of robot (simulated) time",
+        },
+        "stage_wall_s": stage_times,
+    }))
+}
+
+/// Standard base64 (RFC 4648, with padding) for embedding PNGs in the report.
+fn base64(bytes: &[u8]) -> String {
+    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut s = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for c in bytes.chunks(3) {
+        let n = (u32::from(c[0]) << 16)
+            | (u32::from(*c.get(1).unwrap_or(&0)) << 8)
+            | u32::from(*c.get(2).unwrap_or(&0));
+        s.push(T[(n >> 18) as usize & 63] as char);
+        s.push(T[(n >> 12) as usize & 63] as char);
+        s.push(if c.len() > 1 {
+            T[(n >> 6) as usize & 63] as char
+        } else {
+            '='
+        });
+        s.push(if c.len() > 2 {
+            T[n as usize & 63] as char
+        } else {
+            '='
+        });
+    }
+    s
+}
+
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// The figures of the report: (caption, path under DIR).
+fn figures(out: &Path) -> Vec<(String, PathBuf)> {
+    let mut v = vec![
+        (
+            "Identified FRF of the simulated arm vs set A (sysid)".to_string(),
+            out.join("sysid/frf.png"),
+        ),
+        (
+            "Fig. 3: ILC on one reference".into(),
+            first_match(&out.join("ilc"), "fig3_ref_"),
+        ),
+        (
+            "ILC error per iteration".into(),
+            out.join("ilc/error_per_iteration.png"),
+        ),
+        ("CNN training losses".into(), out.join("policy/losses.png")),
+        (
+            "Fig. 4: ILC vs feedforward only vs LBIC".into(),
+            out.join("evaluate/fig4_errors.png"),
+        ),
+        (
+            "Fig. 5: one validation reference".into(),
+            first_match(&out.join("evaluate"), "fig5_ref_"),
+        ),
+        (
+            "Fig. 7: joint tracking in an interception round".into(),
+            out.join("intercept/fig7_joint_tracking.png"),
+        ),
+        (
+            "Fig. 8: an interception round in the world frame".into(),
+            out.join("intercept/fig8_round.png"),
+        ),
+        (
+            "Fig. 9: distance errors of the interceptions".into(),
+            out.join("intercept/fig9_distance_errors.png"),
+        ),
+    ];
+    v.retain(|(_, p)| p.is_file());
+    v
+}
+
+fn first_match(dir: &Path, prefix: &str) -> PathBuf {
+    let mut names: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.starts_with(prefix) && n.ends_with(".png"))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names.into_iter().next().unwrap_or_default()
+}
+
+/// The self-contained HTML report.
+pub fn report_html(out: &Path, m: &Value) -> Result<String> {
+    let g = |p: &str| m.pointer(p).cloned().unwrap_or(Value::Null);
+    let n = |p: &str, d: usize| fmt_num(&g(p), d);
+    let mut dev = String::new();
+    if let Some(arr) = g("/sysid/deviation_from_set_a").as_array() {
+        for d in arr {
+            dev.push_str(&format!(
+                "DoF{} {:.2} dB / {:.1}&deg;; ",
+                d["dof"],
+                d["max_gain_dev_db"].as_f64().unwrap_or(f64::NAN),
+                d["max_phase_dev_deg"].as_f64().unwrap_or(f64::NAN)
+            ));
+        }
+    }
+    let rows: Vec<(String, String, String)> = vec![
+        (
+            "Identified model vs set A, 0.2-4 Hz (max gain / phase deviation)".into(),
+            dev,
+            "(set A is the real robot's model; goal within 3 dB / 30&deg;)".into(),
+        ),
+        (
+            "ILC: mean eq. (8) error, first &rarr; last trial".into(),
+            format!(
+                "{} &rarr; {} m (train {} / validation {}; {} references x {} trials; {})",
+                n("/ilc/ilc_error_first_m", 4),
+                n("/ilc/ilc_error_final_m", 4),
+                n("/ilc/ilc_error_final_train_m", 4),
+                n("/ilc/ilc_error_final_validation_m", 4),
+                g("/ilc/references"),
+                g("/ilc/iterations"),
+                match g("/options/source").as_str() {
+                    Some("recorded") => "references to the recorded interceptions (the paper's)",
+                    Some("launcher") => "one plan each to balls of the simulated launcher",
+                    _ =>
+                        "the online loop's re-planned references for balls of the simulated launcher",
+                }
+            ),
+            "near-perfect tracking after 30 iterations (20 enough)".into(),
+        ),
+        (
+            "ILC u* replayed (train / validation)".into(),
+            format!(
+                "{} / {} m",
+                n("/evaluate/ilc_train_m", 4),
+                n("/evaluate/ilc_validation_m", 4)
+            ),
+            "&mdash;".into(),
+        ),
+        (
+            "CNN feedforward only (train / validation)".into(),
+            format!(
+                "{} / {} m",
+                n("/evaluate/ff_train_m", 4),
+                n("/evaluate/ff_validation_m", 4)
+            ),
+            "much worse than ILC; no train / validation gap".into(),
+        ),
+        (
+            "LBIC: CNN feedforward + PID (train / validation)".into(),
+            format!(
+                "{} / {} m",
+                n("/evaluate/lbic_train_m", 4),
+                n("/evaluate/lbic_validation_m", 4)
+            ),
+            format!(
+                "under {} m, train and validation alike",
+                paper::LBIC_ERROR_BOUND_M
+            ),
+        ),
+        (
+            "CNN kernel height F".into(),
+            {
+                let mut t = format!("F = {}", g("/policy/summary/chosen/kernel_height"));
+                if let Some(c) = g("/policy/online_selection/candidates").as_array() {
+                    t = format!(
+                        "F = {} by online validation (interceptions + returns and eq. (8) error in {} rounds of validation balls: {})",
+                        g("/policy/online_selection/chosen_kernel_height"),
+                        g("/policy/online_selection/trials_per_candidate"),
+                        c.iter()
+                            .map(|r| format!(
+                                "F = {}: {} + {}, {} m",
+                                r["kernel_height"],
+                                r["intercepted"],
+                                r["returned"],
+                                fmt_num(&r["mean_tracking_error_m"], 4)
+                            ))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    );
+                }
+                t
+            },
+            "chosen by the validation loss".into(),
+        ),
+        (
+            "Interceptions".into(),
+            format!(
+                "{} / {} ({} / {} of the balls that bounce on the robot's half)",
+                g("/intercept/intercepted"),
+                g("/intercept/trials"),
+                g("/intercept/intercepted_playable"),
+                g("/intercept/playable")
+            ),
+            paper::INTERCEPTED.into(),
+        ),
+        (
+            "Returns onto the opponent's half".into(),
+            format!(
+                "{} / {} ({} / {} of the balls that bounce on the robot's half)",
+                g("/intercept/returned"),
+                g("/intercept/trials"),
+                g("/intercept/returned_playable"),
+                g("/intercept/playable")
+            ),
+            format!(
+                "{} (feedback-policy RL: {})",
+                paper::RETURNED,
+                paper::RL_BASELINE_RETURN_RATE
+            ),
+        ),
+        (
+            "Mean eq. (8) tracking error in the interception rounds (Fig. 9)".into(),
+            format!("{} m", n("/intercept/mean_tracking_error_m", 4)),
+            format!("about {} m", paper::ROUND_TRACKING_ERROR_M),
+        ),
+        (
+            "Planned interception point vs ball at the hit".into(),
+            format!("{} m", n("/intercept/mean_distance_m", 4)),
+            "&mdash;".into(),
+        ),
+        (
+            "Robot time: system identification + ILC (Fig. 10)".into(),
+            format!(
+                "{} h + {} h = {} h",
+                n("/robot_time/sysid_h", 2),
+                n("/robot_time/ilc_h", 2),
+                n("/robot_time/total_h", 2)
+            ),
+            format!(
+                "{} h (feedback-policy RL: about {} h)",
+                paper::ROBOT_TIME_H,
+                paper::RL_BASELINE_ROBOT_TIME_H
+            ),
+        ),
+    ];
+    let mut html = String::from(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>lbic reproduce</title>\n<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}table{border-collapse:collapse;width:100%}td,th{border:1px solid #ccc;padding:.4em;text-align:left;vertical-align:top}th{background:#f3f3f3}img{max-width:100%;border:1px solid #ddd}pre{background:#f7f7f7;padding:1em;overflow-x:auto;font-size:85%}figure{margin:1.5em 0}</style></head><body>\n",
+    );
+    html.push_str("<h1>lbic reproduce</h1>\n<p>Ma, B&uuml;chler, Sch&ouml;lkopf and Muehlebach (2023), <i>Reinforcement learning with model-based feedforward inputs for robotic table tennis</i>, reproduced on the simulated PAM arm.");
+    if g("/options/quick").as_bool() == Some(true) {
+        html.push_str(" <b>Quick run: small counts, not the paper's experiment.</b>");
+    }
+    html.push_str("</p>\n<h2>Our numbers beside the paper's</h2>\n<table><tr><th>quantity</th><th>this run</th><th>paper</th></tr>\n");
+    for (a, b, c) in &rows {
+        html.push_str(&format!("<tr><td>{a}</td><td>{b}</td><td>{c}</td></tr>\n"));
+    }
+    html.push_str("</table>\n<h2>Stage times (wall clock)</h2>\n<table><tr><th>stage</th><th>seconds</th></tr>\n");
+    if let Some(obj) = g("/stage_wall_s").as_object() {
+        for (k, v) in obj {
+            html.push_str(&format!(
+                "<tr><td>{}</td><td>{:.1}</td></tr>\n",
+                escape(k),
+                v.as_f64().unwrap_or(f64::NAN)
+            ));
+        }
+    }
+    html.push_str("</table>\n");
+    if let Some(rt) = g("/realtime/per_component").as_array() {
+        html.push_str("<h2>Real-time runner</h2>\n<table><tr><th>component</th><th>rate</th><th>mean jitter</th><th>p99 jitter</th><th>max jitter</th><th>deadline misses / ticks</th></tr>\n");
+        for t in rt {
+            html.push_str(&format!(
+                "<tr><td>{}</td><td>{} Hz</td><td>{:.0} &micro;s</td><td>{:.0} &micro;s</td><td>{:.0} &micro;s</td><td>{} / {}</td></tr>\n",
+                escape(t["task"].as_str().unwrap_or("")),
+                t["rate_hz"],
+                t["mean_jitter_us"].as_f64().unwrap_or(f64::NAN),
+                t["p99_jitter_us"].as_f64().unwrap_or(f64::NAN),
+                t["max_jitter_us"].as_f64().unwrap_or(f64::NAN),
+                t["deadline_misses"],
+                t["ticks"]
+            ));
+        }
+        html.push_str("</table>\n");
+    }
+    html.push_str("<h2>Figures</h2>\n");
+    for (caption, path) in figures(out) {
+        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        html.push_str(&format!(
+            "<figure><img alt=\"{c}\" src=\"data:image/png;base64,{}\"><figcaption>{c}</figcaption></figure>\n",
+            base64(&bytes),
+            c = escape(&caption)
+        ));
+    }
+    html.push_str("<h2>Resolved configuration and seed</h2>\n<pre>");
+    html.push_str(&escape(&serde_json::to_string_pretty(&g("/options"))?));
+    for stage in ["sysid", "ilc", "intercept"] {
+        if let Ok(text) = std::fs::read_to_string(out.join(stage).join("config.json")) {
+            html.push_str(&format!("\n\n{stage}/config.json:\n{}", escape(&text)));
+        }
+    }
+    html.push_str(
+        "</pre>\n<p>All metrics: <code>metrics.json</code> beside this file.</p>\n</body></html>\n",
+    );
+    Ok(html)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::base64;
+
+    #[test]
+    fn base64_matches_rfc_4648_vectors() {
+        for (plain, enc) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
+            assert_eq!(base64(plain.as_bytes()), enc);
+        }
+    }
+}
