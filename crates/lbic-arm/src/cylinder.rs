@@ -105,15 +105,10 @@ pub fn joint_from_cylinder(geom: &ArmGeometry, c: &Kin3) -> Result<Kin3, ArmErro
 mod tests {
     use super::*;
     use proptest::prelude::*;
-    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+    use proptest::test_runner::TestRunner;
 
     fn runner(cases: u32) -> TestRunner {
-        let cfg = Config {
-            cases,
-            failure_persistence: None,
-            ..Config::default()
-        };
-        TestRunner::new_with_rng(cfg, TestRng::from_seed(RngAlgorithm::ChaCha, &[11; 32]))
+        lbic_core::testing::seeded_runner(cases, 11)
     }
 
     /// A smooth joint trajectory q(t) with analytic derivatives.

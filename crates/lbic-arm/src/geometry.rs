@@ -184,15 +184,10 @@ mod tests {
     use super::*;
     use crate::REST_Q_RAD;
     use proptest::prelude::*;
-    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+    use proptest::test_runner::TestRunner;
 
     fn runner(cases: u32) -> TestRunner {
-        let cfg = Config {
-            cases,
-            failure_persistence: None,
-            ..Config::default()
-        };
-        TestRunner::new_with_rng(cfg, TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]))
+        lbic_core::testing::seeded_runner(cases, 7)
     }
 
     #[test]

@@ -4,11 +4,13 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-mod mutate;
-
 use lbic_ball::data::parse_trajectory;
 use lbic_ball::offline::{PredictOptions, predict_apex};
-use mutate::{edits, mutate, runner};
+use lbic_core::testing::{edits, mutate, seeded_runner};
+
+fn runner(cases: u32) -> proptest::test_runner::TestRunner {
+    seeded_runner(cases, 18)
+}
 use proptest::prelude::*;
 
 /// A ballistic flight with one bounce, 180 Hz: `(t, [x, y, z])`.

@@ -5,19 +5,10 @@
 use lbic_control::{LiftedModel, TfPlant, TfPlantConfig, TransferFunction};
 use lbic_core::Plant;
 use proptest::prelude::*;
-use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use proptest::test_runner::TestRunner;
 
 fn runner(cases: u32) -> TestRunner {
-    let config = Config {
-        cases,
-        failure_persistence: None,
-        rng_algorithm: RngAlgorithm::ChaCha,
-        ..Config::default()
-    };
-    TestRunner::new_with_rng(
-        config,
-        TestRng::from_seed(RngAlgorithm::ChaCha, &[42u8; 32]),
-    )
+    lbic_core::testing::seeded_runner(cases, 42)
 }
 
 /// Denominator with real poles `p` (|p| < 1): prod (1 - p z^-1).

@@ -5,12 +5,14 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-mod mutate;
-
 use lbic_control::ilc::config::MAX_ITERATIONS;
 use lbic_control::sysid::{MAX_RECORD_SAMPLES, MAX_TOTAL_STEPS};
 use lbic_control::{Ilc, IlcConfig, LiftedModel, ModelSet, SysidConfig, presets};
-use mutate::{edits, mutate, runner};
+use lbic_core::testing::{edits, mutate, seeded_runner};
+
+fn runner(cases: u32) -> proptest::test_runner::TestRunner {
+    seeded_runner(cases, 18)
+}
 use proptest::prelude::*;
 
 fn reference(q: usize) -> Vec<Vec<f64>> {

@@ -9,6 +9,8 @@ pub mod feedforward;
 pub mod fsio;
 pub mod plant;
 pub mod seed;
+#[cfg(feature = "testing")]
+pub mod testing;
 pub mod time;
 
 pub use feedforward::{Feedforward, FeedforwardError, ZeroFeedforward};

@@ -4,10 +4,12 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-mod mutate;
-
+use lbic_core::testing::{edits, mutate, seeded_runner};
 use lbic_plan::{HitTarget, MAX_REFERENCE_SAMPLES, PlanConfig, Planner};
-use mutate::{edits, mutate, runner};
+
+fn runner(cases: u32) -> proptest::test_runner::TestRunner {
+    seeded_runner(cases, 18)
+}
 use proptest::prelude::*;
 
 #[test]

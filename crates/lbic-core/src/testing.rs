@@ -1,11 +1,29 @@
-//! Mutations of valid input files for the parser property tests (fixed seed).
+//! Test support shared by the crates' property tests (feature `testing`, used only as a
+//! dev-dependency): a proptest runner on a fixed seed, and mutations of valid input files
+//! for the parser property tests (any input must give `Ok` or a clear error, never a
+//! panic, abort or hang).
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
+/// A proptest runner of `cases` cases whose random stream is fixed by `seed` (ChaCha, no
+/// failure persistence): the same cases on every run and machine.
+pub fn seeded_runner(cases: u32, seed: u8) -> TestRunner {
+    let config = Config {
+        cases,
+        failure_persistence: None,
+        rng_algorithm: RngAlgorithm::ChaCha,
+        ..Config::default()
+    };
+    TestRunner::new_with_rng(
+        config,
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[seed; 32]),
+    )
+}
+
 /// Tokens that break parsers and validators: extreme, negative, non-finite and huge
 /// integer values, wrong types and stray syntax.
-const NASTY: &[&str] = &[
+pub const NASTY: &[&str] = &[
     "1e308",
     "-1e308",
     "1e300",
@@ -43,10 +61,12 @@ const NASTY: &[&str] = &[
 /// with a token, insert a token, or delete a few bytes.
 pub type Edit = (f64, u8, usize, usize);
 
+/// Sequences of one to four [`Edit`]s.
 pub fn edits() -> impl Strategy<Value = Vec<Edit>> {
     prop::collection::vec((0.0f64..1.0, 0u8..3, 0..NASTY.len(), 0usize..8), 1..5)
 }
 
+/// The nearest char boundary at or before `i`.
 pub fn boundary(s: &str, mut i: usize) -> usize {
     i = i.min(s.len());
     while !s.is_char_boundary(i) {
@@ -55,6 +75,7 @@ pub fn boundary(s: &str, mut i: usize) -> usize {
     i
 }
 
+/// `base` with `edits` applied in order.
 pub fn mutate(base: &str, edits: &[Edit]) -> String {
     let mut s = base.to_string();
     for &(at, kind, tok, del) in edits {
@@ -81,17 +102,4 @@ pub fn mutate(base: &str, edits: &[Edit]) -> String {
         }
     }
     s
-}
-
-pub fn runner(cases: u32) -> TestRunner {
-    let config = Config {
-        cases,
-        failure_persistence: None,
-        rng_algorithm: RngAlgorithm::ChaCha,
-        ..Config::default()
-    };
-    TestRunner::new_with_rng(
-        config,
-        TestRng::from_seed(RngAlgorithm::ChaCha, &[18u8; 32]),
-    )
 }
