@@ -9,7 +9,7 @@
 //!
 //! ```text
 //! e_k = r_k - y_k                                     (rad, per DoF; DoF3: r = 0, rest)
-//! u_k = clip(u_ff[k] + PID_k(e_k), u_min, u_max)      (PID with PidConfig, dt = 0.01 s)
+//! u_k = clip(u_ff[k] + PID_k(e_k), u_min, u_max)      (PID with PidConfig, dt = 0.01 s; lbic_law)
 //! ```
 //!
 //! In [`TrackingMode::FeedforwardOnly`] DoF0-2 get `u_ff` alone (no feedback, as during ILC
@@ -19,6 +19,32 @@ use crate::error::ControlError;
 use crate::pid::{PidConfig, PidState};
 use lbic_core::{CONTROL_DT_S, NUM_DOFS, NUM_LEARNED_DOFS, Plant, PlantError};
 use serde::{Deserialize, Serialize};
+
+/// The LBIC control law (the paper's Fig. 2b), the one home of `clip(u_ff + PID)` for the
+/// offline tracking runs of this module and the online controller of `lbic-runtime`:
+///
+/// ```text
+/// u[d] = clamp(u_ff[d] + u_fb[d], u_min[d], u_max[d])   (pressure units, per DoF)
+/// ```
+///
+/// with the feedforward `u_ff` and the PID's feedback `u_fb`; a sum that is NaN gives 0 (the
+/// anchors), so that no non-finite command ever leaves the law. Inputs and output in the
+/// robot's pressure units, evaluated at the 100 Hz control rate.
+pub fn lbic_law(
+    u_ff: &[f64; NUM_DOFS],
+    u_fb: &[f64; NUM_DOFS],
+    u_min: &[f64; NUM_DOFS],
+    u_max: &[f64; NUM_DOFS],
+) -> [f64; NUM_DOFS] {
+    std::array::from_fn(|d| {
+        let v = u_ff[d] + u_fb[d];
+        if v.is_nan() {
+            0.0
+        } else {
+            v.clamp(u_min[d], u_max[d])
+        }
+    })
+}
 
 /// Why a tracking run failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -145,11 +171,7 @@ impl TrackingController {
         if self.mode == TrackingMode::FeedforwardOnly {
             fb[..NUM_LEARNED_DOFS].iter_mut().for_each(|v| *v = 0.0);
         }
-        let mut u = [0.0; NUM_DOFS];
-        for i in 0..NUM_DOFS {
-            u[i] = (u_ff[i] + fb[i]).clamp(self.cfg.u_min[i], self.cfg.u_max[i]);
-        }
-        (u, fb)
+        (lbic_law(u_ff, &fb, &self.cfg.u_min, &self.cfg.u_max), fb)
     }
 }
 

@@ -9,7 +9,8 @@
 //!
 //! ```text
 //! e = r - q(t)                                   (rad)
-//! u = clip(u_ff[k] + PID(e), PressureLimits)     (pressure units; PID with dt = 0.01 s)
+//! u = clip(u_ff[k] + PID(e), PressureLimits)     (pressure units; PID with dt = 0.01 s;
+//!                                                 lbic_control::tracking::lbic_law)
 //! ```
 
 use lbic_arm::{PressureLimits, REST_Q_RAD};
@@ -132,8 +133,8 @@ impl Controller {
         }
         let e: [f64; NUM_DOFS] = std::array::from_fn(|d| r[d] - obs.q_rad[d]);
         let fb = self.params.pid.step(&mut st.pid, &e, CONTROL_DT_S);
-        let raw: [f64; NUM_DOFS] = std::array::from_fn(|d| u_ff[d] + fb[d]);
-        let (u, _) = self.params.limits.clip(&raw);
+        let (lo, hi) = self.params.limits.u_ranges();
+        let u = lbic_control::tracking::lbic_law(&u_ff, &fb, &lo, &hi);
         CommandMsg {
             t_ns,
             obs_t_ns: obs.t_ns,
@@ -147,6 +148,31 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_lbic_law_is_the_robot_descriptions_clip_of_the_sum() {
+        // Cross-check of the one law against PressureLimits::clip (the robot description's
+        // admissible ranges), over a seeded sweep through and beyond every DoF's range,
+        // NaN and infinities included.
+        use rand::{RngExt, SeedableRng};
+        let limits = PressureLimits::default();
+        let (lo, hi) = limits.u_ranges();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let specials = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 0.0];
+        for k in 0..2000 {
+            let u_ff: [f64; NUM_DOFS] =
+                std::array::from_fn(|_| rng.random_range(-20000.0..20000.0));
+            let mut u_fb: [f64; NUM_DOFS] =
+                std::array::from_fn(|_| rng.random_range(-20000.0..20000.0));
+            if k % 50 == 0 {
+                u_fb[k / 50 % NUM_DOFS] = specials[k / 200 % specials.len()];
+            }
+            let sum: [f64; NUM_DOFS] = std::array::from_fn(|d| u_ff[d] + u_fb[d]);
+            let law = lbic_control::tracking::lbic_law(&u_ff, &u_fb, &lo, &hi);
+            assert_eq!(law, limits.clip(&sum).0, "u_ff {u_ff:?} u_fb {u_fb:?}");
+            assert!(law.iter().all(|v| v.is_finite()));
+        }
+    }
 
     #[test]
     fn dof3_is_held_at_the_racket_roll_and_a_bad_roll_is_refused() {
