@@ -51,7 +51,9 @@ pub use error::{ConfigError, RoundError};
 pub use feedforward::{FeedforwardComponent, FeedforwardState, InverseModelFeedforward};
 pub use log::{RoundLog, RoundOutcome};
 pub use messages::Bus;
-pub use planning::{PlanEvent, PlanningComponent, PlanningParams, PlanningState};
+pub use planning::{
+    PlanEvent, PlanningComponent, PlanningParams, PlanningState, RejectReason, WaitReason,
+};
 pub use predictor::{BallPredictor, PredictorParams, PredictorState};
 pub use realtime::{
     RealtimeConfig, RealtimeRun, TaskTiming, run_round_realtime, run_round_realtime_on,

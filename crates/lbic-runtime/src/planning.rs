@@ -179,11 +179,93 @@ impl PlanningParams {
     }
 }
 
+/// Why the planner waits (no plan yet) or skips a prediction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum WaitReason {
+    /// No prediction has arrived.
+    NoPrediction,
+    /// The latest prediction is not valid (no apex found).
+    InvalidPrediction,
+    /// The latest prediction is older than `max_prediction_age_s`.
+    StalePrediction {
+        /// Its age, ns.
+        age_ns: TimeNs,
+    },
+    /// Fewer accepted measurements than `min_accepted`.
+    TooFewMeasurements {
+        /// Accepted measurements.
+        accepted: u64,
+        /// The minimum.
+        min_accepted: u64,
+    },
+    /// The apex is too uncertain (`apex_sd_m` above `max_apex_sd_m`, or NaN).
+    UncertainApex {
+        /// The apex standard deviation, m.
+        apex_sd_m: f64,
+        /// The bound, m.
+        max_apex_sd_m: f64,
+    },
+    /// The first plan was refused (see the reason).
+    PlanRefused(RejectReason),
+}
+
+impl std::fmt::Display for WaitReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            WaitReason::NoPrediction => write!(f, "no prediction"),
+            WaitReason::InvalidPrediction => write!(f, "no valid prediction"),
+            WaitReason::StalePrediction { age_ns } => write!(f, "prediction {age_ns} ns old"),
+            WaitReason::TooFewMeasurements {
+                accepted,
+                min_accepted,
+            } => write!(
+                f,
+                "{accepted} accepted measurements < min_accepted {min_accepted}"
+            ),
+            WaitReason::UncertainApex {
+                apex_sd_m,
+                max_apex_sd_m,
+            } => write!(
+                f,
+                "apex sd {apex_sd_m:.3} m > max_apex_sd_m {max_apex_sd_m}"
+            ),
+            WaitReason::PlanRefused(r) => write!(f, "{r}"),
+        }
+    }
+}
+
+/// Why a plan or re-plan was refused.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum RejectReason {
+    /// The planner returned no samples.
+    EmptyPlan,
+    /// The reference would exceed [`MAX_REF_SAMPLES`].
+    TooManySamples {
+        /// Samples of the (stitched) reference.
+        samples: usize,
+    },
+    /// The planner refused the target (its message: unreachable, too late, ...).
+    Planner(String),
+}
+
+impl std::fmt::Display for RejectReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RejectReason::EmptyPlan => write!(f, "empty re-plan"),
+            RejectReason::TooManySamples { samples } => write!(
+                f,
+                "plan of {samples} samples exceeds MAX_REF_SAMPLES {MAX_REF_SAMPLES}"
+            ),
+            RejectReason::Planner(m) => write!(f, "{m}"),
+        }
+    }
+}
+
 /// What a planner tick did.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum PlanEvent {
     /// No usable prediction and no plan yet.
-    Waiting(String),
+    Waiting(WaitReason),
     /// The first plan was made.
     First,
     /// Re-planned towards a moved interception.
@@ -195,8 +277,8 @@ pub enum PlanEvent {
     },
     /// Kept the current plan (prediction within the thresholds, missing, or past the hit).
     Kept,
-    /// A plan or re-plan was rejected; the current plan (if any) is kept.
-    Rejected(String),
+    /// A re-plan was rejected; the current plan is kept.
+    Rejected(RejectReason),
 }
 
 /// Mutable state of the planning component.
@@ -256,25 +338,27 @@ impl PlanningComponent {
         &self.planner
     }
 
-    fn plausible(&self, p: &Latest<PredictionMsg>, t_ns: TimeNs) -> Result<(), String> {
+    fn plausible(&self, p: &Latest<PredictionMsg>, t_ns: TimeNs) -> Result<(), WaitReason> {
         let v = &p.value;
         if !v.valid {
-            return Err("no valid prediction".into());
+            return Err(WaitReason::InvalidPrediction);
         }
         if p.is_stale(t_ns, s_to_ns(self.params.max_prediction_age_s)) {
-            return Err(format!("prediction {} ns old", p.age_ns(t_ns)));
+            return Err(WaitReason::StalePrediction {
+                age_ns: p.age_ns(t_ns),
+            });
         }
         if v.accepted < self.params.min_accepted {
-            return Err(format!(
-                "{} accepted measurements < min_accepted {}",
-                v.accepted, self.params.min_accepted
-            ));
+            return Err(WaitReason::TooFewMeasurements {
+                accepted: v.accepted,
+                min_accepted: self.params.min_accepted,
+            });
         }
         if v.apex_sd_m.is_nan() || v.apex_sd_m > self.params.max_apex_sd_m {
-            return Err(format!(
-                "apex sd {:.3} m > max_apex_sd_m {}",
-                v.apex_sd_m, self.params.max_apex_sd_m
-            ));
+            return Err(WaitReason::UncertainApex {
+                apex_sd_m: v.apex_sd_m,
+                max_apex_sd_m: self.params.max_apex_sd_m,
+            });
         }
         Ok(())
     }
@@ -297,7 +381,7 @@ impl PlanningComponent {
                 Err(_) => return kept(PlanEvent::Kept),
             },
             None if st.cylinder.is_none() => {
-                return kept(PlanEvent::Waiting("no prediction".into()));
+                return kept(PlanEvent::Waiting(WaitReason::NoPrediction));
             }
             None => return kept(PlanEvent::Kept),
         };
@@ -324,15 +408,15 @@ impl PlanningComponent {
                     Ok(plan) => {
                         let Some(first) = plan.reference.samples.first() else {
                             st.rejected += 1;
-                            return kept(PlanEvent::Rejected("empty re-plan".into()));
+                            return kept(PlanEvent::Rejected(RejectReason::EmptyPlan));
                         };
                         let from = (first.t_s / 0.01).round().max(0.0) as usize;
                         let total = from + plan.reference.samples.len();
                         if total > MAX_REF_SAMPLES || from > st.q_rel_rad.len() {
                             st.rejected += 1;
-                            return kept(PlanEvent::Rejected(format!(
-                                "re-plan of {total} samples exceeds MAX_REF_SAMPLES {MAX_REF_SAMPLES}"
-                            )));
+                            return kept(PlanEvent::Rejected(RejectReason::TooManySamples {
+                                samples: total,
+                            }));
                         }
                         st.q_rel_rad.truncate(from);
                         st.q_rel_rad
@@ -349,7 +433,7 @@ impl PlanningComponent {
                     }
                     Err(e) => {
                         st.rejected += 1;
-                        kept(PlanEvent::Rejected(e.to_string()))
+                        kept(PlanEvent::Rejected(RejectReason::Planner(e.to_string())))
                     }
                 }
             }
@@ -380,14 +464,17 @@ impl PlanningComponent {
                     }
                     Ok(plan) => {
                         st.rejected += 1;
-                        kept(PlanEvent::Waiting(format!(
-                            "plan of {} samples exceeds MAX_REF_SAMPLES {MAX_REF_SAMPLES}",
-                            plan.reference.samples.len()
+                        kept(PlanEvent::Waiting(WaitReason::PlanRefused(
+                            RejectReason::TooManySamples {
+                                samples: plan.reference.samples.len(),
+                            },
                         )))
                     }
                     Err(e) => {
                         st.rejected += 1;
-                        kept(PlanEvent::Waiting(e.to_string()))
+                        kept(PlanEvent::Waiting(WaitReason::PlanRefused(
+                            RejectReason::Planner(e.to_string()),
+                        )))
                     }
                 }
             }
@@ -554,10 +641,25 @@ mod tests {
         // Not enough measurements yet: waiting.
         let mut early = pred(p0, 900_000_000, 50_000_000);
         early.value.accepted = 3;
-        assert!(matches!(
+        assert_eq!(
             c.step(&mut st, Some(&early), 50_000_000).event,
-            PlanEvent::Waiting(_)
-        ));
+            PlanEvent::Waiting(WaitReason::TooFewMeasurements {
+                accepted: 3,
+                min_accepted: 10
+            })
+        );
+        assert_eq!(
+            c.step(&mut st, None, 50_000_000).event,
+            PlanEvent::Waiting(WaitReason::NoPrediction)
+        );
+        let mut vague = pred(p0, 900_000_000, 50_000_000);
+        vague.value.apex_sd_m = f64::NAN;
+        let PlanEvent::Waiting(why @ WaitReason::UncertainApex { .. }) =
+            c.step(&mut st, Some(&vague), 50_000_000).event
+        else {
+            panic!("a NaN apex sd must wait");
+        };
+        assert!(why.to_string().contains("max_apex_sd_m"), "{why}");
         // First plan at t = 0.1033 s: origin on the next 10 ms grid point.
         let t1 = 103_333_333;
         let out = c.step(&mut st, Some(&pred(p0, 900_000_000, t1)), t1);
