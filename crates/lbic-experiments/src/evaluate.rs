@@ -135,6 +135,8 @@ fn per_reference_csv(rows: &[RefErrors]) -> String {
 
 /// Runs the stage (module doc). Progress: task `"evaluate"`, one unit per reference.
 pub fn run_evaluate(opts: &EvaluateOptions, progress: &dyn Progress) -> Result<EvaluateOutcome> {
+    // One run per folder: the lock is held until the stage returns.
+    let _lock = crate::files::lock_output(&opts.out, progress)?;
     let data = load_data(&opts.data)?;
     let policy = Policy::load(&opts.policy)
         .with_context(|| format!("loading the policy from {}", opts.policy.display()))?;
@@ -153,8 +155,6 @@ pub fn run_evaluate(opts: &EvaluateOptions, progress: &dyn Progress) -> Result<E
         u_max: hi,
         ..TrackingConfig::default()
     };
-    std::fs::create_dir_all(&opts.out)
-        .with_context(|| format!("creating {}", opts.out.display()))?;
     progress.begin("evaluate", data.refs.len() as u64);
     let mut rows = Vec::with_capacity(data.refs.len());
     let mut runs = Vec::with_capacity(data.refs.len());

@@ -23,6 +23,24 @@ pub fn read_toml<T: DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
 
 /// Writes `value` as pretty JSON to `path`, atomically.
 pub fn write_json<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
-    lbic_core::fsio::write_atomic(path, serde_json::to_string_pretty(value)?.as_bytes())
-        .with_context(|| format!("writing {}", path.display()))
+    // The error of `write_atomic` names the file.
+    Ok(lbic_core::fsio::write_atomic(
+        path,
+        serde_json::to_string_pretty(value)?.as_bytes(),
+    )?)
+}
+
+/// Locks a stage's output folder `dir` (creating it) for the rest of the stage
+/// ([`lbic_core::fsio::FolderLock`]): a second run into the same folder fails at once with
+/// an error naming it; a stale lock of a run that ended without releasing it is taken over
+/// with a note. Dropping the lock removes the folders it created if nothing was written.
+pub fn lock_output(
+    dir: &Path,
+    progress: &dyn crate::progress::Progress,
+) -> Result<lbic_core::fsio::FolderLock> {
+    let lock = lbic_core::fsio::FolderLock::acquire(dir)?;
+    if let Some(note) = lock.note() {
+        progress.note(&note);
+    }
+    Ok(lock)
 }

@@ -123,7 +123,9 @@ fn sysid_config(seed: u64) -> Result<SysidConfig> {
     crate::sysid::resolve_sysid_config(SysidConfig::default(), false, seed)
 }
 
-/// Checks a given nominal model before anything is written: three learned DoFs at least.
+/// Checks a nominal model before anything is written: three learned DoFs at least, and
+/// each of DoF0..DoF2 stable (poles inside the unit circle). `what` names the model (its
+/// file) in the error.
 fn check_nominal(m: &ModelSet, what: &str) -> Result<()> {
     if m.dofs.len() < 3 {
         bail!(
@@ -131,7 +133,49 @@ fn check_nominal(m: &ModelSet, what: &str) -> Result<()> {
             m.dofs.len()
         );
     }
+    for (d, tf) in m.dofs.iter().take(3).enumerate() {
+        let modulus = lbic_control::ilc::pole_max_modulus(tf)
+            .with_context(|| format!("{what}: the poles of DoF{d}"))?;
+        if modulus.is_nan() || modulus > lbic_control::ilc::UNSTABLE_POLE_MODULUS {
+            bail!(
+                "{what}: the model of DoF{d} is unstable (a pole of modulus {modulus:.4} lies outside the unit circle)"
+            );
+        }
+    }
     Ok(())
+}
+
+/// Checks that the delay of every learned DoF's model is shorter than the shortest
+/// horizon of the references (else no input reaches any output: all-zero labels).
+fn check_delays(models: &[TransferFunction], refs: &[LabelReference], what: &str) -> Result<()> {
+    let Some(q) = refs
+        .iter()
+        .filter_map(|r| r.y_des.first().map(Vec::len))
+        .min()
+    else {
+        return Ok(());
+    };
+    for (d, tf) in models.iter().take(3).enumerate() {
+        if tf.delay() >= q {
+            bail!(
+                "{what}: the delay of DoF{d} ({} samples) is not shorter than the horizon of the references ({q} samples): no input would reach the output",
+                tf.delay()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// What names the nominal model in errors.
+fn nominal_name(spec: &NominalSpec, out: &Path) -> String {
+    match spec {
+        NominalSpec::File(p) => format!("nominal model {}", p.display()),
+        NominalSpec::Sysid => format!(
+            "identified nominal model {}",
+            out.join("model.json").display()
+        ),
+        NominalSpec::SetA | NominalSpec::SetB => format!("nominal model {}", spec.spec()),
+    }
 }
 
 fn resolve_nominal(spec: &NominalSpec, seed: u64) -> Result<Nominal> {
@@ -401,11 +445,17 @@ fn report_event(
 /// and `"ref N"` per reference.
 pub fn run_ilc(opts: &IlcOptions, progress: &dyn Progress) -> Result<IlcOutcome> {
     let out = &opts.out;
+    let what = nominal_name(&opts.nominal, out);
+    // Everything given is checked before the folder is touched.
     let nominal = resolve_nominal(&opts.nominal, opts.seed)?;
     let prep = prepare(opts, &nominal)?;
+    if let Nominal::Fixed(m, _) = &nominal {
+        check_delays(&m.dofs, &prep.refs, &what)?;
+    }
+    // One run per folder: the lock is held until the stage returns.
+    let _lock = crate::files::lock_output(out, progress)?;
     check_manifest(out, &prep.hash)?;
-    std::fs::create_dir_all(out.join(store::REFS_DIR))
-        .with_context(|| format!("creating {}", out.display()))?;
+    lbic_core::fsio::create_dir_all(&out.join(store::REFS_DIR))?;
     // Claim the folder for this configuration before identifying (a killed run then
     // resumes with the same model.json, and another configuration is refused).
     crate::files::write_json(
@@ -413,12 +463,11 @@ pub fn run_ilc(opts: &IlcOptions, progress: &dyn Progress) -> Result<IlcOutcome>
         &manifest(&prep, opts, "identifying", &[]),
     )?;
     let (models, sysid_now) = nominal_models(opts, &nominal, progress)?;
-    if models.len() < 3 {
-        bail!(
-            "the nominal model has {} DoFs, the ILC needs DoF0..DoF2",
-            models.len()
-        );
-    }
+    let set = ModelSet {
+        dofs: models.clone(),
+    };
+    check_nominal(&set, &what)?;
+    check_delays(&models, &prep.refs, &what)?;
     for (d, tf) in models.iter().take(3).enumerate() {
         let m = lbic_control::ilc::zero_max_modulus(tf)?;
         if m >= 1.0 {

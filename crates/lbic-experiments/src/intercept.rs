@@ -352,6 +352,16 @@ pub fn trials_csv(rows: &[TrialRow]) -> String {
     s
 }
 
+/// Writes DIR/trials.json and DIR/trials.csv, both of `rows`.
+fn write_trials(out: &Path, rows: &[TrialRow]) -> Result<()> {
+    write_atomic(
+        &out.join("trials.json"),
+        serde_json::to_string(rows)?.as_bytes(),
+    )?;
+    write_atomic(&out.join("trials.csv"), trials_csv(rows).as_bytes())?;
+    Ok(())
+}
+
 /// Loads the rows of an earlier run in `out` if its config.json equals `cfg`.
 fn resume_rows(out: &Path, cfg: &RunConfig) -> Result<Vec<TrialRow>> {
     let (cfg_path, rows_path) = (out.join("config.json"), out.join("trials.json"));
@@ -430,14 +440,21 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
         ball_world: bw,
     };
     let out = &opts.out;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    // One run per folder: the lock is held until the stage returns.
+    let _lock = crate::files::lock_output(out, progress)?;
     let mut rows = if opts.fresh {
         Vec::new()
     } else {
         resume_rows(out, &cfg)?
     };
+    let earlier = rows.len();
     rows.retain(|r| r.trial < opts.trials);
     crate::files::write_json(&out.join("config.json"), &cfg)?;
+    if rows.len() < earlier {
+        // A rerun with fewer trials: the files describe the rows of this run, as
+        // metrics.json will.
+        write_trials(out, &rows)?;
+    }
     let geom = round_cfg.geometry();
     let rest = round_cfg.controller.rest_q_rad;
     let ball_seed = derive_seed(opts.seed, "ball-world");
@@ -445,7 +462,8 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
     let mut fig_log: Option<(u64, RoundLog)> = std::fs::read_to_string(&log_path)
         .ok()
         .filter(|_| !rows.is_empty())
-        .and_then(|t| serde_json::from_str::<(u64, RoundLog)>(&t).ok());
+        .and_then(|t| serde_json::from_str::<(u64, RoundLog)>(&t).ok())
+        .filter(|(trial, _)| *trial < opts.trials);
     // The name for the report (without cloning the policy for it).
     let ff_name = match policy.as_ref() {
         Some(p) => Feedforward::name(p),
@@ -496,11 +514,7 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
             fig_log = Some((i, log));
         }
         rows.push(row);
-        write_atomic(
-            &out.join("trials.json"),
-            serde_json::to_string(&rows)?.as_bytes(),
-        )?;
-        write_atomic(&out.join("trials.csv"), trials_csv(&rows).as_bytes())?;
+        write_trials(out, &rows)?;
         progress.advance("intercept", i + 1, "");
     }
     progress.end("intercept");

@@ -89,7 +89,10 @@ pub fn resolve_sysid_config(mut cfg: SysidConfig, quick: bool, seed: u64) -> Res
     let limits = lbic_arm::PressureLimits::default();
     for d in 0..lbic_core::NUM_DOFS {
         let (lo, hi) = limits.u_range(d);
-        cfg.peak_u[d] = cfg.peak_u[d].min(0.9 * lo.abs().min(hi));
+        // `f64::min` would replace a NaN peak by the bound: keep it for `validate` to name.
+        if cfg.peak_u[d].is_finite() {
+            cfg.peak_u[d] = cfg.peak_u[d].min(0.9 * lo.abs().min(hi));
+        }
     }
     if quick {
         cfg.signals = 3;
@@ -195,12 +198,14 @@ pub fn identify_plant(
 }
 
 /// Runs the stage: resolves the configuration, identifies the plant and writes
-/// DIR/config.json, DIR/model.json, DIR/frf.csv and DIR/report.json.
+/// DIR/config.json, DIR/model.json, DIR/frf.csv and DIR/report.json (under the folder's
+/// lock, [`crate::files::lock_output`]).
 pub fn run_sysid(opts: &SysidOptions, progress: &dyn Progress) -> Result<SysidOutcome> {
     let cfg = resolve_sysid_config(opts.config.clone(), opts.quick, opts.seed)?;
     let mut plant = make_plant(opts.plant, opts.seed)?;
     let out = &opts.out;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    // One run per folder: the lock is held until the stage returns.
+    let _lock = crate::files::lock_output(out, progress)?;
     let resolved = ResolvedConfig {
         plant: opts.plant,
         seed: opts.seed,
@@ -254,4 +259,45 @@ pub struct SysidSummary {
 /// Reads the summary of a finished stage from `dir/report.json`.
 pub fn load_sysid_summary(dir: &Path) -> Result<SysidSummary> {
     crate::files::read_json(&dir.join("report.json"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_nan_peak_is_refused_by_name_not_replaced_by_the_bound() {
+        let mut cfg = SysidConfig::default();
+        cfg.peak_u[1] = f64::NAN;
+        let e = resolve_sysid_config(cfg, true, 0).unwrap_err();
+        assert!(format!("{e:#}").contains("peak_u[1]"), "{e:#}");
+        // Large finite peaks are still kept inside both muscles' limits.
+        let mut cfg = SysidConfig::default();
+        cfg.peak_u[1] = 1e9;
+        let r = resolve_sysid_config(cfg, true, 0).unwrap();
+        assert!(r.peak_u[1] < 1800.0);
+    }
+
+    #[test]
+    fn a_locked_folder_is_refused_at_once_and_left_untouched() {
+        let dir = std::env::temp_dir().join(format!("lbic-sysid-lock-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let held = lbic_core::fsio::FolderLock::acquire(&dir).unwrap();
+        let opts = SysidOptions {
+            quick: true,
+            ..SysidOptions::new(&dir, PlantKind::SetA, 0)
+        };
+        let e = run_sysid(&opts, &crate::progress::Silent).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("in use by another lbic run"),
+            "{e:#}"
+        );
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![lbic_core::fsio::LOCK_FILE]);
+        drop(held);
+        assert!(!dir.exists(), "the folder the lock created is removed");
+    }
 }

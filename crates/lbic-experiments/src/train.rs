@@ -212,15 +212,81 @@ fn history_csv(histories: &[(usize, Vec<EpochReport>)]) -> String {
     csv
 }
 
+/// Trains one candidate of the grid and measures it; `Err(Skipped)` when its training
+/// diverged (reported as a note).
+fn train_candidate(
+    cfg: &TrainConfig,
+    what: &str,
+    train_refs: &[LabelledReference],
+    val_refs: &[LabelledReference],
+    progress: &dyn Progress,
+) -> Result<std::result::Result<(Candidate, lbic_policy::TrainOutcome), Skipped>> {
+    progress.begin(what, cfg.max_epochs as u64);
+    let t0 = Instant::now();
+    let result = train(cfg, train_refs, val_refs, &mut |r: &EpochReport| {
+        progress.advance(
+            what,
+            r.epoch as u64 + 1,
+            &format!(
+                "train {:.4} val {:.4} best {:.4}",
+                r.train_loss.iter().sum::<f64>() / 3.0,
+                r.val_loss.iter().sum::<f64>() / 3.0,
+                r.best_val_loss.iter().sum::<f64>() / 3.0
+            ),
+        );
+    });
+    progress.end(what);
+    let out = match result {
+        Ok(o) => o,
+        Err(e @ PolicyError::Diverged { epoch, .. }) => {
+            progress.note(&format!("{what}: skipped: {e}"));
+            return Ok(Err(Skipped::Diverged {
+                what: what.to_string(),
+                epoch,
+            }));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let train_time_s = t0.elapsed().as_secs_f64();
+    let val_l1 = evaluate_loss(&out.policy, val_refs, Loss::L1)?;
+    let train_l1 = evaluate_loss(&out.policy, train_refs, Loss::L1)?;
+    let scale = cfg.normalisation.u_scale;
+    let c = Candidate {
+        kernel_height: cfg.net.kernel_height,
+        loss: cfg.loss,
+        learning_rate: cfg.learning_rate,
+        lr_decay_per_epoch: cfg.lr_decay_per_epoch,
+        epochs_run: out.history.len(),
+        best_epoch: out.best_epoch,
+        stop: out.stop,
+        val_l1_normalised: val_l1,
+        val_l1_mean_normalised: val_l1.iter().sum::<f64>() / 3.0,
+        val_mae_pu: [
+            val_l1[0] * scale[0],
+            val_l1[1] * scale[1],
+            val_l1[2] * scale[2],
+        ],
+        train_l1_normalised: train_l1,
+        train_time_s,
+    };
+    Ok(Ok((c, out)))
+}
+
 /// Runs the stage (module doc). Progress: one task per candidate, advanced per epoch.
 pub fn run_train(opts: &TrainOptions, progress: &dyn Progress) -> Result<TrainOutcome> {
-    if opts.synthetic && !opts.data.join("manifest.json").exists() {
-        progress.note(&format!(
-            "writing a SYNTHETIC data set (inverse of model set A) to {}",
-            opts.data.display()
-        ));
-        write_synthetic(&opts.data, opts.seed)?;
+    if opts.synthetic {
+        // The synthetic data set is written under its folder's lock, and only once.
+        let _data_lock = crate::files::lock_output(&opts.data, progress)?;
+        if !opts.data.join("manifest.json").exists() {
+            progress.note(&format!(
+                "writing a SYNTHETIC data set (inverse of model set A) to {}",
+                opts.data.display()
+            ));
+            write_synthetic(&opts.data, opts.seed)?;
+        }
     }
+    // One run per folder: the lock is held until the stage returns.
+    let _lock = crate::files::lock_output(&opts.out, progress)?;
     let data = load_data(&opts.data)?;
     let train_refs = labelled(&data.split("train"));
     let val_refs = labelled(&data.split("validation"));
@@ -233,8 +299,6 @@ pub fn run_train(opts: &TrainOptions, progress: &dyn Progress) -> Result<TrainOu
         );
     }
     let grid = grid(opts)?;
-    std::fs::create_dir_all(&opts.out)
-        .with_context(|| format!("creating {}", opts.out.display()))?;
     let first = &grid[0];
     let train_windows = SequenceSet::build(&train_refs, first)?.windows();
     let val_windows = SequenceSet::build(&val_refs, first)?.windows();
@@ -263,53 +327,14 @@ pub fn run_train(opts: &TrainOptions, progress: &dyn Progress) -> Result<TrainOu
             ci + 1,
             grid.len()
         );
-        progress.begin(&what, cfg.max_epochs as u64);
-        let t0 = Instant::now();
-        let result = train(cfg, &train_refs, &val_refs, &mut |r: &EpochReport| {
-            progress.advance(
-                &what,
-                r.epoch as u64 + 1,
-                &format!(
-                    "train {:.4} val {:.4} best {:.4}",
-                    r.train_loss.iter().sum::<f64>() / 3.0,
-                    r.val_loss.iter().sum::<f64>() / 3.0,
-                    r.best_val_loss.iter().sum::<f64>() / 3.0
-                ),
-            );
-        });
-        progress.end(&what);
-        let out = match result {
-            Ok(o) => o,
-            Err(e @ PolicyError::Diverged { epoch, .. }) => {
-                progress.note(&format!("{what}: skipped: {e}"));
-                skipped.push(Skipped::Diverged { what, epoch });
+        let (c, out) = match train_candidate(cfg, &what, &train_refs, &val_refs, progress)? {
+            Ok(r) => r,
+            Err(skip) => {
+                skipped.push(skip);
                 continue;
             }
-            Err(e) => return Err(e.into()),
         };
-        let train_time_s = t0.elapsed().as_secs_f64();
-        let val_l1 = evaluate_loss(&out.policy, &val_refs, Loss::L1)?;
-        let train_l1 = evaluate_loss(&out.policy, &train_refs, Loss::L1)?;
-        let mean_l1 = val_l1.iter().sum::<f64>() / 3.0;
-        let scale = cfg.normalisation.u_scale;
-        let c = Candidate {
-            kernel_height: cfg.net.kernel_height,
-            loss: cfg.loss,
-            learning_rate: cfg.learning_rate,
-            lr_decay_per_epoch: cfg.lr_decay_per_epoch,
-            epochs_run: out.history.len(),
-            best_epoch: out.best_epoch,
-            stop: out.stop,
-            val_l1_normalised: val_l1,
-            val_l1_mean_normalised: mean_l1,
-            val_mae_pu: [
-                val_l1[0] * scale[0],
-                val_l1[1] * scale[1],
-                val_l1[2] * scale[2],
-            ],
-            train_l1_normalised: train_l1,
-            train_time_s,
-        };
+        let (mean_l1, train_time_s) = (c.val_l1_mean_normalised, c.train_time_s);
         progress.note(&format!(
             "{what}: {} epochs in {:.0} s, validation MAE {:.0} / {:.0} / {:.0} pu",
             c.epochs_run, train_time_s, c.val_mae_pu[0], c.val_mae_pu[1], c.val_mae_pu[2]

@@ -152,16 +152,17 @@ pub fn write_reference(
     history: &str,
 ) -> Result<()> {
     let [p_series, p_hist, p_json] = ref_paths(out, summary.index);
-    write_atomic(&p_series, series.as_bytes())
-        .with_context(|| format!("writing {}", p_series.display()))?;
-    write_atomic(&p_hist, history.as_bytes())
-        .with_context(|| format!("writing {}", p_hist.display()))?;
+    // The errors of `write_atomic` name the file.
+    write_atomic(&p_series, series.as_bytes())?;
+    write_atomic(&p_hist, history.as_bytes())?;
     let json = serde_json::to_string_pretty(summary)?;
-    write_atomic(&p_json, json.as_bytes()).with_context(|| format!("writing {}", p_json.display()))
+    Ok(write_atomic(&p_json, json.as_bytes())?)
 }
 
 /// The summary of reference `index` if it finished under `hash` (`None` if absent);
-/// an error if it exists but belongs to another configuration or is unreadable.
+/// an error if it exists but belongs to another configuration, is unreadable, or if its
+/// series does not hold `q` rows or its history `iterations_run` rows (a file cut short or
+/// corrupted is never trusted by a resume).
 pub fn load_summary(out: &Path, index: usize, hash: &str) -> Result<Option<ReferenceSummary>> {
     let [p_series, p_hist, p_json] = ref_paths(out, index);
     if !p_json.exists() {
@@ -169,8 +170,12 @@ pub fn load_summary(out: &Path, index: usize, hash: &str) -> Result<Option<Refer
     }
     let text = std::fs::read_to_string(&p_json)
         .with_context(|| format!("reading {}", p_json.display()))?;
-    let s: ReferenceSummary =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", p_json.display()))?;
+    let s: ReferenceSummary = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "parsing {} (cut short or corrupted? delete it to learn reference {index} again)",
+            p_json.display()
+        )
+    })?;
     if s.config_hash != hash {
         bail!(
             "{} was made with config hash {}, this run has {hash}: use another --out folder",
@@ -181,7 +186,52 @@ pub fn load_summary(out: &Path, index: usize, hash: &str) -> Result<Option<Refer
     if !p_series.exists() || !p_hist.exists() {
         return Ok(None);
     }
+    for (path, header, rows, what) in [
+        (&p_series, SERIES_HEADER, s.q, "its horizon q"),
+        (
+            &p_hist,
+            HISTORY_HEADER,
+            s.iterations_run,
+            "its iterations_run",
+        ),
+    ] {
+        let got = data_rows(path, header)?;
+        if got != rows {
+            bail!(
+                "{}: {got} rows, but {} records {what} = {rows} (file cut short or corrupted? \
+                 delete {} to learn reference {index} again)",
+                path.display(),
+                p_json.display(),
+                p_json.display()
+            );
+        }
+    }
     Ok(Some(s))
+}
+
+/// Data rows of a CSV written by this module (non-empty lines after `header`), each with as
+/// many fields as the header; an error naming the file otherwise.
+fn data_rows(path: &Path, header: &str) -> Result<usize> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    if lines.next() != Some(header) {
+        bail!("{}: not the expected header", path.display());
+    }
+    let fields = header.split(',').count();
+    let mut n = 0;
+    for line in lines {
+        if line.split(',').count() != fields {
+            bail!(
+                "{} row {}: {} fields, the header has {fields} (file cut short or corrupted?)",
+                path.display(),
+                n + 1,
+                line.split(',').count()
+            );
+        }
+        n += 1;
+    }
+    Ok(n)
 }
 
 /// Columns of a CSV file by name (all values parsed as f64; blank lines skipped). A row
@@ -226,12 +276,7 @@ pub fn read_csv_columns(path: &Path) -> Result<Vec<(String, Vec<f64>)>> {
 
 /// Stable 64-bit FNV-1a hash of `text`, as 16 hex digits.
 pub fn fnv1a_hex(text: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
+    lbic_core::fsio::fnv1a64_hex(text.as_bytes())
 }
 
 /// One reference of a labelled data set, as the training and the evaluation read it.

@@ -105,6 +105,31 @@ fn resume_after_a_killed_run_gives_the_same_data_set() {
             < 1e-15
     );
     assert_eq!(m.plant_clipped_commands, 0);
+    // A resume never trusts a file cut short or corrupted (issue 18): a series short of
+    // the summary's q rows, a history short of its iterations_run rows, a torn summary.
+    let [series0, hist0, json0] = store::ref_paths(&a, 0);
+    for (path, name) in [
+        (&series0, "ref_000.csv"),
+        (&hist0, "ref_000_history.csv"),
+        (&json0, "ref_000.json"),
+    ] {
+        let good = std::fs::read(path).unwrap();
+        let text = String::from_utf8(good.clone()).unwrap();
+        // Cut at a line end (a row lost) for the CSVs, mid-text for the JSON.
+        let cut = if name.ends_with(".json") {
+            text.len() / 2
+        } else {
+            text.trim_end().rfind('\n').unwrap() + 1
+        };
+        std::fs::write(path, &text[..cut]).unwrap();
+        let e = generate(&a, &cfg, "h1", &models, &refs, &plant_for, 1, None, &quiet).unwrap_err();
+        assert!(format!("{e:#}").contains(name), "{name}: {e:#}");
+        std::fs::write(path, &good).unwrap();
+    }
+    assert_eq!(
+        generate(&a, &cfg, "h1", &models, &refs, &plant_for, 1, None, &quiet).unwrap(),
+        full
+    );
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }

@@ -326,8 +326,7 @@ fn policy_stage(out: &Path, o: &ReproduceSettings, reporter: &dyn Reporter) -> R
         if src.is_file() {
             let bytes =
                 std::fs::read(&src).with_context(|| format!("reading {}", src.display()))?;
-            lbic_core::fsio::write_atomic(&dir.join(f), &bytes)
-                .with_context(|| format!("writing {}", dir.join(f).display()))?;
+            lbic_core::fsio::write_atomic(&dir.join(f), &bytes)?;
         }
     }
     let summary = json!({
@@ -383,6 +382,8 @@ pub fn settings(opts: &ReproduceOptions) -> Result<ReproduceSettings> {
 pub fn run_reproduce(opts: &ReproduceOptions, reporter: &dyn Reporter) -> Result<ReproduceOutcome> {
     let o = settings(opts)?;
     let out = &opts.out;
+    // One run per folder (each stage locks its own sub-folder as well).
+    let _lock = crate::files::lock_output(out, reporter)?;
     let stages_path = out.join("stages.json");
     let mut log = match std::fs::read_to_string(&stages_path) {
         Ok(t) if !opts.fresh => serde_json::from_str::<StageLog>(&t).with_context(|| {
@@ -400,7 +401,6 @@ pub fn run_reproduce(opts: &ReproduceOptions, reporter: &dyn Reporter) -> Result
             log.settings
         );
     }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     if opts.fresh {
         // The stages resume inside themselves; start them from scratch.
         for s in Stage::ALL {
@@ -431,8 +431,7 @@ pub fn run_reproduce(opts: &ReproduceOptions, reporter: &dyn Reporter) -> Result
     let metrics = report::collect_metrics(out, &o, &log)?;
     crate::files::write_json(&out.join("metrics.json"), &metrics)?;
     let html = report::report_html(out, &metrics)?;
-    lbic_core::fsio::write_atomic(&out.join("report.html"), html.as_bytes())
-        .with_context(|| format!("writing {}", out.join("report.html").display()))?;
+    lbic_core::fsio::write_atomic(&out.join("report.html"), html.as_bytes())?;
     Ok(ReproduceOutcome {
         metrics,
         settings: o,

@@ -173,8 +173,8 @@ fn first_match(dir: &Path, prefix: &str) -> PathBuf {
     names.into_iter().next().unwrap_or_default()
 }
 
-/// The self-contained HTML report.
-pub fn report_html(out: &Path, m: &Value) -> Result<String> {
+/// The rows of the report's table: (quantity, this run, the paper).
+fn comparison_rows(m: &Value) -> Vec<(String, String, String)> {
     let g = |p: &str| m.pointer(p).cloned().unwrap_or(Value::Null);
     let n = |p: &str, d: usize| fmt_num(&g(p), d);
     let mut dev = String::new();
@@ -188,7 +188,7 @@ pub fn report_html(out: &Path, m: &Value) -> Result<String> {
             ));
         }
     }
-    let rows: Vec<(String, String, String)> = vec![
+    vec![
         (
             "Identified model vs set A, 0.2-4 Hz (max gain / phase deviation)".into(),
             dev,
@@ -318,7 +318,13 @@ pub fn report_html(out: &Path, m: &Value) -> Result<String> {
                 paper::RL_BASELINE_ROBOT_TIME_H
             ),
         ),
-    ];
+    ]
+}
+
+/// The self-contained HTML report.
+pub fn report_html(out: &Path, m: &Value) -> Result<String> {
+    let g = |p: &str| m.pointer(p).cloned().unwrap_or(Value::Null);
+    let rows = comparison_rows(m);
     let mut html = String::from(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>lbic reproduce</title>\n<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}table{border-collapse:collapse;width:100%}td,th{border:1px solid #ccc;padding:.4em;text-align:left;vertical-align:top}th{background:#f3f3f3}img{max-width:100%;border:1px solid #ddd}pre{background:#f7f7f7;padding:1em;overflow-x:auto;font-size:85%}figure{margin:1.5em 0}</style></head><body>\n",
     );
