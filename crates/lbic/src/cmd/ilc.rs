@@ -59,8 +59,8 @@ pub struct IlcArgs {
     /// command line override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Folder with `pamy1_interceptions.csv` (default: ../shared/data, then the
-    /// project's shared data folder).
+    /// Folder with `pamy1_interceptions.csv` (default: the shared data folder: $LBIC_DATA,
+    /// else ../shared/data, else the `shared/data` beside this checkout).
     #[arg(long)]
     pub data: Option<PathBuf>,
     /// Worker threads (0 = one per core).
