@@ -37,6 +37,29 @@ pub enum IlcError {
         /// The leading Markov parameter.
         b0: f64,
     },
+    /// The nominal model of a DoF has a pole outside the unit circle.
+    #[error(
+        "nominal model of DoF{dof} is unstable: a pole of modulus {modulus:.4} lies outside the unit circle"
+    )]
+    UnstableModel {
+        /// DoF index.
+        dof: usize,
+        /// The largest pole modulus.
+        modulus: f64,
+    },
+    /// The delay of a DoF's nominal model is not shorter than the horizon: no input would
+    /// reach any output of the trial (all-zero labels).
+    #[error(
+        "nominal model of DoF{dof}: delay {delay} samples is not shorter than the horizon of {horizon} samples"
+    )]
+    DelayBeyondHorizon {
+        /// DoF index.
+        dof: usize,
+        /// The model's delay, samples.
+        delay: usize,
+        /// The horizon q, samples.
+        horizon: usize,
+    },
     /// The plant failed during an iteration.
     #[error("plant failed in ILC iteration {iteration}: {source}")]
     Plant {

@@ -186,6 +186,35 @@ pub fn zero_max_modulus(tf: &TransferFunction) -> Result<f64, IlcError> {
         .fold(0.0, f64::max))
 }
 
+/// Largest modulus of the poles of `tf` (roots of its denominator); 0 for `na = 0`. A
+/// model with a pole outside the unit circle ([`UNSTABLE_POLE_MODULUS`]) is refused by
+/// [`Ilc::new`]: its lifted matrices grow without bound over the horizon.
+pub fn pole_max_modulus(tf: &TransferFunction) -> Result<f64, IlcError> {
+    Ok(tf.max_pole_modulus()?)
+}
+
+/// Pole modulus above which a nominal model counts as unstable (outside the unit circle,
+/// with room for the rounding of the eigenvalue computation on a pole at z = 1).
+pub const UNSTABLE_POLE_MODULUS: f64 = 1.0 + 1e-9;
+
+/// Checks that a nominal model can be learned with over a horizon of `q` samples: its
+/// poles inside the unit circle and its delay shorter than the horizon (else no input
+/// reaches any output and every label would be 0).
+pub fn check_nominal_model(dof: usize, tf: &TransferFunction, q: usize) -> Result<(), IlcError> {
+    let modulus = pole_max_modulus(tf)?;
+    if modulus.is_nan() || modulus > UNSTABLE_POLE_MODULUS {
+        return Err(IlcError::UnstableModel { dof, modulus });
+    }
+    if tf.delay() >= q {
+        return Err(IlcError::DelayBeyondHorizon {
+            dof,
+            delay: tf.delay(),
+            horizon: q,
+        });
+    }
+    Ok(())
+}
+
 impl Ilc {
     /// Builds the ILC for the reference `y_des` (three DoFs, each of length `q >= 1`,
     /// rad, deviation from rest, lifted: index `i` at time `(i + 1) * 0.01 s`) with the
@@ -234,6 +263,7 @@ impl Ilc {
             if b0 == 0.0 || !b0.is_finite() {
                 return Err(IlcError::SingularModel { dof: i, b0 });
             }
+            check_nominal_model(i, tf, q)?;
             let filter = DisturbanceFilter::new(
                 &tf.disturbance_markov_parameters(q),
                 config.sigma_d2[i],

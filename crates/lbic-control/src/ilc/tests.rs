@@ -281,3 +281,38 @@ fn set_a_is_minimum_phase() {
         .collect();
     eprintln!("set B zero moduli {set_b_zeros:?}");
 }
+
+#[test]
+fn unstable_models_and_delays_beyond_the_horizon_are_refused_by_name() {
+    // Sets A and B are stable (issue 18: an unstable model used to fail deep in the
+    // Kalman filter's Cholesky factorisation, naming neither the model nor the cause).
+    for tf in set_a()[..3].iter().chain(&set_b()[..3]) {
+        assert!(pole_max_modulus(tf).unwrap() < 1.0);
+    }
+    let models = set_a();
+    let unstable = TransferFunction::new(vec![1e-5], vec![1.0, -2.5], 0).unwrap();
+    assert!((pole_max_modulus(&unstable).unwrap() - 2.5).abs() < 1e-12);
+    let ms = [models[0].clone(), models[1].clone(), unstable];
+    let e = Ilc::new(&IlcConfig::default(), &ms, &bump_reference(40, [0.1; 3])).unwrap_err();
+    assert!(matches!(e, IlcError::UnstableModel { dof: 2, .. }), "{e}");
+    assert!(e.to_string().contains("2.5000"), "{e}");
+    // A delay of the whole horizon: no input reaches any output (all-zero labels).
+    let late =
+        TransferFunction::new(models[1].num().to_vec(), models[1].den().to_vec(), 40).unwrap();
+    let ms = [models[0].clone(), late.clone(), models[2].clone()];
+    let e = Ilc::new(&IlcConfig::default(), &ms, &bump_reference(40, [0.1; 3])).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            IlcError::DelayBeyondHorizon {
+                dof: 1,
+                delay: 40,
+                horizon: 40
+            }
+        ),
+        "{e}"
+    );
+    // One sample shorter than the horizon is accepted.
+    let ms = [models[0].clone(), late, models[2].clone()];
+    assert!(Ilc::new(&IlcConfig::default(), &ms, &bump_reference(41, [0.1; 3])).is_ok());
+}
