@@ -77,6 +77,28 @@ pub struct Trajectory {
     /// Rows dropped while loading: non-finite values or a time not after the
     /// previous sample (repeated ball samples of `robot_ball_2022` are not counted).
     pub dropped_rows: usize,
+    /// The same rows by reason.
+    #[serde(default)]
+    pub dropped: DroppedRows,
+}
+
+/// Rows a loader dropped, by reason (they never reach a filter, so its own rejection
+/// counts do not include them).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DroppedRows {
+    /// A NaN or infinite time stamp.
+    pub non_finite_time: usize,
+    /// A NaN or infinite position.
+    pub non_finite_position: usize,
+    /// A time not after the previous sample's.
+    pub time_not_increasing: usize,
+}
+
+impl DroppedRows {
+    /// All dropped rows.
+    pub fn total(&self) -> usize {
+        self.non_finite_time + self.non_finite_position + self.time_not_increasing
+    }
 }
 
 impl Trajectory {
@@ -100,6 +122,7 @@ impl Trajectory {
             t_offset_s: 0.0,
             times_from_rate: false,
             dropped_rows: 0,
+            dropped: DroppedRows::default(),
         }
     }
 }
@@ -189,7 +212,7 @@ pub fn parse_trajectory(
     let mut t_abs: Vec<f64> = Vec::new();
     let mut p_m = Vec::new();
     let mut last_id: Option<i64> = None;
-    let mut dropped_rows = 0usize;
+    let mut dropped = DroppedRows::default();
     let mut seen_ids = std::collections::HashSet::new();
     for (lno, line) in lines {
         let cells: Vec<&str> = line.split(',').collect();
@@ -215,12 +238,19 @@ pub fn parse_trajectory(
             None => p_m.len() as f64 * dt_rate,
         };
         let p = [get(xyz[0])?, get(xyz[1])?, get(xyz[2])?];
-        // Drop samples whose time does not increase (duplicates in the logs).
-        if t_abs.last().is_some_and(|&tl| t <= tl)
-            || !t.is_finite()
-            || !p.iter().all(|v| v.is_finite())
-        {
-            dropped_rows += 1;
+        // Drop non-finite samples and those whose time does not increase (duplicates in
+        // the logs), counted by reason.
+        let reason = if !t.is_finite() {
+            Some(&mut dropped.non_finite_time)
+        } else if !p.iter().all(|v| v.is_finite()) {
+            Some(&mut dropped.non_finite_position)
+        } else if t_abs.last().is_some_and(|&tl| t <= tl) {
+            Some(&mut dropped.time_not_increasing)
+        } else {
+            None
+        };
+        if let Some(count) = reason {
+            *count += 1;
             continue;
         }
         t_abs.push(t);
@@ -242,7 +272,8 @@ pub fn parse_trajectory(
         p_m,
         t_offset_s: t0,
         times_from_rate: tcol.is_none(),
-        dropped_rows,
+        dropped_rows: dropped.total(),
+        dropped,
     })
 }
 
@@ -360,5 +391,25 @@ mod tests {
         ));
         let e = parse_trajectory("bad", "t_s,x_m,y_m,z_m\n0,1,x,3\n", None).unwrap_err();
         assert!(e.to_string().contains("y_m"), "{e}");
+    }
+
+    #[test]
+    fn dropped_rows_are_counted_by_reason() {
+        let t = parse_trajectory(
+            "d",
+            "t_s,x_m,y_m,z_m\n0,1,2,3\nnan,1,2,3\n0.01,NaN,2,3\n0.02,1,inf,3\n0.0,1,2,3\n0.03,1,2,3\n",
+            None,
+        )
+        .unwrap();
+        assert_eq!(t.len(), 2);
+        assert_eq!(
+            t.dropped,
+            DroppedRows {
+                non_finite_time: 1,
+                non_finite_position: 2,
+                time_not_increasing: 1,
+            }
+        );
+        assert_eq!(t.dropped_rows, 4);
     }
 }

@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::sync::Once;
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -185,9 +185,9 @@ pub fn save_grid(
 ) -> Result<()> {
     ensure_font();
     let size = (cell_px.0 * cols as u32, cell_px.1 * rows as u32 + 40);
-    let tmp = path.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+    // Drawn into a temporary file beside `path` and renamed over it; removed on error.
+    lbic_core::fsio::replace_with(path, |tmp: &Path| -> Result<()> {
+        let root = BitMapBackend::new(tmp, size).into_drawing_area();
         root.fill(&WHITE)
             .map_err(|e| anyhow!("filling canvas: {e}"))?;
         let root = root
@@ -198,10 +198,8 @@ pub fn save_grid(
             draw_panel(area, panel)?;
         }
         root.present()
-            .map_err(|e| anyhow!("writing {}: {e}", tmp.display()))?;
-    }
-    std::fs::rename(&tmp, path).with_context(|| format!("moving plot to {}", path.display()))?;
-    Ok(())
+            .map_err(|e| anyhow!("writing {}: {e}", tmp.display()))
+    })
 }
 
 #[cfg(test)]
@@ -229,6 +227,22 @@ mod tests {
         save_grid(&path, "test", &[panel.clone(), panel], 1, 2, (300, 200)).unwrap();
         let bytes = std::fs::read(&path).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
+        // Only the figure: no temporary file beside it.
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec!["t.png"]);
+        // A failed drawing (a folder in the figure's place) leaves no temporary file.
+        let taken = dir.join("taken.png");
+        std::fs::create_dir_all(taken.join("x")).unwrap();
+        assert!(save_grid(&taken, "t", &[], 1, 1, (50, 50)).is_err());
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains("tmp"))
+            .collect();
+        assert!(names.is_empty(), "{names:?}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

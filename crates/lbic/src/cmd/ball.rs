@@ -33,6 +33,8 @@ pub enum BallCommand {
 /// fit's conditioning is reported beside it. Prints a summary on stderr and the full
 /// fits (Gamma, residuals, singular values, every bounce) as JSON on stdout or --out.
 #[derive(Debug, Args)]
+// Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
+#[command(allow_negative_numbers = true)]
 pub struct FitImpactArgs {
     /// Folders (searched recursively for CSV files) or CSV files.
     #[arg(long, required = true, num_args = 1..)]
@@ -53,6 +55,8 @@ pub struct FitImpactArgs {
 /// point) by rolling the motion and impact models forward. Prints
 /// {"apex_m": [x, y, z], "t_apex_s": t, ...} as JSON, in the file's frame and clock.
 #[derive(Debug, Args)]
+// Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
+#[command(allow_negative_numbers = true)]
 pub struct PredictArgs {
     /// Trajectory CSV (aimy_2023, launcher_2019, robot_ball_2022 layouts).
     #[arg(long)]
@@ -118,6 +122,7 @@ fn fit(a: &FitImpactArgs) -> Result<()> {
     let fits = fit_impact_per_set(trajectories.clone(), &opts);
     let plain = fit_impact_per_set(trajectories, &plain_opts);
     let mut json = serde_json::Map::new();
+    let mut failures = Vec::new();
     eprintln!("{n} trajectories, {} data sets", fits.len());
     for (set, r) in &fits {
         match r {
@@ -144,14 +149,28 @@ fn fit(a: &FitImpactArgs) -> Result<()> {
             }
             Err(e) => {
                 eprintln!("{set}: no fit: {e}");
+                failures.push(format!("{set}: {e}"));
                 json.insert(set.clone(), serde_json::json!({ "error": e.to_string() }));
             }
         }
     }
+    if failures.len() == fits.len() {
+        // Nothing to write: a file without any Gamma would only fail later in `predict`.
+        bail!(
+            "no impact model could be fitted from {paths}: {}",
+            failures.join("; "),
+            paths = a
+                .data
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     let text = serde_json::to_string_pretty(&serde_json::Value::Object(json))?;
     match &a.out {
-        Some(p) => lbic_core::fsio::write_atomic(p, text.as_bytes())
-            .with_context(|| format!("writing {}", p.display()))?,
+        // The error of `write_atomic` names the file.
+        Some(p) => lbic_core::fsio::write_atomic(p, text.as_bytes())?,
         None => crate::emit(&text)?,
     }
     Ok(())
@@ -173,18 +192,25 @@ fn load_gamma(path: &Path, set: &str) -> Result<[[f64; 3]; 3]> {
                 path.display()
             )
         })?;
-    let chosen = match fits.get(set) {
+    let (name, chosen) = match fits.get_key_value(set) {
         Some(f) => f,
-        None if fits.len() == 1 => fits.values().next().context("empty fit file")?,
+        None if fits.len() == 1 => fits.iter().next().context("empty fit file")?,
         None => bail!(
             "{} holds fits of {:?} but none of this file's set `{set}`",
             path.display(),
             fits.keys().collect::<Vec<_>>()
         ),
     };
+    if let Some(e) = chosen.get("error") {
+        bail!(
+            "{}: `lbic ball fit-impact` could not fit `{name}` ({}): no Gamma to use",
+            path.display(),
+            e.as_str().unwrap_or("no reason given")
+        );
+    }
     let report: FitReport = serde_json::from_value(chosen.clone()).with_context(|| {
         format!(
-            "{}: the fit of `{set}` is not a valid fit report",
+            "{}: the fit of `{name}` is not a valid fit report",
             path.display()
         )
     })?;
@@ -205,6 +231,17 @@ fn predict(a: &PredictArgs) -> Result<()> {
     }
     let p = predict_apex(&tr, until, &opts)
         .with_context(|| format!("predicting the apex of {}", a.input.display()))?;
+    let d = tr.dropped;
+    if d.total() > 0 {
+        eprintln!(
+            "note: {}: {} rows dropped while loading ({} with a NaN/inf time, {} with a NaN/inf position, {} with a time not after the previous one); the filter never saw them",
+            a.input.display(),
+            d.total(),
+            d.non_finite_time,
+            d.non_finite_position,
+            d.time_not_increasing
+        );
+    }
     let json = serde_json::json!({
         "apex_m": p.apex_m,
         "t_apex_s": p.t_apex_s,
@@ -212,6 +249,7 @@ fn predict(a: &PredictArgs) -> Result<()> {
         "t_last_measurement_s": p.t_last_s,
         "bounce_plane_z_m": p.bounce_plane_z_m,
         "measurements": p.counts,
+        "dropped_by_loader": d,
         "prediction": p.detail,
     });
     crate::emit(&serde_json::to_string_pretty(&json)?)?;

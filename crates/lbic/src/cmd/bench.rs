@@ -8,6 +8,8 @@ use clap::Args;
 /// Times the hot paths (keys end in their unit: `_us` microseconds, `_ms` milliseconds, `_s` seconds).
 /// Build with `--release` for meaningful numbers.
 #[derive(Debug, Args)]
+// Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
+#[command(allow_negative_numbers = true)]
 pub struct BenchArgs {
     /// Repetitions of each timed call (the median is reported).
     #[arg(long, default_value_t = 200)]

@@ -27,6 +27,8 @@ use crate::progress::Bars;
 /// DIR/metrics.json, DIR/manifest.json, DIR/config.json and PNG plots (Fig. 3).
 /// Rerunning with the same options resumes: finished references are kept.
 #[derive(Debug, Args)]
+// Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
+#[command(allow_negative_numbers = true)]
 pub struct IlcArgs {
     /// Output folder (created if missing; a rerun resumes).
     #[arg(long)]

@@ -33,6 +33,8 @@ use crate::progress::Bars;
 /// replayable) and DIR/config.json. With --realtime: one thread per component on wall-clock
 /// deadlines, and per-component jitter and deadline misses in metrics.json.
 #[derive(Debug, Args, Clone)]
+// Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
+#[command(allow_negative_numbers = true)]
 pub struct InterceptArgs {
     /// The policy folder written by `lbic train` (required with --feedforward cnn).
     #[arg(long)]

@@ -19,6 +19,8 @@ use crate::plot::{self, Panel, Series, Style};
 /// (absolute angles). An unreachable target or a plan that leaves the joint ranges
 /// prints the reason and exits with status 1.
 #[derive(Debug, Args)]
+// Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
+#[command(allow_negative_numbers = true)]
 pub struct PlanArgs {
     /// Interception point X,Y,Z in the world frame, m (shoulder at 0,0,1.21; the arm faces +x at q0 = 0; the ball flies along -y; e.g. 0.65,0.1,1.07).
     #[arg(
@@ -84,8 +86,8 @@ pub fn run(args: &PlanArgs) -> Result<()> {
     let csv = plan.reference.to_csv();
     match &args.out {
         Some(p) => {
-            lbic_core::fsio::write_atomic(p, csv.as_bytes())
-                .with_context(|| format!("writing {}", p.display()))?;
+            // The error of `write_atomic` names the file.
+            lbic_core::fsio::write_atomic(p, csv.as_bytes())?;
             eprintln!(
                 "wrote {} samples ({:.2} s) to {}",
                 plan.reference.len(),

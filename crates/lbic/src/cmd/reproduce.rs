@@ -32,6 +32,8 @@ use crate::progress::Bars;
 /// paper's, the resolved configuration). --quick shrinks every count (a smoke run of a few
 /// minutes; its numbers are not the paper's). A re-run with the same options resumes.
 #[derive(Debug, Args)]
+// Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
+#[command(allow_negative_numbers = true)]
 pub struct ReproduceArgs {
     /// Output folder.
     #[arg(long)]

@@ -23,6 +23,8 @@ use crate::progress::Bars;
 /// model for ILC), DIR/frf.csv, DIR/frf.png (Bode plot: measured FRF, identified model
 /// and set A), DIR/report.json and DIR/config.json.
 #[derive(Debug, Args)]
+// Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
+#[command(allow_negative_numbers = true)]
 pub struct SysidArgs {
     /// Output folder (created if missing).
     #[arg(long)]

@@ -20,6 +20,8 @@ use crate::progress::Bars;
 /// Writes DIR/policy.safetensors + DIR/policy.json (architecture, normalisation, tensor
 /// shapes: loadable from PyTorch), DIR/selection.json, DIR/history.csv, DIR/losses.png.
 #[derive(Debug, Args)]
+// Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
+#[command(allow_negative_numbers = true)]
 pub struct TrainArgs {
     /// The labelled data set (folder with manifest.json, written by `lbic ilc`).
     #[arg(long)]
