@@ -28,17 +28,22 @@ fn parent_of(path: &Path) -> &Path {
     }
 }
 
-/// The temporary name of `path` while it is written: `.NAME.tmpPID` beside it.
+/// The temporary name of `path` while it is written, beside it: `.STEM.tmpPID.EXT`
+/// (hidden, of this process, with the target's extension for writers that go by it).
 fn temp_path(path: &Path) -> io::Result<PathBuf> {
-    let name = path.file_name().ok_or_else(|| {
+    let stem = path.file_stem().ok_or_else(|| {
         io::Error::new(
             io::ErrorKind::InvalidInput,
             format!("{}: the path has no file name", path.display()),
         )
     })?;
     let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
+    tmp_name.push(stem);
     tmp_name.push(format!(".tmp{}", std::process::id()));
+    if let Some(ext) = path.extension() {
+        tmp_name.push(".");
+        tmp_name.push(ext);
+    }
     Ok(parent_of(path).join(tmp_name))
 }
 
@@ -160,13 +165,21 @@ impl FolderLock {
         // A holder removes its lock file on release; when the file we locked is no longer
         // the one at the path, another run may hold the new one: open and lock again.
         for _ in 0..16 {
-            let mut file = fs::OpenOptions::new()
+            let opened = fs::OpenOptions::new()
                 .read(true)
                 .write(true)
                 .create(true)
                 .truncate(false)
-                .open(lock)
-                .map_err(|e| named_error("opening lock file", lock, &e))?;
+                .open(lock);
+            let mut file = match opened {
+                Ok(f) => f,
+                // A run that released its lock removed the (empty) folder meanwhile.
+                Err(e) if e.kind() == io::ErrorKind::NotFound => {
+                    create_dir_all(dir)?;
+                    continue;
+                }
+                Err(e) => return Err(named_error("opening lock file", lock, &e).into()),
+            };
             match file.try_lock() {
                 Ok(()) => {}
                 Err(fs::TryLockError::WouldBlock) => {
