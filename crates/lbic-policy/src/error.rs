@@ -84,6 +84,21 @@ pub enum PolicyError {
         /// The parser's message.
         reason: String,
     },
+    /// The weights file does not have the checksum its `policy.json` records (changed or
+    /// damaged after it was written).
+    #[error(
+        "weights file {path} is damaged or was changed: its FNV-1a 64 checksum is {found}, {json} records {recorded}"
+    )]
+    ChecksumMismatch {
+        /// The weights file.
+        path: String,
+        /// The `policy.json` that records the checksum.
+        json: String,
+        /// The checksum recorded at saving.
+        recorded: String,
+        /// The checksum of the file now.
+        found: String,
+    },
     /// The architecture JSON could not be parsed or is of another format.
     #[error("architecture file {path}: {reason}")]
     BadJson {

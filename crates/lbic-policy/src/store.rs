@@ -41,6 +41,11 @@ pub struct PolicyFile {
     pub format: String,
     /// The weights file beside this JSON.
     pub weights_file: String,
+    /// FNV-1a 64 checksum of the weights file's bytes, 16 hex digits
+    /// (`lbic_core::fsio::fnv1a64_hex`), verified by [`load`]; absent in files written
+    /// before it was recorded (those load unchecked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_fnv1a64: Option<String>,
     /// Architecture of each of the three networks.
     pub net: NetConfig,
     /// Input/output normalisation.
@@ -115,6 +120,7 @@ pub fn save(
     let file = PolicyFile {
         format: FORMAT.into(),
         weights_file: WEIGHTS_FILE.into(),
+        weights_fnv1a64: Some(lbic_core::fsio::fnv1a64_hex(&st)),
         net: first.config.clone(),
         normalisation: normalisation.clone(),
         tensors: expected_tensors(&first.config, &dofs),
@@ -133,7 +139,8 @@ pub fn save(
 
 /// Reads `dir/policy.json` and the weights file it names; checks the format, that every tensor
 /// of the architecture is present as F32 with the right shape and finite values, and that no
-/// other tensor is present. Returns the file description and the networks in DoF order.
+/// other tensor is present; when `policy.json` records the weights' checksum, that the file
+/// has it. Returns the file description and the networks in DoF order.
 pub fn load(dir: &Path) -> Result<(PolicyFile, Vec<NetWeights>), PolicyError> {
     let jpath = dir.join(JSON_FILE);
     let jlabel = jpath.display().to_string();
@@ -224,6 +231,18 @@ pub fn load(dir: &Path) -> Result<(PolicyFile, Vec<NetWeights>), PolicyError> {
             config: file.net.clone(),
             tensors,
         });
+    }
+    // Last, so that a file of another architecture gets the more telling error above.
+    if let Some(recorded) = &file.weights_fnv1a64 {
+        let found = lbic_core::fsio::fnv1a64_hex(&bytes);
+        if !found.eq_ignore_ascii_case(recorded) {
+            return Err(PolicyError::ChecksumMismatch {
+                path: wlabel,
+                json: jlabel,
+                recorded: recorded.clone(),
+                found,
+            });
+        }
     }
     Ok((file, nets))
 }

@@ -381,3 +381,40 @@ fn training_lowers_the_validation_loss_on_synthetic_labels() {
     let out2 = train(&cfg, &train_refs, &val_refs, &mut |_| {}).unwrap();
     assert_eq!(out2.best_val_loss, out.best_val_loss);
 }
+
+#[test]
+fn flipped_weight_bytes_fail_the_recorded_checksum_and_old_files_still_load() {
+    let dir = tmp_dir("checksum");
+    let policy = tiny_policy(3, 7, 5);
+    policy.save(&dir, None).unwrap();
+    let wpath = dir.join("policy.safetensors");
+    let good = std::fs::read(&wpath).unwrap();
+    // Flip bytes of the last tensor's values (keeping the header: the file still parses
+    // and every value stays finite, as in issue 18's probe).
+    let mut bad = good.clone();
+    let n = bad.len();
+    for b in &mut bad[n - 8..n - 4] {
+        *b ^= 0x01;
+    }
+    std::fs::write(&wpath, &bad).unwrap();
+    let e = Policy::load(&dir).unwrap_err();
+    assert!(matches!(e, PolicyError::ChecksumMismatch { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("policy.safetensors") && msg.contains("policy.json"),
+        "{msg}"
+    );
+    // A policy.json written before the checksum was recorded loads unchecked.
+    std::fs::write(&wpath, &good).unwrap();
+    let jpath = dir.join("policy.json");
+    let mut json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&jpath).unwrap()).unwrap();
+    assert_eq!(
+        json["weights_fnv1a64"].as_str(),
+        Some(lbic_core::fsio::fnv1a64_hex(&good).as_str())
+    );
+    json.as_object_mut().unwrap().remove("weights_fnv1a64");
+    std::fs::write(&jpath, serde_json::to_string_pretty(&json).unwrap()).unwrap();
+    assert_eq!(Policy::load(&dir).unwrap().weights(), policy.weights());
+    let _ = std::fs::remove_dir_all(&dir);
+}
