@@ -455,6 +455,11 @@ pub fn run_ilc(opts: &IlcOptions, progress: &dyn Progress) -> Result<IlcOutcome>
     // One run per folder: the lock is held until the stage returns.
     let _lock = crate::files::lock_output(out, progress)?;
     check_manifest(out, &prep.hash)?;
+    // A resume trusts no finished reference it cannot read back whole: checked before the
+    // manifest is rewritten, so a corrupted folder is refused untouched.
+    for r in &prep.refs {
+        store::load_summary(out, r.index, &prep.hash)?;
+    }
     lbic_core::fsio::create_dir_all(&out.join(store::REFS_DIR))?;
     // Claim the folder for this configuration before identifying (a killed run then
     // resumes with the same model.json, and another configuration is refused).
@@ -593,6 +598,138 @@ mod tests {
         let e = run_ilc(&opts, &crate::progress::Silent).unwrap_err();
         assert!(format!("{e:#}").contains("2 DoFs"), "{e:#}");
         assert!(!out.join("manifest.json").exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("lbic-ilc-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn small(out: &Path, nominal: NominalSpec, seed: u64) -> IlcOptions {
+        IlcOptions {
+            references: Some(2),
+            iterations: Some(2),
+            jobs: 1,
+            ..IlcOptions::new(out, PlantKind::SetA, nominal, seed)
+        }
+    }
+
+    #[test]
+    fn unstable_or_late_nominal_models_are_refused_before_the_folder_exists() {
+        let dir = tmp("bad-models");
+        let a = presets::set_a();
+        let unstable = TransferFunction::new(vec![1e-5], vec![1.0, -2.5], 0).unwrap();
+        let late = TransferFunction::new(a[0].num().to_vec(), a[0].den().to_vec(), 1000).unwrap();
+        for (name, dofs, needles) in [
+            (
+                "unstable.json",
+                vec![a[0].clone(), a[1].clone(), unstable],
+                vec!["unstable.json", "DoF2", "2.5000", "unit circle"],
+            ),
+            (
+                "late.json",
+                vec![late, a[1].clone(), a[2].clone()],
+                vec!["late.json", "DoF0", "1000 samples", "horizon"],
+            ),
+        ] {
+            let model = dir.join(name);
+            ModelSet { dofs }.save(&model).unwrap();
+            let out = dir.join("out");
+            let opts = small(&out, NominalSpec::File(model), 0);
+            let e = format!(
+                "{:#}",
+                run_ilc(&opts, &crate::progress::Silent).unwrap_err()
+            );
+            for n in needles {
+                assert!(e.contains(n), "{name}: {n:?} missing in {e}");
+            }
+            assert!(!out.exists(), "{name}: the folder was created");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_locked_folder_is_refused_at_once_and_left_untouched() {
+        let dir = tmp("locked");
+        let out = dir.join("out");
+        let held = lbic_core::fsio::FolderLock::acquire(&out).unwrap();
+        let e = run_ilc(&small(&out, NominalSpec::SetA, 0), &crate::progress::Silent).unwrap_err();
+        let msg = format!("{e:#}");
+        assert!(
+            msg.contains("in use by another lbic run") && msg.contains(&out.display().to_string()),
+            "{msg}"
+        );
+        assert!(!out.join("manifest.json").exists());
+        drop(held);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The configuration hash every file of a finished label folder records, checked to be
+    /// one and the same, and the nominal model the manifest names equal to model.json.
+    fn consistent_hash(out: &Path) -> String {
+        let read = |p: &Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+        };
+        let manifest = read(&out.join("manifest.json"));
+        assert_eq!(manifest["status"], "complete");
+        let hash = manifest["config_hash"].as_str().unwrap().to_string();
+        assert_eq!(read(&out.join("config.json"))["config_hash"], hash.as_str());
+        assert_eq!(
+            read(&out.join("metrics.json"))["config_hash"],
+            hash.as_str()
+        );
+        let model = ModelSet::load(&out.join("model.json")).unwrap();
+        assert_eq!(
+            manifest["nominal_models"],
+            serde_json::to_value(&model.dofs).unwrap()
+        );
+        let refs = manifest["references"].as_array().unwrap();
+        assert_eq!(refs.len(), 2);
+        for r in refs {
+            let s = read(&out.join(r["summary"].as_str().unwrap()));
+            assert_eq!(s["config_hash"], hash.as_str());
+        }
+        hash
+    }
+
+    #[test]
+    fn two_runs_started_together_on_one_folder_one_is_refused_the_other_consistent() {
+        let dir = tmp("race");
+        for round in 0..3 {
+            let out = dir.join(format!("out{round}"));
+            let a = small(&out, NominalSpec::SetA, 1);
+            let b = small(&out, NominalSpec::SetB, 2);
+            let start = std::sync::Barrier::new(2);
+            let (ra, rb) = std::thread::scope(|s| {
+                let ha = s.spawn(|| {
+                    start.wait();
+                    run_ilc(&a, &crate::progress::Silent)
+                });
+                let hb = s.spawn(|| {
+                    start.wait();
+                    run_ilc(&b, &crate::progress::Silent)
+                });
+                (ha.join().unwrap(), hb.join().unwrap())
+            });
+            // Exactly one finishes; the other is refused at once by the lock, or, when the
+            // first had already finished, as a folder of another configuration.
+            let (ok, err) = match (ra, rb) {
+                (Ok(o), Err(e)) | (Err(e), Ok(o)) => (o, e),
+                (Ok(_), Ok(_)) => panic!("round {round}: both runs wrote into one folder"),
+                (Err(x), Err(y)) => panic!("round {round}: both failed: {x:#} / {y:#}"),
+            };
+            let msg = format!("{err:#}");
+            assert!(
+                msg.contains("in use by another lbic run") || msg.contains("another configuration"),
+                "round {round}: {msg}"
+            );
+            assert!(msg.contains(&out.display().to_string()), "{msg}");
+            assert_eq!(consistent_hash(&out), ok.metrics.config_hash);
+            assert!(!out.join(lbic_core::fsio::LOCK_FILE).exists());
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

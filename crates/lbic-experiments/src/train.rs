@@ -466,6 +466,25 @@ mod tests {
             serde_json::from_str(&std::fs::read_to_string(eval.join("metrics.json")).unwrap())
                 .unwrap();
         assert_eq!(file["lbic_train_m"].as_f64(), Some(m.lbic_train_m));
+        // Weights with flipped bytes fail their recorded checksum, naming the file (issue
+        // 18: they used to load and move the error from 0.102 to 0.127 m).
+        let wpath = out.join("policy.safetensors");
+        let good = std::fs::read(&wpath).unwrap();
+        let mut bad = good.clone();
+        let n = bad.len();
+        for b in &mut bad[n - 400..n - 300] {
+            *b ^= 0x01;
+        }
+        std::fs::write(&wpath, &bad).unwrap();
+        let eval_opts = crate::evaluate::EvaluateOptions {
+            data: data.clone(),
+            policy: out.clone(),
+            out: eval.clone(),
+            plant: None,
+        };
+        let err = crate::evaluate::run_evaluate(&eval_opts, &crate::progress::Silent).unwrap_err();
+        assert!(format!("{err:#}").contains("policy.safetensors"), "{err:#}");
+        std::fs::write(&wpath, &good).unwrap();
         // A series cut short is refused with the file's name.
         let series = data.join("refs/ref_000.csv");
         let text = std::fs::read_to_string(&series).unwrap();
