@@ -493,7 +493,8 @@ def reproduce(
 ) -> Dict[str, Any]:
     """The whole reproduction (sysid, ilc, policy, evaluate, intercept, realtime), one
     sub-folder of ``out`` per stage, resumable unless ``fresh``; ``quick``: small counts
-    everywhere (a smoke run). The CLI's figures and report.html are not drawn here.
+    everywhere (a smoke run). Writes out/metrics.json and out/report.html; the CLI's PNG
+    figures are not drawn here (the report then has none).
 
     Returns ``metrics`` (out/metrics.json: every stage's metrics, robot time, stage times)
     and ``settings``."""
