@@ -126,18 +126,22 @@ fn shm_tag(name: &str) -> String {
 
 const VICTIM: &str = "precious data, not a region\n";
 
-fn intercept_shm(sb: &Sandbox, shm: &str, extra: &[&str]) -> Output {
-    let mut args = vec![
+/// `lbic intercept` without feedforward, `trials` balls into `out`.
+fn intercept_zero<'a>(trials: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec![
         "intercept",
         "--feedforward",
         "zero",
         "--trials",
-        "1",
+        trials,
         "--out",
-        "run",
-        "--shm",
-        shm,
-    ];
+        out,
+    ]
+}
+
+fn intercept_shm(sb: &Sandbox, shm: &str, extra: &[&str]) -> Output {
+    let mut args = intercept_zero("1", "run");
+    args.extend_from_slice(&["--shm", shm]);
     args.extend_from_slice(extra);
     lbic_in(sb.path(), &args)
 }
@@ -224,38 +228,23 @@ fn shm_bad_name_fails_before_the_run_folder_is_claimed() {
     assert!(sb.entries().is_empty(), "{:?}", sb.entries());
 }
 
+/// `lbic plan` to the probes' target at `t_hit`, with `extra` arguments.
+fn plan_in(sb: &Sandbox, t_hit: &str, extra: &[&str]) -> Output {
+    let mut args = vec!["plan", "--target", "0.65,0.1,1.07", "--t-hit", t_hit];
+    args.extend_from_slice(extra);
+    lbic_in(sb.path(), &args)
+}
+
 #[test]
 fn plan_hit_time_beyond_the_flight_bound_is_refused() {
     let sb = Sandbox::new("plan-t-hit");
     for t in ["1e9", "1e5"] {
-        let o = lbic_in(
-            sb.path(),
-            &[
-                "plan",
-                "--target",
-                "0.65,0.1,1.07",
-                "--t-hit",
-                t,
-                "--out",
-                "ref.csv",
-            ],
-        );
+        let o = plan_in(&sb, t, &["--out", "ref.csv"]);
         assert_one_line_error(&o, &["t_hit_s", "at most 10 s"]);
         assert!(sb.entries().is_empty(), "{:?}", sb.entries());
     }
     // The probe can fail: a sane hit time plans.
-    let o = lbic_in(
-        sb.path(),
-        &[
-            "plan",
-            "--target",
-            "0.65,0.1,1.07",
-            "--t-hit",
-            "0.9",
-            "--out",
-            "ref.csv",
-        ],
-    );
+    let o = plan_in(&sb, "0.9", &["--out", "ref.csv"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(sb.entries(), vec!["ref.csv"]);
 }
@@ -265,20 +254,7 @@ fn plan_config_with_unbounded_period_or_return_is_refused() {
     let sb = Sandbox::new("plan-config");
     for (text, field) in [("dt_s = 1e-9\n", "dt_s"), ("t_back_s = 1e7\n", "t_back_s")] {
         sb.file("plan.toml", text);
-        let o = lbic_in(
-            sb.path(),
-            &[
-                "plan",
-                "--target",
-                "0.65,0.1,1.07",
-                "--t-hit",
-                "0.9",
-                "--config",
-                "plan.toml",
-                "--out",
-                "ref.csv",
-            ],
-        );
+        let o = plan_in(&sb, "0.9", &["--config", "plan.toml", "--out", "ref.csv"]);
         assert_one_line_error(&o, &[field]);
         assert_eq!(sb.entries(), vec!["plan.toml"]);
     }
@@ -363,10 +339,11 @@ fn ilc_unbounded_references_flag_is_refused() {
     assert_one_line_error(&o, &["references"]);
 }
 
-#[test]
-fn sysid_config_with_unbounded_period_is_refused() {
-    let sb = Sandbox::new("sysid-config");
-    sb.file("sysid.toml", "period_samples = 4000000000\n");
+/// `lbic sysid` with the configuration `toml`: refused with one error line holding every
+/// `needles` entry, nothing but the configuration left in the sandbox.
+fn sysid_config_refused(name: &str, toml: &str, needles: &[&str]) {
+    let sb = Sandbox::new(name);
+    sb.file("sysid.toml", toml);
     let o = lbic_in(
         sb.path(),
         &[
@@ -379,11 +356,16 @@ fn sysid_config_with_unbounded_period_is_refused() {
             "run",
         ],
     );
-    assert_one_line_error(&o, &["period_samples", "4..=100000"]);
-    let entries = sb.entries();
-    assert!(
-        entries.iter().all(|e| e == "sysid.toml" || e == "run"),
-        "{entries:?}"
+    assert_one_line_error(&o, needles);
+    assert_eq!(sb.entries(), vec!["sysid.toml"]);
+}
+
+#[test]
+fn sysid_config_with_unbounded_period_is_refused() {
+    sysid_config_refused(
+        "sysid-config",
+        "period_samples = 4000000000\n",
+        &["period_samples", "4..=100000"],
     );
 }
 
@@ -570,15 +552,7 @@ fn every_stage_refuses_a_locked_folder_at_once_naming_it() {
     let commands: Vec<Vec<&str>> = vec![
         ilc_args("run", "setA", "0"),
         vec!["sysid", "--plant", "setA", "--quick", "--out", "run"],
-        vec![
-            "intercept",
-            "--feedforward",
-            "zero",
-            "--trials",
-            "1",
-            "--out",
-            "run",
-        ],
+        intercept_zero("1", "run"),
         vec!["train", "--data", "nodata", "--out", "run"],
         vec![
             "evaluate", "--data", "nodata", "--policy", "nopolicy", "--out", "run",
@@ -768,22 +742,11 @@ fn predict_reports_the_rows_its_loader_dropped() {
 
 #[test]
 fn sysid_nan_peak_is_a_validation_error_naming_the_field() {
-    let sb = Sandbox::new("sysid-nan");
-    sb.file("sysid.toml", "peak_u = [2500.0, nan, 2500.0, 2500.0]\n");
-    let o = lbic_in(
-        sb.path(),
-        &[
-            "sysid",
-            "--plant",
-            "setA",
-            "--config",
-            "sysid.toml",
-            "--out",
-            "run",
-        ],
+    sysid_config_refused(
+        "sysid-nan",
+        "peak_u = [2500.0, nan, 2500.0, 2500.0]\n",
+        &["peak_u[1]"],
     );
-    assert_one_line_error(&o, &["peak_u[1]"]);
-    assert_eq!(sb.entries(), vec!["sysid.toml"]);
 }
 
 #[test]
@@ -793,20 +756,7 @@ fn io_errors_name_the_path_and_leave_no_temporary_file() {
     // A file where the output folder should be.
     let o = lbic_in(sb.path(), &ilc_args("afile/run", "setA", "0"));
     assert_one_line_error(&o, &["afile"]);
-    let plan = |out: &str| {
-        lbic_in(
-            sb.path(),
-            &[
-                "plan",
-                "--target",
-                "0.65,0.1,1.07",
-                "--t-hit",
-                "0.9",
-                "--out",
-                out,
-            ],
-        )
-    };
+    let plan = |out: &str| plan_in(&sb, "0.9", &["--out", out]);
     let o = plan("afile/ref.csv");
     assert_one_line_error(&o, &["afile"]);
     // A non-empty folder in the output file's place: the rename fails after the
@@ -820,24 +770,10 @@ fn io_errors_name_the_path_and_leave_no_temporary_file() {
 #[test]
 fn negative_numbers_get_the_range_error_not_a_parse_error() {
     let sb = Sandbox::new("negative");
-    let o = lbic_in(
-        sb.path(),
-        &["plan", "--target", "0.65,0.1,1.07", "--t-hit", "-1"],
-    );
+    let o = plan_in(&sb, "-1", &[]);
     let line = assert_one_line_error(&o, &["-1"]);
     assert!(!line.contains("unexpected argument"), "{line}");
-    let o = lbic_in(
-        sb.path(),
-        &[
-            "intercept",
-            "--feedforward",
-            "zero",
-            "--trials",
-            "-1",
-            "--out",
-            "run",
-        ],
-    );
+    let o = lbic_in(sb.path(), &intercept_zero("-1", "run"));
     let line = assert_one_line_error(&o, &["--trials", "-1"]);
     assert!(!line.contains("unexpected argument"), "{line}");
     assert!(sb.entries().is_empty(), "{:?}", sb.entries());
@@ -846,20 +782,7 @@ fn negative_numbers_get_the_range_error_not_a_parse_error() {
 #[test]
 fn intercept_rerun_with_fewer_trials_keeps_its_files_consistent() {
     let sb = Sandbox::new("intercept-fewer");
-    let run = |n: &str| {
-        lbic_in(
-            sb.path(),
-            &[
-                "intercept",
-                "--feedforward",
-                "zero",
-                "--trials",
-                n,
-                "--out",
-                "run",
-            ],
-        )
-    };
+    let run = |n: &str| lbic_in(sb.path(), &intercept_zero(n, "run"));
     let o = run("2");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = run("1");
