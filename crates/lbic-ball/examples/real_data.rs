@@ -1,4 +1,4 @@
-//! Measurement run on the recorded data of /work/shared/data: fitted Gamma per
+//! Measurement run on the recorded data of the shared data folder (`../shared/data`, see `lbic_core::data`): fitted Gamma per
 //! data set and apex-prediction errors (from the data up to the bounce and from
 //! 0.2 s before it) against the apex the data shows.
 //!

@@ -1,4 +1,4 @@
-//! Loaders for the recorded ball data of `/work/shared/data` (every CSV layout)
+//! Loaders for the recorded ball data of the shared data folder (`../shared/data`, `lbic_core::data`) (every CSV layout)
 //! into a time-stamped [`Trajectory`].
 //!
 //! Layouts, recognised by their header:

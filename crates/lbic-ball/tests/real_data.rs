@@ -1,4 +1,4 @@
-//! Checks on the recorded trajectories of /work/shared/data (skipped when absent):
+//! Checks on the recorded trajectories of the shared data folder (`../shared/data`, see `lbic_core::data`) (skipped when absent):
 //! every file loads, Gamma fits per data set with a sane normal restitution, and
 //! the apex predicted from the data up to the bounce and from 0.2 s before it is
 //! close to the apex the data shows. The full measurement run (all trajectories,

@@ -20,7 +20,7 @@
 //! for balls that land on the table, as the logged hits do. Checked by
 //! the tests of this module. The spreads are those of the recorded launchers, from the
 //! `launcher_spread` example of lbic-ball (a drag-model arc fitted to the first
-//! 0.1 s of every trajectory in /work/shared/data; within-set standard deviations
+//! 0.1 s of every trajectory in the shared data folder (`../shared/data`); within-set standard deviations
 //! of the fitted initial velocity, m/s): launcher_2019 ball_gun_pos_1..3
 //! (0.07-0.08, 0.10-0.17, 0.13-0.16), new_ball_gun (0.04, 0.25, 0.41),
 //! robot_ball_2022 (0.06, 0.20, 0.32), aimy_2023 per setting (0.05-0.10 lateral
