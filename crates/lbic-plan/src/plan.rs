@@ -32,6 +32,10 @@ const GRID_EPS: f64 = 1e-9;
 /// Samples per block of [`Planner::reference`]'s vectorised inverse kinematics.
 const LANES: usize = 4;
 
+/// Samples per chunk of [`Planner::reference`]: the chunk's working rows (fifteen rows,
+/// 7.7 kB) and its output rows (8 kB) stay in the L1 cache.
+const CHUNK: usize = 64;
+
 /// Longest plan (samples) whose working rows [`Planner::reference`] keeps between calls.
 const SCRATCH_MAX_SAMPLES: usize = 4096;
 
@@ -50,6 +54,243 @@ struct Grid {
     n: usize,
     /// Per segment: `[a, b)` relative to `k0` and the local time of sample `a`, s.
     ranges: [(usize, usize, f64); 3],
+}
+
+/// The constants of [`Planner::reference`]'s inverse kinematics and checks.
+struct IkRows {
+    origin: [f64; 3],
+    ik: lbic_arm::cylinder::PlanarIkConsts,
+    /// Bounds of `d^2 = eta^2 + xi^2` (the reach, 1e-9 relative inside).
+    d2_lo: f64,
+    d2_hi: f64,
+    /// The joint ranges, [`LIMIT_MARGIN_RAD`] inside.
+    q_lo: [f64; 3],
+    q_hi: [f64; 3],
+}
+
+impl IkRows {
+    fn new(p: &Planner) -> Self {
+        let g = &p.cfg.geometry;
+        let (reach_lo, reach_hi) = ((g.l1_m - g.l2_m).abs(), g.l1_m + g.l2_m);
+        let l = &p.cfg.limits;
+        Self {
+            origin: p.origin,
+            ik: lbic_arm::cylinder::PlanarIkConsts::new(g),
+            d2_lo: reach_lo * reach_lo * (1.0 + 1e-9),
+            d2_hi: reach_hi * reach_hi * (1.0 - 1e-9),
+            q_lo: std::array::from_fn(|d| l.min_rad[d] + LIMIT_MARGIN_RAD),
+            q_hi: std::array::from_fn(|d| l.max_rad[d] - LIMIT_MARGIN_RAD),
+        }
+    }
+
+    /// The IK of the first `m` samples of the cylinder rows `cyl[c] = [pos, vel, acc]`
+    /// (relative to the origin) into `joint = [q1, q2, dq1, dq2, ddq1, ddq2]`, and the
+    /// checks of the first `valid` of them: `false` if any is near a failure (reach,
+    /// `sin q2`, the joint ranges, a non-finite value). One loop with no branch and no
+    /// call, which the compiler turns into SIMD code.
+    #[inline(always)]
+    fn run(
+        &self,
+        cyl: &[[&mut [f64]; 3]; 3],
+        joint: &mut [&mut [f64]; 6],
+        m: usize,
+        valid: usize,
+    ) -> bool {
+        let o = self.origin;
+        let [[th, dth, ddth], [eta, deta, ddeta], [xi, dxi, ddxi]] = cyl;
+        let (th, dth, ddth) = (&th[..m], &dth[..m], &ddth[..m]);
+        let (eta, deta, ddeta) = (&eta[..m], &deta[..m], &ddeta[..m]);
+        let (xi, dxi, ddxi) = (&xi[..m], &dxi[..m], &ddxi[..m]);
+        let [q1, q2, dq1, dq2, ddq1, ddq2] = joint;
+        let (q1, q2, dq1, dq2, ddq1, ddq2) = (
+            &mut q1[..m],
+            &mut q2[..m],
+            &mut dq1[..m],
+            &mut dq2[..m],
+            &mut ddq1[..m],
+            &mut ddq2[..m],
+        );
+        let (q_lo, q_hi) = (self.q_lo, self.q_hi);
+        let mut bad = 0u64;
+        for k in 0..m {
+            let r = lbic_arm::cylinder::planar_from_cylinder_lane(
+                &self.ik,
+                [eta[k] + o[1], xi[k] + o[2]],
+                [deta[k], dxi[k]],
+                [ddeta[k], ddxi[k]],
+            );
+            let t = th[k] + o[0];
+            (q1[k], q2[k]) = (r.q[0], r.q[1]);
+            (dq1[k], dq2[k]) = (r.dq[0], r.dq[1]);
+            (ddq1[k], ddq2[k]) = (r.ddq[0], r.ddq[1]);
+            // Written so that NaN fails every test (comparisons with NaN are false).
+            let finite = (r.dq[0].abs() <= f64::MAX)
+                & (r.dq[1].abs() <= f64::MAX)
+                & (r.ddq[0].abs() <= f64::MAX)
+                & (r.ddq[1].abs() <= f64::MAX)
+                & (dth[k].abs() <= f64::MAX)
+                & (ddth[k].abs() <= f64::MAX);
+            let ok = (r.d2_m2 >= self.d2_lo)
+                & (r.d2_m2 <= self.d2_hi)
+                & (r.sin_q2 >= 1e-8)
+                & (t >= q_lo[0])
+                & (t <= q_hi[0])
+                & (r.q[0] >= q_lo[1])
+                & (r.q[0] <= q_hi[1])
+                & (r.q[1] >= q_lo[2])
+                & (r.q[1] <= q_hi[2])
+                & finite;
+            // The padding past `valid` (the closed form continued) is not checked.
+            bad |= u64::from(!ok & (k < valid));
+        }
+        bad == 0
+    }
+}
+
+/// The rows [`RefSample`]s are built from: one chunk of [`Planner::reference`]'s
+/// working rows, cut to the chunk's length (so that the compiler sees every index in
+/// range), with the origin and the rest posture.
+struct OutRows<'a> {
+    th: &'a [f64],
+    dth: &'a [f64],
+    ddth: &'a [f64],
+    eta: &'a [f64],
+    xi: &'a [f64],
+    q: [&'a [f64]; 6],
+    origin: [f64; 3],
+    rest_q: [f64; 3],
+}
+
+impl<'a> OutRows<'a> {
+    #[inline(always)]
+    fn new(
+        cyl: &'a [[&mut [f64]; 3]; 3],
+        joint: &'a [&mut [f64]; 6],
+        cnt: usize,
+        origin: [f64; 3],
+        rest_q: [f64; 3],
+    ) -> Self {
+        let [[th, dth, ddth], [eta, _, _], [xi, _, _]] = cyl;
+        Self {
+            th: &th[..cnt],
+            dth: &dth[..cnt],
+            ddth: &ddth[..cnt],
+            eta: &eta[..cnt],
+            xi: &xi[..cnt],
+            q: std::array::from_fn(|i| &joint[i][..cnt]),
+            origin,
+            rest_q,
+        }
+    }
+
+    /// Appends the rows' samples (grid indices `k_first..`) to `out`, as
+    /// [`Self::sample`] builds them, four at a time: the sixteen fields of four samples
+    /// as four 4x4 transposes of vector registers, stored as whole rows (`RefSample` is
+    /// 16 consecutive `f64`, `repr(C)`). The same IEEE operations as [`Self::sample`]
+    /// (so the same values bit for bit, tested), a quarter of the stores.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn push_avx2(&self, k_first: i64, dt: f64, out: &mut Vec<RefSample>) {
+        use std::arch::x86_64::{
+            __m256d, _mm256_add_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_permute2f128_pd,
+            _mm256_set_pd, _mm256_set1_pd, _mm256_storeu_pd, _mm256_sub_pd, _mm256_unpackhi_pd,
+            _mm256_unpacklo_pd,
+        };
+        let cnt = self.th.len();
+        let quads = cnt / 4;
+        out.reserve(cnt);
+        let base = out.len();
+        let spare = out.spare_capacity_mut();
+        if spare.len() < 4 * quads {
+            return;
+        }
+        let dst = spare.as_mut_ptr().cast::<f64>();
+        let [q1, q2, dq1, dq2, ddq1, ddq2] = self.q;
+        let (o, r) = (self.origin, self.rest_q);
+        let (o0, o1, o2) = (
+            _mm256_set1_pd(o[0]),
+            _mm256_set1_pd(o[1]),
+            _mm256_set1_pd(o[2]),
+        );
+        let (r0, r1, r2) = (
+            _mm256_set1_pd(r[0]),
+            _mm256_set1_pd(r[1]),
+            _mm256_set1_pd(r[2]),
+        );
+        let vdt = _mm256_set1_pd(dt);
+        // Rows A..D (four samples each) to four samples' [A, B, C, D].
+        let tr = |a: __m256d, b: __m256d, c: __m256d, d: __m256d| {
+            let (t0, t1) = (_mm256_unpacklo_pd(a, b), _mm256_unpackhi_pd(a, b));
+            let (t2, t3) = (_mm256_unpacklo_pd(c, d), _mm256_unpackhi_pd(c, d));
+            [
+                _mm256_permute2f128_pd::<0x20>(t0, t2),
+                _mm256_permute2f128_pd::<0x20>(t1, t3),
+                _mm256_permute2f128_pd::<0x31>(t0, t2),
+                _mm256_permute2f128_pd::<0x31>(t1, t3),
+            ]
+        };
+        for qd in 0..quads {
+            let j = 4 * qd;
+            // SAFETY: every row holds cnt >= j + 4 values.
+            let ld = |row: &[f64]| unsafe { _mm256_loadu_pd(row.as_ptr().add(j)) };
+            let k = k_first + j as i64;
+            let ts = _mm256_mul_pd(
+                _mm256_set_pd((k + 3) as f64, (k + 2) as f64, (k + 1) as f64, k as f64),
+                vdt,
+            );
+            let t = _mm256_add_pd(ld(self.th), o0);
+            let (a1, a2) = (ld(q1), ld(q2));
+            let groups = [
+                tr(ts, t, a1, a2),
+                tr(
+                    _mm256_sub_pd(t, r0),
+                    _mm256_sub_pd(a1, r1),
+                    _mm256_sub_pd(a2, r2),
+                    ld(self.dth),
+                ),
+                tr(ld(dq1), ld(dq2), ld(self.ddth), ld(ddq1)),
+                tr(
+                    ld(ddq2),
+                    t,
+                    _mm256_add_pd(ld(self.eta), o1),
+                    _mm256_add_pd(ld(self.xi), o2),
+                ),
+            ];
+            for (g, rows) in groups.iter().enumerate() {
+                for (s, v) in rows.iter().enumerate() {
+                    // SAFETY: sample j + s < 4 quads fits in the spare capacity (checked
+                    // above); field offset 4 g of 16.
+                    unsafe { _mm256_storeu_pd(dst.add(16 * (j + s) + 4 * g), *v) };
+                }
+            }
+        }
+        // SAFETY: the first 4 quads spare rows are initialised (all sixteen fields of
+        // each, above), and fit in the capacity.
+        unsafe { out.set_len(base + 4 * quads) };
+        for j in 4 * quads..cnt {
+            out.push(self.sample(k_first + j as i64, dt, j));
+        }
+    }
+
+    /// The sample of row `j` at grid index `k` (plan time `k dt`), as
+    /// [`Planner::reference_exact`] builds it.
+    #[inline(always)]
+    fn sample(&self, k: i64, dt: f64, j: usize) -> RefSample {
+        let (o, r) = (self.origin, self.rest_q);
+        let [q1, q2, dq1, dq2, ddq1, ddq2] = self.q;
+        let t = self.th[j] + o[0];
+        RefSample {
+            t_s: k as f64 * dt,
+            q_rad: [t, q1[j], q2[j]],
+            q_rel_rad: [t - r[0], q1[j] - r[1], q2[j] - r[2]],
+            dq_radps: [self.dth[j], dq1[j], dq2[j]],
+            ddq_radps2: [self.ddth[j], ddq1[j], ddq2[j]],
+            cyl: [t, self.eta[j] + o[1], self.xi[j] + o[2]],
+        }
+    }
 }
 
 /// An interception request: where (world frame) and when (plan time).
@@ -532,11 +773,15 @@ impl Planner {
     /// joint space and checks DoF0-2 against the joint ranges (at the samples). The worst
     /// violation is reported.
     ///
-    /// The fast path of [`Self::reference_exact`]: the samples in structure-of-arrays
-    /// form ([`Segment::sample_soa`]), the inverse kinematics without branches
+    /// The fast path of [`Self::reference_exact`], per segment in chunks of up to 64
+    /// samples that stay in the L1 cache: the samples in blocks of 8 in
+    /// structure-of-arrays rows (exact block transitions, see `Segment::block_sampler`),
+    /// the inverse kinematics without branches
     /// ([`lbic_arm::cylinder::planar_from_cylinder_lane`], a loop the compiler
-    /// vectorises, with the polynomial `atan2` of [`lbic_arm::fastmath`]) and the checks
-    /// as one pass of flags. Whenever a sample is near a failure (reach within 1e-9
+    /// vectorises, with the polynomial `atan2` of [`lbic_arm::fastmath`]), the checks
+    /// as one pass of flags, then the chunk's output rows (with AVX2: four rows at a
+    /// time by register transposes). A segment at rest (the hold) is computed once and
+    /// copied. Whenever a sample is near a failure (reach within 1e-9
     /// relative of its bounds, `sin q2 < 1e-8`, a joint within 1e-9 rad of its range, a
     /// non-finite value) the whole reference is recomputed by [`Self::reference_exact`],
     /// which returns the error (or, if the sample was only near, the exact reference):
@@ -544,11 +789,12 @@ impl Planner {
     /// samples to rounding (angles ~1e-15 rad; tested on random plans).
     pub fn reference(&self, plan: &CylinderPlan) -> Result<JointReference, PlanError> {
         let grid = self.grid(plan)?;
-        // Fifteen rows of np values: theta, eta, xi, their rates and accelerations, then
-        // q1, q2, dq1, dq2, ddq1, ddq2; np covers every segment's last whole block.
+        // The padded sample count (np >= n); the working rows are fifteen rows of at most
+        // CHUNK samples (theta, eta, xi, their rates and accelerations, then q1, q2, dq1,
+        // dq2, ddq1, ddq2).
         let np = (grid.n + BLOCK).div_ceil(LANES) * LANES;
-        // The thread's scratch for plans up to SCRATCH_MAX_SAMPLES (so a thread keeps at
-        // most ~0.5 MB), a buffer of its own for longer ones.
+        // The thread's scratch for plans up to SCRATCH_MAX_SAMPLES, a buffer of its own
+        // for longer ones (both at most 15 CHUNK values).
         let fast = if np <= SCRATCH_MAX_SAMPLES {
             SCRATCH.with(|cell| match cell.try_borrow_mut() {
                 Ok(mut buf) => self.reference_dispatch(plan, &grid, np, &mut buf),
@@ -593,11 +839,22 @@ impl Planner {
         np: usize,
         buf: &mut Vec<f64>,
     ) -> Option<JointReference> {
-        self.reference_fast(plan, grid, np, buf)
+        self.reference_fast_with(plan, grid, np, buf, true)
     }
 
-    /// The work of [`Self::reference`] in `buf` (resized, reused between calls); `None`
-    /// if any sample is near a failure (the caller then runs the exact path).
+    /// The work of [`Self::reference`], in chunks of up to [`CHUNK`] samples whose
+    /// working rows live in `buf` (resized to fifteen rows of `min(np, CHUNK)` samples
+    /// rounded up to whole blocks, reused between calls; `np >= n` is the padded sample
+    /// count); `None` if any sample is near a failure (the caller then runs the exact
+    /// path), or if `plan` was not built with this planner's penalties.
+    ///
+    /// Per segment and chunk: the chunk's samples in blocks ([`Segment::block_sampler`];
+    /// nine structure-of-arrays rows: theta, eta, xi, their rates and accelerations),
+    /// the branch-free IK and the checks over the chunk ([`IkRows::run`], one loop the
+    /// compiler vectorises), then the chunk's [`RefSample`] rows appended to the output:
+    /// a chunk stays in the L1 cache from its sampling to its output rows. A segment at
+    /// rest (rest to rest, every coefficient zero: the hold) has equal samples, so its
+    /// first sample is computed once and copied.
     #[inline(always)]
     fn reference_fast(
         &self,
@@ -606,138 +863,109 @@ impl Planner {
         np: usize,
         buf: &mut Vec<f64>,
     ) -> Option<JointReference> {
+        self.reference_fast_with(plan, grid, np, buf, false)
+    }
+
+    /// [`Self::reference_fast`]; `avx2` (only from [`Self::reference_fast_avx2`]) writes
+    /// the output rows with AVX2 transposes ([`OutRows::push_avx2`]: the same values).
+    #[inline(always)]
+    fn reference_fast_with(
+        &self,
+        plan: &CylinderPlan,
+        grid: &Grid,
+        np: usize,
+        buf: &mut Vec<f64>,
+        avx2: bool,
+    ) -> Option<JointReference> {
         let dt = self.cfg.dt_s;
         let n = grid.n;
-        if buf.len() < 15 * np {
-            buf.resize(15 * np, 0.0);
+        if np < n {
+            return None;
         }
-        let (cyl, out) = buf[..15 * np].split_at_mut(9 * np);
-        let mut rows = cyl.chunks_exact_mut(np);
+        let rl = np.min(CHUNK).div_ceil(BLOCK) * BLOCK;
+        if buf.len() < 15 * rl {
+            buf.resize(15 * rl, 0.0);
+        }
+        let mut rows = buf[..15 * rl].chunks_exact_mut(rl);
         let mut next = || rows.next();
-        let (th, eta, xi) = (next()?, next()?, next()?);
-        let (dth, deta, dxi) = (next()?, next()?, next()?);
-        let (ddth, ddeta, ddxi) = (next()?, next()?, next()?);
-        let mut cols = [[th, dth, ddth], [eta, deta, ddeta], [xi, dxi, ddxi]];
-        // The IK runs over whole groups of LANES samples: the last segment fills them.
-        let m = n.div_ceil(LANES) * LANES;
-        let segs = plan.segments();
-        for (i, s) in segs.iter().enumerate() {
+        let mut cyl = [
+            [next()?, next()?, next()?],
+            [next()?, next()?, next()?],
+            [next()?, next()?, next()?],
+        ];
+        let mut joint = [next()?, next()?, next()?, next()?, next()?, next()?];
+        let ik = IkRows::new(self);
+        let (k0, o, rest_q) = (grid.k0, self.origin, self.cfg.rest_q_rad);
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = avx2;
+        let mut samples: Vec<RefSample> = Vec::with_capacity(n);
+        for (i, s) in plan.segments().iter().enumerate() {
             let (a, b, t_first) = grid.ranges[i];
             if b <= a {
                 continue;
             }
-            let count = if i + 1 == segs.len() { m - a } else { b - a };
             let kind = match s.kind {
                 SegmentKind::Go => 0,
                 SegmentKind::Back => 1,
                 SegmentKind::Hold => 2,
             };
-            for (c, [p, v, ac]) in cols.iter_mut().enumerate() {
-                // Segments in time order: a segment's last block may run into the next
-                // segment's samples, which that segment then overwrites.
-                if !s.coords[c].sample_blocks(
-                    Some(&self.tables[kind][c]),
-                    t_first,
-                    dt,
-                    count,
-                    [&mut p[a..], &mut v[a..], &mut ac[a..]],
-                ) {
+            let tabs = &self.tables[kind];
+            // The segments' ranges are consecutive from 0 (see grid), and the tables
+            // are those of the planner's penalties; else the exact path decides.
+            if samples.len() != a || (0..3).any(|c| !tabs[c].matches(s.coords[c].alpha(), dt)) {
+                return None;
+            }
+            let mut smp: [_; 3] =
+                std::array::from_fn(|c| s.coords[c].block_sampler(&tabs[c], t_first));
+            let at_rest = s.coords.iter().all(Segment::is_zero);
+            let mut k = a;
+            while k < b {
+                // At rest: one block, whose first sample is every sample.
+                let cnt = if at_rest { 1 } else { (b - k).min(rl) };
+                let m = cnt.div_ceil(BLOCK) * BLOCK;
+                for (smp, rows) in smp.iter_mut().zip(cyl.iter_mut()) {
+                    let [p, v, ac] = rows;
+                    let blocks = p[..m]
+                        .as_chunks_mut::<BLOCK>()
+                        .0
+                        .iter_mut()
+                        .zip(v[..m].as_chunks_mut::<BLOCK>().0)
+                        .zip(ac[..m].as_chunks_mut::<BLOCK>().0);
+                    for ((p, v), ac) in blocks {
+                        smp.block([p, v, ac]);
+                        smp.advance();
+                    }
+                }
+                if !ik.run(&cyl, &mut joint, m, cnt) {
                     return None;
+                }
+                let out = OutRows::new(&cyl, &joint, cnt, o, rest_q);
+                // (Plain pushes: an iterator's fold would be a call, compiled without
+                // this function's target features.)
+                if at_rest {
+                    for kk in k..b {
+                        samples.push(out.sample(k0 + kk as i64, dt, 0));
+                    }
+                    k = b;
+                } else {
+                    #[cfg(target_arch = "x86_64")]
+                    if avx2 {
+                        // SAFETY: `avx2` is true only when called from
+                        // reference_fast_avx2, i.e. after the CPU was found to have AVX2.
+                        unsafe { out.push_avx2(k0 + k as i64, dt, &mut samples) };
+                        k += cnt;
+                        continue;
+                    }
+                    for j in 0..cnt {
+                        samples.push(out.sample(k0 + (k + j) as i64, dt, j));
+                    }
+                    k += cnt;
                 }
             }
         }
-        let [[th, dth, ddth], [eta, deta, ddeta], [xi, dxi, ddxi]] = cols;
-        let o = self.origin;
-        let ik = lbic_arm::cylinder::PlanarIkConsts::new(&self.cfg.geometry);
-        let g = &self.cfg.geometry;
-        let (reach_lo, reach_hi) = ((g.l1_m - g.l2_m).abs(), g.l1_m + g.l2_m);
-        let (d2_lo, d2_hi) = (
-            reach_lo * reach_lo * (1.0 + 1e-9),
-            reach_hi * reach_hi * (1.0 - 1e-9),
-        );
-        let l = &self.cfg.limits;
-        let q_lo: [f64; 3] = std::array::from_fn(|d| l.min_rad[d] + LIMIT_MARGIN_RAD);
-        let q_hi: [f64; 3] = std::array::from_fn(|d| l.max_rad[d] - LIMIT_MARGIN_RAD);
-        // The IK over all samples: one loop with no branch and no call, which the
-        // compiler turns into SIMD code.
-        let mut outs = out.chunks_exact_mut(np);
-        let mut next = || outs.next();
-        let (q1, q2) = (next()?, next()?);
-        let (dq1, dq2) = (next()?, next()?);
-        let (ddq1, ddq2) = (next()?, next()?);
-        let (th, dth, ddth) = (&th[..m], &dth[..m], &ddth[..m]);
-        let (eta, deta, ddeta) = (&eta[..m], &deta[..m], &ddeta[..m]);
-        let (xi, dxi, ddxi) = (&xi[..m], &dxi[..m], &ddxi[..m]);
-        let (q1, q2, dq1, dq2, ddq1, ddq2) = (
-            &mut q1[..m],
-            &mut q2[..m],
-            &mut dq1[..m],
-            &mut dq2[..m],
-            &mut ddq1[..m],
-            &mut ddq2[..m],
-        );
-        let mut bad = 0u64;
-        for k in 0..m {
-            let r = lbic_arm::cylinder::planar_from_cylinder_lane(
-                &ik,
-                [eta[k] + o[1], xi[k] + o[2]],
-                [deta[k], dxi[k]],
-                [ddeta[k], ddxi[k]],
-            );
-            let t = th[k] + o[0];
-            (q1[k], q2[k]) = (r.q[0], r.q[1]);
-            (dq1[k], dq2[k]) = (r.dq[0], r.dq[1]);
-            (ddq1[k], ddq2[k]) = (r.ddq[0], r.ddq[1]);
-            // Written so that NaN fails every test (comparisons with NaN are false);
-            // the padding past n is a valid continuation, so it may fail too (then
-            // the exact path decides).
-            let finite = (r.dq[0].abs() <= f64::MAX)
-                & (r.dq[1].abs() <= f64::MAX)
-                & (r.ddq[0].abs() <= f64::MAX)
-                & (r.ddq[1].abs() <= f64::MAX)
-                & (dth[k].abs() <= f64::MAX)
-                & (ddth[k].abs() <= f64::MAX);
-            let ok = (r.d2_m2 >= d2_lo)
-                & (r.d2_m2 <= d2_hi)
-                & (r.sin_q2 >= 1e-8)
-                & (t >= q_lo[0])
-                & (t <= q_hi[0])
-                & (r.q[0] >= q_lo[1])
-                & (r.q[0] <= q_hi[1])
-                & (r.q[1] >= q_lo[2])
-                & (r.q[1] <= q_hi[2])
-                & finite;
-            bad |= u64::from(!ok);
-        }
-        if bad != 0 {
+        if samples.len() != n {
             return None;
         }
-        let rest_q = self.cfg.rest_q_rad;
-        let k0 = grid.k0;
-        // Every row cut to n, so the compiler sees k < len (no bounds check per field).
-        let (th, dth, ddth) = (&th[..n], &dth[..n], &ddth[..n]);
-        let (eta, xi) = (&eta[..n], &xi[..n]);
-        let (q1, q2, dq1, dq2, ddq1, ddq2) = (
-            &q1[..n],
-            &q2[..n],
-            &dq1[..n],
-            &dq2[..n],
-            &ddq1[..n],
-            &ddq2[..n],
-        );
-        let samples = (0..n)
-            .map(|k| {
-                let t = th[k] + o[0];
-                RefSample {
-                    t_s: (k0 + k as i64) as f64 * dt,
-                    q_rad: [t, q1[k], q2[k]],
-                    q_rel_rad: [t - rest_q[0], q1[k] - rest_q[1], q2[k] - rest_q[2]],
-                    dq_radps: [dth[k], dq1[k], dq2[k]],
-                    ddq_radps2: [ddth[k], ddq1[k], ddq2[k]],
-                    cyl: [t, eta[k] + o[1], xi[k] + o[2]],
-                }
-            })
-            .collect();
         Some(JointReference {
             dt_s: dt,
             rest_q_rad: rest_q,
@@ -1123,6 +1351,59 @@ mod tests {
                     unsafe { p.reference_fast_avx2(&plan, &grid, np, &mut Vec::new()) }.unwrap();
                 assert_eq!(base, avx);
             }
+        }
+    }
+
+    #[test]
+    fn proptest_simd_builds_of_the_fast_reference_are_bitwise_equal() {
+        // Random plans and re-plans (chunks of every length, the at-rest hold, re-plans
+        // starting mid-segment): the AVX2 build (vectorised row writer) and the baseline
+        // build (scalar rows) agree bit for bit, and with the exact path's verdict.
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            let p = planner();
+            let mut runner = lbic_core::testing::seeded_runner(200, 61);
+            let strat = (
+                -0.6f64..0.6,
+                0.45f64..0.75,
+                -0.3f64..0.1,
+                0.4f64..1.3,
+                0.0f64..1.0,
+            );
+            let n_ok = std::cell::Cell::new(0usize);
+            runner
+                .run(&strat, |(th, d, xi, t_hit, frac)| {
+                    prop_assume!(d > xi.abs());
+                    let eta = (d * d - xi * xi).sqrt();
+                    let Ok(c) = p.plan_cylinder(&target_cyl(&p, [th, eta, xi], t_hit)) else {
+                        return Ok(());
+                    };
+                    let re = p.replan_cylinder(&c, frac * c.t_end_s(), None);
+                    for plan in std::iter::once(c).chain(re.ok()) {
+                        let grid = p.grid(&plan).unwrap();
+                        let np = (grid.n + BLOCK).div_ceil(LANES) * LANES;
+                        let base = p.reference_fast(&plan, &grid, np, &mut Vec::new());
+                        // SAFETY: AVX2 is present (checked above).
+                        let avx =
+                            unsafe { p.reference_fast_avx2(&plan, &grid, np, &mut Vec::new()) };
+                        prop_assert_eq!(&base, &avx);
+                        if let Some(r) = &base {
+                            n_ok.set(n_ok.get() + 1);
+                            prop_assert_eq!(r.len(), grid.n);
+                            for (a, b) in r.samples.iter().zip(&avx.unwrap().samples) {
+                                let bits = |s: &RefSample| {
+                                    let v = [s.t_s, s.q_rad[1], s.dq_radps[2], s.cyl[2]];
+                                    v.map(f64::to_bits)
+                                };
+                                prop_assert_eq!(bits(a), bits(b));
+                            }
+                            prop_assert!(p.reference_exact(&plan).is_ok());
+                        }
+                    }
+                    Ok(())
+                })
+                .unwrap();
+            assert!(n_ok.get() > 100, "{} fast references", n_ok.get());
         }
     }
 

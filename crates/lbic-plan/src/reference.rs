@@ -3,7 +3,12 @@
 use std::fmt::Write as _;
 
 /// One sample of the joint reference.
+///
+/// Laid out as 16 consecutive `f64` in the field order (`repr(C)`: `t_s`, `q_rad`,
+/// `q_rel_rad`, `dq_radps`, `ddq_radps2`, `cyl`), which the planner's vectorised row
+/// writer relies on.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
 pub struct RefSample {
     /// Plan time (from the launch, i.e. the start of the first plan), s.
     pub t_s: f64,

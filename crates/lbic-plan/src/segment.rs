@@ -44,8 +44,8 @@ pub(crate) struct BlockTables {
     dt: f64,
     /// Series basis: `rows[j][i][l] = Phi(l dt)[j][i]`, `j < 3`, `l < BLOCK`.
     rows: [[[f64; BLOCK]; 6]; 3],
-    /// Series basis: `Phi(BLOCK dt)`.
-    step: [[f64; 6]; 6],
+    /// Series basis: `Phi(BLOCK dt)` by columns, `step_cols[k][j] = Phi[j][k]`.
+    step_cols: [[f64; 6]; 6],
     /// Exponential basis: `e^(lambda l dt)` of the modes `g, d` (real) and `E, M`
     /// (`(re, im)` rows), `l < BLOCK`.
     fac: [[f64; BLOCK]; 6],
@@ -79,7 +79,7 @@ impl BlockTables {
             }
         }
         let ph = phis(L as f64 * dt, a6, SERIES_TERMS);
-        let step = std::array::from_fn(|j| std::array::from_fn(|k| entry(&ph, j, k)));
+        let step_cols = std::array::from_fn(|k| std::array::from_fn(|j| entry(&ph, j, k)));
         let (gs, ds, es, ms) = exp_basis(alpha * dt, 0.0);
         let mut fac = [[0.0f64; L]; 6];
         let (mut fg, mut fd, mut fe, mut fm) = (1.0, 1.0, (1.0, 0.0), (1.0, 0.0));
@@ -99,9 +99,135 @@ impl BlockTables {
             alpha,
             dt,
             rows,
-            step,
+            step_cols,
             fac,
             fac_block: (fg, fd, fe, fm),
+        }
+    }
+}
+
+impl BlockTables {
+    /// `true` if these are the tables of `alpha` (1/s) and `dt` (s).
+    pub(crate) fn matches(&self, alpha: f64, dt: f64) -> bool {
+        self.alpha == alpha && self.dt == dt
+    }
+}
+
+/// The running state of a [`BlockSampler`].
+#[derive(Debug, Clone, Copy)]
+enum SamplerState {
+    /// Series basis: `x = (tau, ..., tau^(5))` at the block's first sample.
+    Series { x: [f64; 6] },
+    /// Exponential basis: the evaluation coefficients of `tau, tau', tau''` and the
+    /// four modes at the block's first sample.
+    Exp {
+        r0: [f64; 3],
+        r1: [f64; 3],
+        z: [(f64, f64); 3],
+        y: [(f64, f64); 3],
+        g: f64,
+        d: f64,
+        e: (f64, f64),
+        m: (f64, f64),
+    },
+}
+
+/// Samples of one segment in blocks of [`BLOCK`] ([`Segment::block_sampler`]): call
+/// [`Self::block`] for a block's `[pos, vel, acc]` rows, then [`Self::advance`] to the
+/// next block.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BlockSampler<'a> {
+    tables: &'a BlockTables,
+    state: SamplerState,
+}
+
+impl BlockSampler<'_> {
+    /// The current block: `out[j][l]` is `tau^(j)` at the block's `l`-th sample
+    /// (`out = [pos, vel, acc]`).
+    #[inline(always)]
+    pub(crate) fn block(&self, out: [&mut [f64; BLOCK]; 3]) {
+        const L: usize = BLOCK;
+        let tb = self.tables;
+        // Computed in a local block (which the compiler keeps in vector registers),
+        // then stored.
+        let mut blk = [[0.0f64; L]; 3];
+        match &self.state {
+            SamplerState::Series { x } => {
+                let x = *x;
+                for (r, o) in tb.rows.iter().zip(blk.iter_mut()) {
+                    for l in 0..L {
+                        o[l] = r[0][l] * x[0]
+                            + r[1][l] * x[1]
+                            + r[2][l] * x[2]
+                            + r[3][l] * x[3]
+                            + r[4][l] * x[4]
+                            + r[5][l] * x[5];
+                    }
+                }
+            }
+            SamplerState::Exp {
+                r0,
+                r1,
+                z,
+                y,
+                g,
+                d,
+                e,
+                m,
+            } => {
+                let (r0, r1, z, y, g, d, e, m) = (*r0, *r1, *z, *y, *g, *d, *e, *m);
+                let fac = &tb.fac;
+                let mut base = [[0.0f64; L]; 6];
+                for l in 0..L {
+                    base[0][l] = g * fac[0][l];
+                    base[1][l] = d * fac[1][l];
+                    base[2][l] = e.0 * fac[2][l] - e.1 * fac[3][l];
+                    base[3][l] = e.0 * fac[3][l] + e.1 * fac[2][l];
+                    base[4][l] = m.0 * fac[4][l] - m.1 * fac[5][l];
+                    base[5][l] = m.0 * fac[5][l] + m.1 * fac[4][l];
+                }
+                for (j, o) in blk.iter_mut().enumerate() {
+                    for l in 0..L {
+                        o[l] = r0[j] * base[0][l]
+                            + r1[j] * base[1][l]
+                            + (z[j].0 * base[2][l] - z[j].1 * base[3][l])
+                            + (y[j].0 * base[4][l] - y[j].1 * base[5][l]);
+                    }
+                }
+            }
+        }
+        for (o, b) in out.into_iter().zip(blk) {
+            *o = b;
+        }
+    }
+
+    /// Moves the state on by one block (`BLOCK dt`).
+    #[inline(always)]
+    pub(crate) fn advance(&mut self) {
+        let tb = self.tables;
+        match &mut self.state {
+            SamplerState::Series { x } => {
+                // x_j = Phi[j][0] x_0 + ... + Phi[j][5] x_5, summed in that order for
+                // all six j at once (columns times scalars: vector operations).
+                let (cols, v) = (&tb.step_cols, *x);
+                let mut acc = [0.0f64; 6];
+                for j in 0..6 {
+                    acc[j] = cols[0][j] * v[0];
+                }
+                for k in 1..6 {
+                    for j in 0..6 {
+                        acc[j] += cols[k][j] * v[k];
+                    }
+                }
+                *x = acc;
+            }
+            SamplerState::Exp { g, d, e, m, .. } => {
+                let (fg, fd, fe, fm) = tb.fac_block;
+                *g *= fg;
+                *d *= fd;
+                *e = cmul(*e, fe);
+                *m = cmul(*m, fm);
+            }
         }
     }
 }
@@ -286,7 +412,15 @@ fn series_shift(k: usize, j: usize, u6: f64) -> (usize, f64) {
         (k - j, 1.0)
     } else {
         let p = (j - k).div_ceil(6);
-        (k + 6 * p - j, u6.powi(p as i32))
+        // p = 1 for every j <= 6 (the derivatives the sampling and solves use): the
+        // products powi computes for p <= 3 (the same values), without its call.
+        let f = match p {
+            1 => u6,
+            2 => u6 * u6,
+            3 => u6 * u6 * u6,
+            _ => u6.powi(p as i32),
+        };
+        (k + 6 * p - j, f)
     }
 }
 
@@ -584,14 +718,9 @@ impl Segment {
     /// continued; each slice must hold that many, else nothing is written and `false`
     /// is returned).
     ///
-    /// Per block the segment's state is advanced by the exact one-block transition (the
-    /// series basis: the 6-state `x = (tau, ..., tau^(5))` by `Phi(BLOCK dt)`,
-    /// `Phi[j][k] = phi_k^(j)`; the exponential basis: each exponential by its factor
-    /// `e^(lambda BLOCK dt)`), and the samples inside a block are fixed linear
-    /// combinations of that state (`Phi(l dt) x`, `e^(lambda l dt)` per mode,
-    /// `l < BLOCK`): straight-line code over the block that the compiler vectorises.
-    /// Equal to [`Self::sample_into`] to round-off (tested).
-    #[inline(always)]
+    /// The blocks of [`Self::block_sampler`] one after the other (see there for the
+    /// algorithm). Equal to [`Self::sample_into`] to round-off (tested).
+    #[cfg(test)]
     pub(crate) fn sample_blocks(
         &self,
         tables: Option<&BlockTables>,
@@ -607,42 +736,54 @@ impl Segment {
         }
         let own;
         let tb = match tables {
-            Some(t) if t.alpha == self.alpha && t.dt == dt => t,
+            Some(t) if t.matches(self.alpha, dt) => t,
             _ => {
                 own = BlockTables::new(self.alpha, dt);
                 &own
             }
         };
-        let mut outs = out;
-        match self.basis {
-            Basis::Series { .. } => {
-                let (rows, step) = (&tb.rows, &tb.step);
-                let mut x = self.derivatives6(t_first);
-                for b in 0..nb {
-                    for (j, o) in outs.iter_mut().enumerate() {
-                        let r = &rows[j];
-                        let mut blk = [0.0f64; L];
-                        for l in 0..L {
-                            blk[l] = r[0][l] * x[0]
-                                + r[1][l] * x[1]
-                                + r[2][l] * x[2]
-                                + r[3][l] * x[3]
-                                + r[4][l] * x[4]
-                                + r[5][l] * x[5];
-                        }
-                        o[b * L..(b + 1) * L].copy_from_slice(&blk);
-                    }
-                    x = std::array::from_fn(|j| {
-                        let r = &step[j];
-                        r[0] * x[0]
-                            + r[1] * x[1]
-                            + r[2] * x[2]
-                            + r[3] * x[3]
-                            + r[4] * x[4]
-                            + r[5] * x[5]
-                    });
-                }
-            }
+        let mut smp = self.block_sampler(tb, t_first);
+        let [p, v, a] = out;
+        let blocks = p[..nb * L]
+            .as_chunks_mut::<L>()
+            .0
+            .iter_mut()
+            .zip(v[..nb * L].as_chunks_mut::<L>().0)
+            .zip(a[..nb * L].as_chunks_mut::<L>().0);
+        for ((p, v), a) in blocks {
+            smp.block([p, v, a]);
+            smp.advance();
+        }
+        true
+    }
+
+    /// `true` if every coefficient is zero: the segment is `tau = 0` (rest to rest),
+    /// so all its samples are equal (zeros).
+    pub(crate) fn is_zero(&self) -> bool {
+        match &self.basis {
+            Basis::Series { c, .. } | Basis::Exp { c } => c.iter().all(|&v| v == 0.0),
+        }
+    }
+
+    /// The sampler of blocks of [`BLOCK`] samples at local times `t_first + k dt`, `dt`
+    /// that of `tables` (which must be this segment's: [`BlockTables::matches`]).
+    ///
+    /// Per block the segment's state is advanced by the exact one-block transition (the
+    /// series basis: the 6-state `x = (tau, ..., tau^(5))` by `Phi(BLOCK dt)`,
+    /// `Phi[j][k] = phi_k^(j)`; the exponential basis: each exponential by its factor
+    /// `e^(lambda BLOCK dt)`), and the samples inside a block are fixed linear
+    /// combinations of that state (`Phi(l dt) x`, `e^(lambda l dt)` per mode,
+    /// `l < BLOCK`): straight-line code over the block that the compiler vectorises.
+    #[inline(always)]
+    pub(crate) fn block_sampler<'a>(
+        &self,
+        tables: &'a BlockTables,
+        t_first: f64,
+    ) -> BlockSampler<'a> {
+        let state = match self.basis {
+            Basis::Series { .. } => SamplerState::Series {
+                x: self.derivatives6(t_first),
+            },
             Basis::Exp { c } => {
                 let a = self.alpha;
                 // tau^(j) = r0 g + r1 d + Re(z E) + Re(y M), j = 0..2, as in sample_into.
@@ -664,37 +805,20 @@ impl Segment {
                     y[j] = (aj * yy.0, aj * yy.1);
                     aj *= a;
                 }
-                let fac = &tb.fac;
-                let (fg, fd, fe, fm) = tb.fac_block;
-                let (mut g, mut d, mut e, mut m) = exp_basis(a * t_first, a * self.duration_s);
-                for b in 0..nb {
-                    let mut base = [[0.0f64; L]; 6];
-                    for l in 0..L {
-                        base[0][l] = g * fac[0][l];
-                        base[1][l] = d * fac[1][l];
-                        base[2][l] = e.0 * fac[2][l] - e.1 * fac[3][l];
-                        base[3][l] = e.0 * fac[3][l] + e.1 * fac[2][l];
-                        base[4][l] = m.0 * fac[4][l] - m.1 * fac[5][l];
-                        base[5][l] = m.0 * fac[5][l] + m.1 * fac[4][l];
-                    }
-                    for (j, o) in outs.iter_mut().enumerate() {
-                        let mut blk = [0.0f64; L];
-                        for l in 0..L {
-                            blk[l] = r0[j] * base[0][l]
-                                + r1[j] * base[1][l]
-                                + (z[j].0 * base[2][l] - z[j].1 * base[3][l])
-                                + (y[j].0 * base[4][l] - y[j].1 * base[5][l]);
-                        }
-                        o[b * L..(b + 1) * L].copy_from_slice(&blk);
-                    }
-                    g *= fg;
-                    d *= fd;
-                    e = cmul(e, fe);
-                    m = cmul(m, fm);
+                let (g, d, e, m) = exp_basis(a * t_first, a * self.duration_s);
+                SamplerState::Exp {
+                    r0,
+                    r1,
+                    z,
+                    y,
+                    g,
+                    d,
+                    e,
+                    m,
                 }
             }
-        }
-        true
+        };
+        BlockSampler { tables, state }
     }
 
     /// The optimal cost `J = ∫_0^T jerk^2 + alpha^6 tau^2 dt` in closed form,
