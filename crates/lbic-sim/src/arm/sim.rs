@@ -487,42 +487,9 @@ impl ArmModel {
         })
     }
 
-    /// [`Self::rk4_fast_impl`] compiled for AVX2 when the CPU has it (the four DoFs and
-    /// the angles' `sin_cos` fill four-wide registers), else the baseline build. AVX2
-    /// without FMA: the same IEEE operations in the same order in both builds, so the same
-    /// results bit for bit (tested), on any machine.
-    fn rk4_fast(
-        &self,
-        x: &Ode,
-        h: f64,
-        p0: &MusclePressures,
-        p1: &MusclePressures,
-        tau_ext: &[f64; NUM_DOFS],
-    ) -> Result<Ode, SimError> {
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above), the only requirement
-            // of calling a function compiled with that target feature.
-            return unsafe { self.rk4_fast_avx2(x, h, p0, p1, tau_ext) };
-        }
-        self.rk4_fast_impl(x, h, p0, p1, tau_ext)
-    }
-
-    /// [`Self::rk4_fast_impl`] compiled with AVX2 enabled (no FMA).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn rk4_fast_avx2(
-        &self,
-        x: &Ode,
-        h: f64,
-        p0: &MusclePressures,
-        p1: &MusclePressures,
-        tau_ext: &[f64; NUM_DOFS],
-    ) -> Result<Ode, SimError> {
-        self.rk4_fast_impl(x, h, p0, p1, tau_ext)
-    }
-
-    /// [`Self::rk4`] on the fast path ([`Self::deriv_fast`]).
+    /// [`Self::rk4_fast_forces`] from the pressures (the substep loop passes the forces
+    /// it carries instead: [`Self::substeps_fast`]).
+    #[cfg(test)]
     #[inline(always)]
     fn rk4_fast_impl(
         &self,
@@ -538,11 +505,106 @@ impl ArmModel {
             self.pressure_forces(&pm),
             self.pressure_forces(p1),
         );
-        let k1 = self.deriv_fast(x, &f0, tau_ext)?;
-        let k2 = self.deriv_fast(&x.axpy(0.5 * h, &k1), &fm, tau_ext)?;
-        let k3 = self.deriv_fast(&x.axpy(0.5 * h, &k2), &fm, tau_ext)?;
-        let k4 = self.deriv_fast(&x.axpy(h, &k3), &f1, tau_ext)?;
+        self.rk4_fast_forces(x, h, &f0, &fm, &f1, tau_ext)
+    }
+
+    /// [`Self::rk4_fast_impl`] compiled with AVX2 enabled (no FMA).
+    #[cfg(all(test, target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    fn rk4_fast_avx2(
+        &self,
+        x: &Ode,
+        h: f64,
+        p0: &MusclePressures,
+        p1: &MusclePressures,
+        tau_ext: &[f64; NUM_DOFS],
+    ) -> Result<Ode, SimError> {
+        self.rk4_fast_impl(x, h, p0, p1, tau_ext)
+    }
+
+    /// [`Self::rk4`] on the fast path ([`Self::deriv_fast`]), with the pressure factors
+    /// ([`Self::pressure_forces`]) of the start, the midpoint and the end of the step.
+    #[inline(always)]
+    fn rk4_fast_forces(
+        &self,
+        x: &Ode,
+        h: f64,
+        f0: &[[f64; NUM_DOFS]; 2],
+        fm: &[[f64; NUM_DOFS]; 2],
+        f1: &[[f64; NUM_DOFS]; 2],
+        tau_ext: &[f64; NUM_DOFS],
+    ) -> Result<Ode, SimError> {
+        let k1 = self.deriv_fast(x, f0, tau_ext)?;
+        let k2 = self.deriv_fast(&x.axpy(0.5 * h, &k1), fm, tau_ext)?;
+        let k3 = self.deriv_fast(&x.axpy(0.5 * h, &k2), fm, tau_ext)?;
+        let k4 = self.deriv_fast(&x.axpy(h, &k3), f1, tau_ext)?;
         Ok(x.rk4_combine(h, &k1, &k2, &k3, &k4))
+    }
+
+    /// The valve delay, pressure lag and hysteresis of substep `shift` (its per-DoF
+    /// control-period offsets, see `delay_shift`): updates `state.pressure`,
+    /// `state.pressure_eff` and the plays.
+    #[inline(always)]
+    fn pressures_substep(&self, state: &mut ArmState, shift: &[i64; NUM_DOFS]) {
+        let k = state.steps_since_reset;
+        for i in 0..NUM_DOFS {
+            // floor((k n_sub + j - delay) / n_sub) = k + floor((j - delay) / n_sub).
+            let m = k as i64 + shift[i];
+            let cmd = state.cmd_ring[m.rem_euclid(RING as i64) as usize][i];
+            for side in 0..2 {
+                let p = cmd[side] + (state.pressure[i][side] - cmd[side]) * self.lag_decay[i];
+                state.pressure[i][side] = p;
+                state.pressure_eff[i][side] = if self.cfg.enable.hysteresis {
+                    self.cfg.hysteresis.update(&mut state.plays[i][side], p)
+                } else {
+                    p
+                };
+            }
+        }
+    }
+
+    /// The substeps of one control period on the fast path, from `x`: per substep the
+    /// pressures ([`Self::pressures_substep`]) and one RK4 step ([`Self::rk4_fast_forces`]);
+    /// the end pressures' factors of a substep are the next one's start factors (the
+    /// same values), so each substep computes two sets instead of three. Compiled for
+    /// AVX2 when the CPU has it ([`Self::substeps_fast_avx2`], chosen once per control
+    /// period), else the baseline build: AVX2 without FMA, the same IEEE operations in
+    /// the same order, so the same results bit for bit (tested).
+    fn substeps_fast(&self, state: &mut ArmState, x: Ode) -> Result<Ode, SimError> {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above), the only requirement
+            // of calling a function compiled with that target feature.
+            return unsafe { self.substeps_fast_avx2(state, x) };
+        }
+        self.substeps_fast_impl(state, x)
+    }
+
+    /// [`Self::substeps_fast_impl`] compiled with AVX2 enabled (no FMA).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn substeps_fast_avx2(&self, state: &mut ArmState, x: Ode) -> Result<Ode, SimError> {
+        self.substeps_fast_impl(state, x)
+    }
+
+    /// The work of [`Self::substeps_fast`].
+    #[inline(always)]
+    fn substeps_fast_impl(&self, state: &mut ArmState, x: Ode) -> Result<Ode, SimError> {
+        let n_sub = self.cfg.substeps as usize;
+        let mut x = x;
+        let mut f0 = self.pressure_forces(&state.pressure_eff);
+        for shift in self.delay_shift.iter().take(n_sub) {
+            let p_eff0 = state.pressure_eff;
+            self.pressures_substep(state, shift);
+            let pm = midpoint(&p_eff0, &state.pressure_eff);
+            let (fm, f1) = (
+                self.pressure_forces(&pm),
+                self.pressure_forces(&state.pressure_eff),
+            );
+            x = self.rk4_fast_forces(&x, self.dt_s, &f0, &fm, &f1, &state.tau_noise)?;
+            f0 = f1;
+        }
+        Ok(x)
     }
 
     /// One RK4 step of length `h` with the effective pressures going linearly from `p0` to `p1`.
@@ -636,46 +698,29 @@ impl ArmModel {
         } else {
             state.tau_noise = [0.0; NUM_DOFS];
         }
-        let n_sub = i64::from(self.cfg.substeps);
+        let n_sub = self.cfg.substeps as usize;
         let mut x = Ode {
             q: state.q_rad,
             dq: state.dq_radps,
             c: state.creep_q_rad,
         };
-        for shift in self.delay_shift.iter().take(n_sub as usize) {
-            let p_eff0 = state.pressure_eff;
-            for i in 0..NUM_DOFS {
-                // floor((k n_sub + j - delay) / n_sub) = k + floor((j - delay) / n_sub).
-                let m = k as i64 + shift[i];
-                let cmd = state.cmd_ring[m.rem_euclid(RING as i64) as usize][i];
-                for side in 0..2 {
-                    let p = cmd[side] + (state.pressure[i][side] - cmd[side]) * self.lag_decay[i];
-                    state.pressure[i][side] = p;
-                    state.pressure_eff[i][side] = if self.cfg.enable.hysteresis {
-                        self.cfg.hysteresis.update(&mut state.plays[i][side], p)
-                    } else {
-                        p
-                    };
-                }
+        let invalid = |e: SimError| PlantError::InvalidState(e.to_string());
+        if self.reference_path {
+            for shift in self.delay_shift.iter().take(n_sub) {
+                let p_eff0 = state.pressure_eff;
+                self.pressures_substep(state, shift);
+                x = self
+                    .rk4(
+                        &x,
+                        self.dt_s,
+                        &p_eff0,
+                        &state.pressure_eff,
+                        &state.tau_noise,
+                    )
+                    .map_err(invalid)?;
             }
-            let next = if self.reference_path {
-                self.rk4(
-                    &x,
-                    self.dt_s,
-                    &p_eff0,
-                    &state.pressure_eff,
-                    &state.tau_noise,
-                )
-            } else {
-                self.rk4_fast(
-                    &x,
-                    self.dt_s,
-                    &p_eff0,
-                    &state.pressure_eff,
-                    &state.tau_noise,
-                )
-            };
-            x = next.map_err(|e| PlantError::InvalidState(e.to_string()))?;
+        } else {
+            x = self.substeps_fast(state, x).map_err(invalid)?;
         }
         let finite =
             x.q.iter()
@@ -1082,6 +1127,38 @@ mod tests {
                     assert_eq!(a.dq[i].to_bits(), b.dq[i].to_bits());
                     assert_eq!(a.c[i].to_bits(), b.c[i].to_bits());
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn simd_builds_of_the_substep_loop_are_bitwise_equal() {
+        // Whole control periods (valve delays, lag, hysteresis, ten RK4 substeps with the
+        // carried pressure factors) from a swinging state under changing commands: the
+        // AVX2 and baseline builds agree bit for bit in the state and the pressures.
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            let model = ArmModel::new(ArmSimConfig::default()).unwrap();
+            let mut st = model.rest_state();
+            for k in 0..300u32 {
+                let t = f64::from(k) * lbic_core::CONTROL_DT_S;
+                let u: [f64; NUM_DOFS] = std::array::from_fn(|i| {
+                    3000.0 * (std::f64::consts::TAU * (0.5 + 0.8 * i as f64) * t).sin()
+                });
+                let (mut a, mut b) = (st.clone(), st.clone());
+                let x = Ode {
+                    q: st.q_rad,
+                    dq: st.dq_radps,
+                    c: st.creep_q_rad,
+                };
+                let xa = model.substeps_fast_impl(&mut a, x).unwrap();
+                // SAFETY: AVX2 is present (checked above).
+                let xb = unsafe { model.substeps_fast_avx2(&mut b, x) }.unwrap();
+                let bits = |o: &Ode| [o.q, o.dq, o.c].map(|v| v.map(f64::to_bits));
+                assert_eq!(bits(&xa), bits(&xb), "step {k}");
+                assert_eq!(a.pressure_eff, b.pressure_eff);
+                assert_eq!(a.plays, b.plays);
+                model.step(&mut st, &u).unwrap();
             }
         }
     }
