@@ -501,12 +501,15 @@ def intercept(
     shm: Optional[str] = None,
     shm_keep: bool = False,
     progress: ProgressLike = None,
+    scene: Optional[Mapping[str, Any]] = None,
 ) -> Dict[str, Any]:
     """``trials`` consecutive launcher balls through the online loop (``feedforward``:
     ``"cnn"`` with ``policy``, ``"inverse"`` or ``"zero"``; ``launcher``: ``"fixed"`` or
     ``"spread"``; ``realtime``: one thread per component on wall-clock deadlines; ``shm``:
     the loop's slots in /dev/shm/NAME), written to ``out`` (resumable unless ``fresh``).
-    ``round``: fields of ``RoundConfig``.
+    ``round``: fields of ``RoundConfig``; ``scene``: fields of the scene (``arm``,
+    ``table``, ``flight``, ``launcher``; docs/scene.md), e.g.
+    ``{"arm": {"racket_roll_rad": 0.08}}``.
 
     Returns ``metrics`` (``trials``, ``intercepted``, ``returned``, ``mean_distance_m``,
     ...), ``rows`` (per trial) and ``config``."""
@@ -526,6 +529,7 @@ def intercept(
             shm,
             bool(shm_keep),
             _progress(progress),
+            _config(scene),
         )
     )
 
@@ -540,6 +544,7 @@ def reproduce(
     source: str = "online",
     fresh: bool = False,
     progress: ProgressLike = None,
+    scene: Optional[Mapping[str, Any]] = None,
 ) -> Dict[str, Any]:
     """The whole reproduction (sysid, ilc, policy, evaluate, intercept, realtime), one
     sub-folder of ``out`` per stage, resumable unless ``fresh``; ``quick``: small counts
@@ -558,6 +563,7 @@ def reproduce(
             source,
             bool(fresh),
             _progress(progress),
+            _config(scene),
         )
     )
 

@@ -75,6 +75,7 @@ def intercept(
     shm: Optional[str] = None,
     shm_keep: bool = False,
     progress: _Callback = None,
+    scene: Optional[str] = None,
 ) -> str: ...
 def reproduce(
     out: str,
@@ -85,6 +86,7 @@ def reproduce(
     source: str = "online",
     fresh: bool = False,
     progress: _Callback = None,
+    scene: Optional[str] = None,
 ) -> str: ...
 
 def simulate_ball(seed: int = 0, index: int = 0, launcher: str = "fixed", params: Optional[str] = None) -> Dict[str, Any]: ...

@@ -72,3 +72,20 @@ def test_reproduce_quick_metrics(tmp_path):
     assert ("sysid", "started") in stages and ("intercept", "finished") in stages
     on_disk = json.loads((tmp_path / "rep" / "metrics.json").read_text())
     assert on_disk.keys() == m.keys()
+
+
+def test_the_scene_reaches_the_loop_and_a_bad_one_is_refused_by_field(tmp_path):
+    with pytest.raises(lbic.LbicError, match="arm.racket_roll_rad"):
+        lbic.intercept(tmp_path / "bad", feedforward="zero", scene={"arm": {"racket_roll_rad": 3.0}})
+    with pytest.raises(lbic.LbicError, match="unknown field"):
+        lbic.intercept(tmp_path / "bad2", feedforward="zero", scene={"table": {"size": 1.0}})
+    # A held roll of 0.12 rad: the controller's DoF3 reference before the plan is rest + 0.12,
+    # and the run records the scene it played in.
+    out = lbic.intercept(
+        tmp_path / "roll", feedforward="zero", trials=1, scene={"arm": {"racket_roll_rad": 0.12}}
+    )
+    assert out["config"]["scene"]["arm"]["racket_roll_rad"] == 0.12
+    assert (tmp_path / "roll" / "scene.toml").read_text().count("racket_roll_rad = 0.12") == 1
+    _, log = json.loads((tmp_path / "roll" / "round_log.json").read_text())
+    first = log["commands"][0]
+    assert first["r_rad"][3] == pytest.approx(0.12, abs=1e-15)

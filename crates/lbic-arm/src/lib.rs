@@ -27,6 +27,7 @@ pub mod geometry;
 pub mod limits;
 pub mod pressure;
 pub mod racket;
+pub mod scene;
 
 pub use cylinder::Kin3;
 pub use error::ArmError;
@@ -35,6 +36,7 @@ pub use lbic_core::NUM_DOFS;
 pub use limits::JointLimits;
 pub use pressure::PressureLimits;
 pub use racket::Racket;
+pub use scene::{ArmScene, DEFAULT_RACKET_ROLL_RAD};
 
 /// Rest posture (absolute joint angles, rad): end effector 0.5224 m from the
 /// vertical shoulder axis and 0.5443 m above the shoulder.

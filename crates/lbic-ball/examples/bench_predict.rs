@@ -46,7 +46,7 @@ fn main() {
         "predict_apex (mean only): {:.1} us per call",
         t0.elapsed().as_secs_f64() / n as f64 * 1e6
     );
-    let ekf = match Ekf::new(EkfParams::default()) {
+    let ekf = match Ekf::new(EkfParams::default(), BallModel::default()) {
         Ok(e) => e,
         Err(e) => {
             eprintln!("{e}");

@@ -195,7 +195,7 @@ fn main() {
                         .filter_map(|(_, g)| *g)
                         .collect();
                     if !others.is_empty() {
-                        opts.ekf.model.flight.g_mps2 = pct(&mut others, 0.5);
+                        opts.model.flight.g_mps2 = pct(&mut others, 0.5);
                     }
                 }
                 if gi == 2 {

@@ -33,12 +33,11 @@ use crate::model::BallModel;
 /// is at most this): a ball flight lasts a second or two, so a longer gap is a lost ball.
 pub const MAX_GAP_S: f64 = 1.0;
 
-/// EKF parameters. `Default` = the authors' filter (FACTS.md).
+/// EKF settings: noise, gating and track rules (the motion model is a separate [`BallModel`],
+/// given to [`Ekf::new`]). `Default` = the authors' filter (FACTS.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EkfParams {
-    /// Motion model.
-    pub model: BallModel,
     /// Position process noise per reference sample, m^2 (1e-4).
     pub q_pos_m2: f64,
     /// Velocity process noise per reference sample, (m/s)^2 (1e-2).
@@ -68,7 +67,6 @@ pub struct EkfParams {
 impl Default for EkfParams {
     fn default() -> Self {
         Self {
-            model: BallModel::default(),
             q_pos_m2: 1e-4,
             q_vel_m2ps2: 1e-2,
             q_ref_rate_hz: 180.0,
@@ -88,7 +86,6 @@ impl Default for EkfParams {
 impl EkfParams {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ParamError> {
-        self.model.validate()?;
         let nonneg = |v: f64| v.is_finite() && v >= 0.0;
         ParamError::check(
             nonneg(self.q_pos_m2),
@@ -341,22 +338,30 @@ impl EkfState {
     }
 }
 
-/// The ball EKF (validated parameters; the state lives in [`EkfState`]).
+/// The ball EKF: its settings and its motion model, both validated (the state lives in
+/// [`EkfState`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ekf {
     params: EkfParams,
+    model: BallModel,
 }
 
 impl Ekf {
-    /// Validates the parameters.
-    pub fn new(params: EkfParams) -> Result<Self, ParamError> {
+    /// Validates the filter's settings and its motion model.
+    pub fn new(params: EkfParams, model: BallModel) -> Result<Self, ParamError> {
         params.validate()?;
-        Ok(Self { params })
+        model.validate()?;
+        Ok(Self { params, model })
     }
 
-    /// The parameters.
+    /// The settings.
     pub fn params(&self) -> &EkfParams {
         &self.params
+    }
+
+    /// The motion model.
+    pub fn model(&self) -> &BallModel {
+        &self.model
     }
 
     /// Mean and covariance predicted to `t_s` from a tracking state (no mutation),
@@ -366,7 +371,7 @@ impl Ekf {
         if dt.is_nan() || dt <= 0.0 {
             return (st.x, st.p, None);
         }
-        let step = self.params.model.propagate(&st.x, st.t_s, dt);
+        let step = self.model.propagate(&st.x, st.t_s, dt);
         let bounced = step.bounce_t_s.is_some();
         let q = self
             .params
@@ -415,7 +420,7 @@ impl Ekf {
                     self.hold_first(st, t_s, z);
                     return UpdateOutcome::Pending;
                 }
-                let g = pr.model.flight.g_mps2;
+                let g = self.model.flight.g_mps2;
                 let v = (z - z1) / dt - Vector3::new(0.0, 0.0, 0.5 * g * dt);
                 st.x = Vector6::new(z.x, z.y, z.z, v.x, v.y, v.z);
                 let r = pr.r_m2;
@@ -506,12 +511,13 @@ mod tests {
     #[test]
     fn process_noise_is_inflated_on_the_bounce_step_and_the_next() {
         let params = EkfParams::default();
-        let ekf = Ekf::new(params).unwrap();
+        let model = BallModel::default();
+        let ekf = Ekf::new(params, model).unwrap();
         let dt = 1.0 / 180.0;
         let q = params.process_noise(dt, false);
         assert!((q[(0, 0)] - 1e-4).abs() < 1e-15 && (q[(3, 3)] - 1e-2).abs() < 1e-15);
         // A ball 5 mm above the bounce plane falling at 3 m/s bounces in the next step.
-        let zc = params.model.bounce_plane_z_m();
+        let zc = model.bounce_plane_z_m();
         let mut st = EkfState::default();
         let mut t = 0.0;
         let mut z = zc + 0.05;
@@ -526,7 +532,7 @@ mod tests {
             }
             if st.is_tracking() {
                 let (_, p_pred, bounce) = ekf.predict_to(&before, t);
-                let step = params.model.propagate(&before.x, before.t_s, dt);
+                let step = model.propagate(&before.x, before.t_s, dt);
                 let plain = step.f * before.p * step.f.transpose();
                 let added = (p_pred - plain)[(3, 3)];
                 let inflated = bounce.is_some() || before.inflate_left > 0;

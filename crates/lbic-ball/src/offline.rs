@@ -22,18 +22,20 @@ use crate::segment::{SegmentParams, find_bounce, fit_arc};
 ///
 /// Spin is not in the filter's model; a data set's lift (backspin) or dip
 /// (topspin) can be absorbed by an effective vertical acceleration in
-/// `ekf.model.flight.g_mps2`, fitted from the flights before the bounce with
+/// `model.flight.g_mps2`, fitted from the flights before the bounce with
 /// [`crate::segment::fit_effective_g`] (on the recorded sets it cut the apex-time
 /// error from about 25 ms to 4 ms, `examples/real_data.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PredictOptions {
-    /// Filter parameters (its model's table is replaced as below).
+    /// Filter settings.
     pub ekf: EkfParams,
+    /// The filter's motion model (its table and Gamma are replaced as below).
+    pub model: BallModel,
     /// Table top height of the frame, m (None: estimated from this trajectory's
     /// bounce, or the layout's measured default when it shows none).
     pub table_top_z_m: Option<f64>,
-    /// Whether the table is the bounded world-frame table (true: use `ekf.model.table`
+    /// Whether the table is the bounded world-frame table (true: use `model.table`
     /// as is; false: an infinite plane at the table height, for recorded frames).
     pub bounded_table: bool,
     /// Impact Gamma in this frame, row-major (None: FACTS Gamma rotated to the heading).
@@ -53,6 +55,7 @@ impl Default for PredictOptions {
     fn default() -> Self {
         Self {
             ekf: EkfParams::default(),
+            model: BallModel::default(),
             table_top_z_m: None,
             bounded_table: false,
             gamma: None,
@@ -135,7 +138,7 @@ pub fn filter_until(tr: &Trajectory, until_s: f64, ekf: &Ekf) -> EkfState {
 
 /// Builds the model of a frame: table plane at `bounce_plane_z - radius`, Gamma.
 fn frame_model(opts: &PredictOptions, bounce_plane_z_m: f64, heading_rad: f64) -> BallModel {
-    let mut model = opts.ekf.model;
+    let mut model = opts.model;
     if !opts.bounded_table {
         model.table = TableGeometry::plane(bounce_plane_z_m - model.flight.radius_m);
     }
@@ -197,8 +200,8 @@ pub fn filter_state(
         });
     }
     let zc = match opts.table_top_z_m {
-        Some(z) => z + opts.ekf.model.flight.radius_m,
-        None if opts.bounded_table => opts.ekf.model.bounce_plane_z_m(),
+        Some(z) => z + opts.model.flight.radius_m,
+        None if opts.bounded_table => opts.model.bounce_plane_z_m(),
         None => estimate_bounce_plane(tr, &opts.segment)
             .unwrap_or_else(|_| tr.layout.default_bounce_plane_z_m()),
     };
@@ -227,8 +230,7 @@ pub fn filter_state(
     let mut ep = opts.ekf;
     // The loss criterion: `lost_after_missing` median intervals, at most `max_gap_s`.
     ep.nominal_rate_hz = (1.0 / med_dt).max(f64::from(ep.lost_after_missing) / opts.max_gap_s);
-    ep.model = frame_model(opts, zc, -std::f64::consts::FRAC_PI_2);
-    let ekf0 = Ekf::new(ep)?;
+    let ekf0 = Ekf::new(ep, frame_model(opts, zc, -std::f64::consts::FRAC_PI_2))?;
     let st0 = filter_until(tr, until_s, &ekf0);
     if !st0.is_tracking() {
         return Err(BallError::TooFewSamples {
@@ -238,8 +240,8 @@ pub fn filter_state(
         });
     }
     let heading = st0.x[4].atan2(st0.x[3]);
-    ep.model = frame_model(opts, zc, heading);
-    let ekf = Ekf::new(ep)?;
+    let model = frame_model(opts, zc, heading);
+    let ekf = Ekf::new(ep, model)?;
     let st = filter_until(tr, until_s, &ekf);
     if !st.is_tracking() {
         return Err(BallError::TooFewSamples {
@@ -248,7 +250,7 @@ pub fn filter_state(
             need: 2,
         });
     }
-    Ok((st, ep.model, zc))
+    Ok((st, model, zc))
 }
 
 /// The apex after the first bounce that the data itself shows: an arc fitted to

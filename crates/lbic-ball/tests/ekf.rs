@@ -37,8 +37,8 @@ fn nees_and_nis_match_their_expected_values_through_the_bounce() {
     let noise_sd = 0.0015;
     let q_acc = 0.05;
     let params = consistent_params(noise_sd, q_acc);
-    let ekf = Ekf::new(params).unwrap();
     let model = BallModel::default();
+    let ekf = Ekf::new(params, model).unwrap();
     let dt = 1.0 / 180.0;
     let mut rng = StdRng::seed_from_u64(42);
     let n = Normal::new(0.0, noise_sd).unwrap();
@@ -107,7 +107,7 @@ fn tracking_state(ekf: &Ekf) -> (EkfState, f64) {
 
 #[test]
 fn bad_measurements_are_rejected_counted_and_leave_the_state_alone() {
-    let ekf = Ekf::new(EkfParams::default()).unwrap();
+    let ekf = Ekf::new(EkfParams::default(), BallModel::default()).unwrap();
     let (mut st, t) = tracking_state(&ekf);
     assert!(st.is_tracking());
     let snapshot = (st.x, st.p, st.t_s);
@@ -163,7 +163,7 @@ fn bad_measurements_are_rejected_counted_and_leave_the_state_alone() {
 
 #[test]
 fn a_jump_starts_a_new_ball_and_a_long_gap_loses_the_ball() {
-    let ekf = Ekf::new(EkfParams::default()).unwrap();
+    let ekf = Ekf::new(EkfParams::default(), BallModel::default()).unwrap();
     let (mut st, t) = tracking_state(&ekf);
     let out = ekf.update(&mut st, t + 0.005, [0.1, 0.5, 1.0]);
     assert!(
@@ -191,7 +191,7 @@ fn a_jump_starts_a_new_ball_and_a_long_gap_loses_the_ball() {
 
 #[test]
 fn garbage_never_corrupts_the_state() {
-    let ekf = Ekf::new(EkfParams::default()).unwrap();
+    let ekf = Ekf::new(EkfParams::default(), BallModel::default()).unwrap();
     let cfg = Config {
         cases: 64,
         rng_algorithm: RngAlgorithm::ChaCha,

@@ -155,14 +155,13 @@ pub fn plan(reps: usize) -> Result<Vec<(String, f64)>> {
         let _ = std::hint::black_box(planner.replan(&plan.cylinder, 0.3, Some(&moved)));
     });
     let aim = lbic_runtime::aim::ReturnAim::default();
-    let geom = PlanConfig::default().geometry;
-    let flight = lbic_ball::FlightParams::default();
+    let scene = lbic_runtime::LoopScene::default();
     let p = target.point_world_m;
     let q0 = p[1].atan2(p[0]);
     let v_r = [-5.0 * q0.sin(), 5.0 * q0.cos(), 0.0];
     let v_b = [0.0, -3.5, -0.3];
     let aim_s = median_s(reps.max(1), || {
-        let _ = std::hint::black_box(aim.best_roll(&geom, &flight, &p, &v_b, &v_r));
+        let _ = std::hint::black_box(aim.best_roll(&scene, &p, &v_b, &v_r));
     });
     Ok(vec![
         ("plan_us".into(), plan_s * 1e6),
@@ -187,7 +186,7 @@ pub fn ball(reps: usize) -> Result<Vec<(String, f64)>> {
     let predict_s = median_s(reps, || {
         let _ = std::hint::black_box(lbic_ball::predict_apex(&model, &x, &p, 0.0, false, &pp));
     });
-    let ekf = Ekf::new(EkfParams::default())?;
+    let ekf = Ekf::new(EkfParams::default(), model)?;
     let mut st = EkfState::default();
     let n = 2000;
     let update_s = median_s(reps.clamp(1, 50), || {

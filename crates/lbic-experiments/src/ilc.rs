@@ -375,7 +375,7 @@ fn manifest(
         "nominal_models_file": "model.json",
         "nominal_models": nominal_dofs,
         "references_from": p.origin,
-        "rest_q_rad": lbic_arm::REST_Q_RAD,
+        "rest_q_rad": p.cfg.scene.arm.rest_q_rad,
         "units": {
             "angles": "rad; ydes_*, ystar_*, yfirst_*, ypenult_*, ylast_* are deviations from rest_q_rad",
             "inputs": "pressure units (pu): pressure difference u, p_ago = anchor_ago + u, p_ant = anchor_ant - u",
@@ -527,9 +527,15 @@ pub fn run_ilc(opts: &IlcOptions, progress: &dyn Progress) -> Result<IlcOutcome>
     let plant_kind = opts.plant;
     let master = prep.cfg.seed;
     let robot = opts.robot.clone();
+    let arm = prep.cfg.scene.arm;
     let plant_for = move |i: usize| {
-        crate::hardware::open_plant(plant_kind, robot.as_ref(), labels::plant_seed(master, i))
-            .map(|p| p as Box<dyn lbic_core::Plant>)
+        crate::hardware::open_plant_in(
+            plant_kind,
+            robot.as_ref(),
+            labels::plant_seed(master, i),
+            &arm,
+        )
+        .map(|p| p as Box<dyn lbic_core::Plant>)
     };
     let summaries = labels::generate(
         out, &prep.cfg, &prep.hash, &models, &prep.refs, &plant_for, jobs, None, &events,

@@ -23,8 +23,9 @@ use lbic_runtime::{
 use lbic_sim::ballworld::{BallWorldParams, LauncherParams, simulate_ball};
 use serde::{Deserialize, Serialize};
 
-use crate::plant::{PlantKind, make_plant};
+use crate::plant::{PlantKind, make_plant_in};
 use crate::progress::Progress;
+use crate::scene::Scene;
 
 /// Options of the stage.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,6 +52,9 @@ pub struct InterceptOptions {
     pub fresh: bool,
     /// The loop's configuration.
     pub round: RoundConfig,
+    /// The world: arm, racket, table, flight model, launcher (`launcher` other than
+    /// `Fixed` replaces the scene's launcher).
+    pub scene: Scene,
     /// Run the loop's latest-value slots in the shared-memory file /dev/shm/NAME (a plain
     /// name: `lbic_runtime::ShmName`), re-created for every trial.
     pub shm: Option<ShmName>,
@@ -82,6 +86,7 @@ impl InterceptOptions {
             fig_trial: None,
             fresh: false,
             round: RoundConfig::default(),
+            scene: Scene::default(),
             shm: None,
             shm_keep: false,
             robot: None,
@@ -130,7 +135,9 @@ pub struct RunConfig {
     pub realtime: bool,
     /// The loop's configuration.
     pub round: RoundConfig,
-    /// The ball world's parameters.
+    /// The world the run played in (its launcher with the setting applied).
+    pub scene: Scene,
+    /// The simulated ball world (its table and launcher are the scene's).
     pub ball_world: BallWorldParams,
 }
 
@@ -217,6 +224,16 @@ pub fn launcher(kind: LauncherKind) -> LauncherParams {
         LauncherKind::Spread => LauncherParams::paper_spread(),
         LauncherKind::Fixed => LauncherParams::default(),
     }
+}
+
+/// `scene` with the launcher setting `kind`: `Fixed` keeps the scene's own launcher, any
+/// other setting replaces it by [`launcher`]`(kind)`.
+pub fn scene_with_launcher(scene: &Scene, kind: LauncherKind) -> Scene {
+    let mut s = *scene;
+    if kind != LauncherKind::Fixed {
+        s.launcher = launcher(kind);
+    }
+    s
 }
 
 /// The runtime's ball world for simulated ball `index` (truth with racket contact + vision)
@@ -423,11 +440,11 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
         _ => None,
     };
     let round_cfg = opts.round;
-    let parts = LoopComponents::new(round_cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let bw = BallWorldParams {
-        launcher: launcher(opts.launcher),
-        ..BallWorldParams::default()
-    };
+    let scene = scene_with_launcher(&opts.scene, opts.launcher);
+    scene.validate()?;
+    let parts =
+        LoopComponents::new(round_cfg, scene.for_loop()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let bw = scene.ball_world(&BallWorldParams::default());
     bw.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     let cfg = RunConfig {
         seed: opts.seed,
@@ -444,6 +461,7 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
         },
         realtime: opts.realtime,
         round: round_cfg,
+        scene,
         ball_world: bw,
     };
     let out = &opts.out;
@@ -457,13 +475,14 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
     let earlier = rows.len();
     rows.retain(|r| r.trial < opts.trials);
     crate::files::write_json(&out.join("config.json"), &cfg)?;
+    scene.write_beside(out)?;
     if rows.len() < earlier {
         // A rerun with fewer trials: the files describe the rows of this run, as
         // metrics.json will.
         write_trials(out, &rows)?;
     }
-    let geom = round_cfg.geometry();
-    let rest = round_cfg.controller.rest_q_rad;
+    let geom = scene.arm.geometry;
+    let rest = scene.arm.rest_q_rad;
     let ball_seed = derive_seed(opts.seed, "ball-world");
     let log_path = out.join("round_log.json");
     let mut fig_log: Option<(u64, RoundLog)> = std::fs::read_to_string(&log_path)
@@ -505,7 +524,11 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
             continue;
         }
         let (mut world, playable) = ball_world(&bw, ball_seed, i)?;
-        let mut plant = make_plant(opts.plant, derive_seed(opts.seed, &format!("arm{i}")))?;
+        let mut plant = make_plant_in(
+            opts.plant,
+            derive_seed(opts.seed, &format!("arm{i}")),
+            &scene.arm,
+        )?;
         let plant_ref = plant.as_mut();
         // A fresh bus per trial: the tasks read whatever the slots hold. A region is removed
         // when its bus is dropped unless kept; the last trial's stays when `shm_keep`.

@@ -33,8 +33,10 @@ pub mod parallel;
 pub mod plant;
 pub mod progress;
 pub mod reproduce;
+pub mod scene;
 pub mod sysid;
 pub mod train;
 
 pub use plant::{PlantKind, make_plant, sim_plant};
 pub use progress::{Progress, Silent};
+pub use scene::Scene;

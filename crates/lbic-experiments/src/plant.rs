@@ -49,16 +49,36 @@ impl PlantKind {
 
 /// The physical PAM arm simulator with its calibrated defaults, seeded from the master seed.
 pub fn sim_plant(seed: u64) -> Result<Box<dyn Plant + Send>> {
-    let sim = lbic_sim::arm::ArmSim::with_seed(lbic_core::derive_seed(seed, "sim-arm"))?;
-    Ok(Box::new(sim))
+    sim_plant_in(seed, &lbic_arm::ArmScene::default())
+}
+
+/// [`sim_plant`] for the arm of a scene: its rest posture and joint ranges
+/// ([`crate::Scene::arm_sim`]).
+pub fn sim_plant_in(seed: u64, arm: &lbic_arm::ArmScene) -> Result<Box<dyn Plant + Send>> {
+    let cfg = lbic_sim::arm::ArmSimConfig {
+        rest_q_rad: arm.rest_q_rad,
+        joint_limits: arm.joint_limits,
+        seed: lbic_core::derive_seed(seed, "sim-arm"),
+        ..lbic_sim::arm::ArmSimConfig::default()
+    };
+    Ok(Box::new(lbic_sim::arm::ArmSim::new(cfg)?))
 }
 
 /// Builds the plant of `kind` with the master seed (pressure limits of both muscles from
 /// the robot description, rest posture `lbic_arm::REST_Q_RAD`).
 pub fn make_plant(kind: PlantKind, seed: u64) -> Result<Box<dyn Plant + Send>> {
+    make_plant_in(kind, seed, &lbic_arm::ArmScene::default())
+}
+
+/// [`make_plant`] for the arm of a scene (its rest posture; the simulator's joint ranges).
+pub fn make_plant_in(
+    kind: PlantKind,
+    seed: u64,
+    arm: &lbic_arm::ArmScene,
+) -> Result<Box<dyn Plant + Send>> {
     let (lo, hi) = lbic_arm::PressureLimits::default().u_ranges();
     let cfg = TfPlantConfig {
-        rest_q_rad: lbic_arm::REST_Q_RAD,
+        rest_q_rad: arm.rest_q_rad,
         u_min: lo,
         u_max: hi,
         seed: lbic_core::derive_seed(seed, "tf-plant-noise"),
@@ -67,7 +87,7 @@ pub fn make_plant(kind: PlantKind, seed: u64) -> Result<Box<dyn Plant + Send>> {
     Ok(match kind {
         PlantKind::SetA => Box::new(TfPlant::set_a(cfg)?),
         PlantKind::SetB => Box::new(TfPlant::set_b(cfg)?),
-        PlantKind::Sim => sim_plant(seed)?,
+        PlantKind::Sim => sim_plant_in(seed, arm)?,
     })
 }
 

@@ -4,7 +4,7 @@
 //! speed, T2 = 1.5 s, T3 = 0.2 s). [`PlanConfig::paper`] gives the paper's text variant
 //! (alpha = 1 on theta for both motion segments, 0 elsewhere).
 
-use lbic_arm::{ArmGeometry, JointLimits, REST_Q_RAD};
+use lbic_arm::{ArmGeometry, ArmScene, JointLimits, REST_Q_RAD};
 use lbic_core::CONTROL_DT_S;
 use serde::{Deserialize, Serialize};
 
@@ -241,9 +241,97 @@ impl PlanConfig {
     }
 }
 
+/// The planner's own settings, without the arm: a [`PlanConfig`] is these plus the arm of
+/// the scene ([`PlanConfig::for_arm`]). The interception loop and the label generation
+/// configure the planner this way, so that its geometry, rest posture and joint ranges are
+/// always those of the one scene (`lbic_arm::ArmScene`). Fields and defaults as in
+/// [`PlanConfig`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlanTuning {
+    /// Tangential racket speed at the interception, m/s (5).
+    pub v_hit_mps: f64,
+    /// Direction of the sweep through the interception point.
+    pub swing: SwingDirection,
+    /// T2: time from the interception back to rest, s (1.5).
+    pub t_back_s: f64,
+    /// T3: hold at rest after the return, s (0.2).
+    pub t_hold_s: f64,
+    /// Penalty weights per segment and coordinate, 1/s.
+    pub alpha: AlphaTable,
+    /// Sample period of the joint reference, s (0.01).
+    pub dt_s: f64,
+    /// Shortest allowed segment from the (re-)plan start to the interception, s (0.05).
+    pub min_segment_s: f64,
+    /// Smallest allowed interception radius `eta`, m (0.1).
+    pub min_eta_m: f64,
+}
+
+impl Default for PlanTuning {
+    fn default() -> Self {
+        PlanConfig::default().tuning()
+    }
+}
+
+impl PlanTuning {
+    /// The paper's text variant ([`PlanConfig::paper`]).
+    pub fn paper() -> Self {
+        PlanConfig::paper().tuning()
+    }
+}
+
+impl PlanConfig {
+    /// The planner for `arm`: its geometry, the rest posture of DoF0-2 and its joint ranges,
+    /// with the settings `tuning`.
+    pub fn for_arm(tuning: &PlanTuning, arm: &ArmScene) -> Self {
+        let t = *tuning;
+        Self {
+            v_hit_mps: t.v_hit_mps,
+            swing: t.swing,
+            t_back_s: t.t_back_s,
+            t_hold_s: t.t_hold_s,
+            alpha: t.alpha,
+            dt_s: t.dt_s,
+            min_segment_s: t.min_segment_s,
+            min_eta_m: t.min_eta_m,
+            rest_q_rad: arm.rest_q3_rad(),
+            geometry: arm.geometry,
+            limits: arm.joint_limits,
+        }
+    }
+
+    /// The settings without the arm (the inverse of [`PlanConfig::for_arm`]).
+    pub fn tuning(&self) -> PlanTuning {
+        PlanTuning {
+            v_hit_mps: self.v_hit_mps,
+            swing: self.swing,
+            t_back_s: self.t_back_s,
+            t_hold_s: self.t_hold_s,
+            alpha: self.alpha,
+            dt_s: self.dt_s,
+            min_segment_s: self.min_segment_s,
+            min_eta_m: self.min_eta_m,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tuning_and_arm_make_the_config_back() {
+        let c = PlanConfig::paper();
+        let arm = ArmScene::default();
+        assert_eq!(PlanConfig::for_arm(&c.tuning(), &arm), c);
+        let mut moved = arm;
+        moved.geometry.shoulder_in_world_m[2] = 1.3;
+        moved.rest_q_rad[1] = 0.6;
+        let m = PlanConfig::for_arm(&PlanTuning::paper(), &moved);
+        assert_eq!(m.geometry.shoulder_in_world_m[2], 1.3);
+        assert_eq!(m.rest_q_rad, [REST_Q_RAD[0], 0.6, REST_Q_RAD[2]]);
+        assert_eq!(m.tuning(), PlanTuning::paper());
+    }
 
     #[test]
     fn defaults_validate_and_bad_fields_are_named() {

@@ -40,7 +40,7 @@ pub mod ydes;
 
 pub use config::{
     AlphaTable, DT_RANGE_S, MAX_REFERENCE_SAMPLES, MAX_SEGMENT_S, MAX_T_HIT_S, PlanConfig,
-    SwingDirection,
+    PlanTuning, SwingDirection,
 };
 pub use error::{BallTrajectoryError, LoadError, PlanError};
 pub use plan::{CylinderPlan, HitTarget, Plan, PlanSegment, Planner, SegmentKind};

@@ -62,6 +62,13 @@ fn parse_config<T: DeserializeOwned + Default>(json: Option<&str>, what: &str) -
     }
 }
 
+/// A scene from JSON of its fields (none: the default scene), validated.
+fn parse_scene(json: Option<&str>) -> Result<lbic_experiments::Scene> {
+    let scene: lbic_experiments::Scene = parse_config(json, "scene")?;
+    scene.validate()?;
+    Ok(scene)
+}
+
 /// A plant name: `sim`, `setA`, `setB` (any case).
 fn plant_kind(name: &str) -> Result<PlantKind> {
     PlantKind::from_name(name)
@@ -629,12 +636,13 @@ fn evaluate(
 }
 
 /// Interception trials through the online loop (`lbic_experiments::intercept::run_intercept`);
-/// `round`: JSON of `RoundConfig` fields. Returns `{metrics, rows, config}`.
+/// `round`: JSON of `RoundConfig` fields; `scene`: JSON of `Scene` fields (arm, table,
+/// flight, launcher). Returns `{metrics, rows, config}`.
 #[pyfunction]
 #[pyo3(signature = (
     out, policy=None, trials=1, seed=0, realtime=false, feedforward="cnn", launcher="fixed",
     plant="sim", fig_trial=None, fresh=false, round=None, shm=None, shm_keep=false,
-    progress=None
+    progress=None, scene=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn intercept(
@@ -653,6 +661,7 @@ fn intercept(
     shm: Option<&str>,
     shm_keep: bool,
     progress: Option<Py<PyAny>>,
+    scene: Option<&str>,
 ) -> PyResult<String> {
     let opts = lib((|| {
         let shm = match shm {
@@ -671,6 +680,7 @@ fn intercept(
             fig_trial,
             fresh,
             round: parse_config(round, "round config")?,
+            scene: parse_scene(scene)?,
             shm,
             shm_keep,
             robot: None,
@@ -691,7 +701,7 @@ fn intercept(
 #[pyfunction]
 #[pyo3(signature = (
     out, seed=0, quick=false, trials=None, realtime_rounds=None, source="online", fresh=false,
-    progress=None
+    progress=None, scene=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn reproduce(
@@ -704,6 +714,7 @@ fn reproduce(
     source: &str,
     fresh: bool,
     progress: Option<Py<PyAny>>,
+    scene: Option<&str>,
 ) -> PyResult<String> {
     let opts = lib((|| {
         Ok(ReproduceOptions {
@@ -712,6 +723,7 @@ fn reproduce(
             realtime_rounds,
             source: serde_enum(source, "reference source", "recorded, launcher, online")?,
             fresh,
+            scene: parse_scene(scene)?,
             ..ReproduceOptions::new(out, seed)
         })
     })())?;

@@ -6,13 +6,14 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
+use lbic_runtime::LoopScene;
 use lbic_runtime::{LoopComponents, RealtimeConfig, RoundConfig, TaskTiming, run_round_realtime};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let rounds: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(3);
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
-    let parts = LoopComponents::new(RoundConfig::default()).unwrap();
+    let parts = LoopComponents::new(RoundConfig::default(), LoopScene::default()).unwrap();
     let mut all: Vec<Vec<TaskTiming>> = Vec::new();
     for i in 0..rounds {
         let mut plant = common::arm(seed + i);

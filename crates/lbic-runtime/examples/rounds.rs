@@ -7,8 +7,8 @@ use lbic_arm::PressureLimits;
 use lbic_control::presets::set_a;
 use lbic_core::ZeroFeedforward;
 use lbic_runtime::{
-    ContactBallWorld, InverseModelFeedforward, LoopComponents, RoundConfig, TimedMeasurement,
-    run_round,
+    ContactBallWorld, InverseModelFeedforward, LoopComponents, LoopScene, RoundConfig,
+    TimedMeasurement, run_round,
 };
 use lbic_sim::arm::ArmSim;
 use lbic_sim::ballworld::{BallWorldParams, LauncherParams, simulate_ball};
@@ -21,13 +21,14 @@ fn main() {
     let spread = args.get(4).is_none_or(|s| s != "one");
     // Sweep knobs (development): ROLL = DoF3 hold roll (rad), VHIT = hit speed (m/s).
     let mut cfg = RoundConfig::default();
+    let mut scene = LoopScene::default();
     if let Some(v) = std::env::var("ROLL").ok().and_then(|v| v.parse().ok()) {
-        cfg.controller.racket_roll_rad = v;
+        scene.arm.racket_roll_rad = v;
     }
     if let Some(v) = std::env::var("VHIT").ok().and_then(|v| v.parse().ok()) {
         cfg.planning.plan.v_hit_mps = v;
     }
-    let parts = LoopComponents::new(cfg).unwrap();
+    let parts = LoopComponents::new(cfg, scene).unwrap();
     let bw = BallWorldParams {
         launcher: if spread {
             LauncherParams::paper_spread()

@@ -19,9 +19,9 @@
 //! for the hit of this module's test, 5 m/s, the return leaving at about 8 m/s), so aiming
 //! at its centre rather than at a depth keeps the most margin for the errors of the hit.
 
-use lbic_arm::{ArmGeometry, Racket};
 use lbic_ball::flight::{BallState, rk4_step};
-use lbic_ball::{FlightParams, TableGeometry};
+
+use crate::scene::LoopScene;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -34,9 +34,6 @@ pub struct ReturnAim {
     pub enabled: bool,
     /// Rolls searched (total, about the forearm), rad ([-0.2, 0.6]).
     pub roll_range_rad: [f64; 2],
-    /// The controller's held roll (`ControllerParams::racket_roll_rad`), rad: the plan's
-    /// extra roll is the chosen roll minus this.
-    pub held_roll_rad: f64,
     /// Racket restitution of the forecast (0.78, FACTS).
     pub racket_restitution: f64,
     /// Racket tangential friction of the forecast (fraction of the tangential relative
@@ -49,10 +46,6 @@ pub struct ReturnAim {
     /// the flight, this backspin pushes the return down by `km |w x v|`, about 3 m/s^2 at
     /// 8 m/s, which sends forecasts without it into the net.
     pub spin_radps: [f64; 3],
-    /// Table and net of the forecast.
-    pub table: TableGeometry,
-    /// Blade of the forecast.
-    pub racket: Racket,
 }
 
 impl Default for ReturnAim {
@@ -60,12 +53,9 @@ impl Default for ReturnAim {
         Self {
             enabled: true,
             roll_range_rad: [-0.2, 0.6],
-            held_roll_rad: crate::controller::DEFAULT_RACKET_ROLL_RAD,
             racket_restitution: 0.78,
             racket_friction: 0.3,
             spin_radps: [-64.0, 0.0, 0.0],
-            table: TableGeometry::default(),
-            racket: Racket::default(),
         }
     }
 }
@@ -112,13 +102,6 @@ impl ReturnAim {
         if let Some(w) = self.spin_radps.iter().find(|w| !w.is_finite()) {
             return Err(("aim.spin_radps", *w, "finite"));
         }
-        if !(self.held_roll_rad.is_finite() && self.held_roll_rad.abs() <= 1.0) {
-            return Err((
-                "aim.held_roll_rad",
-                self.held_roll_rad,
-                "finite, |roll| <= 1 rad",
-            ));
-        }
         Ok(())
     }
 
@@ -135,10 +118,11 @@ impl ReturnAim {
         [v.x, v.y, v.z]
     }
 
-    /// The flight from `p` with velocity `v` and the spin `spin_radps` to the table plane. `None` when it
-    /// does not come down within 2 s.
-    pub fn landing(&self, flight: &FlightParams, p: &[f64; 3], v: &[f64; 3]) -> Option<Landing> {
-        let t = &self.table;
+    /// The flight from `p` with velocity `v` and the spin `spin_radps` to the table plane,
+    /// in the scene's flight model, over its table and net. `None` when it does not come
+    /// down within 2 s.
+    pub fn landing(&self, scene: &LoopScene, p: &[f64; 3], v: &[f64; 3]) -> Option<Landing> {
+        let (t, flight) = (&scene.table, &scene.flight);
         let z_land = t.top_z_m + flight.radius_m;
         let net_y = t.center_xy_m[1];
         let net_top = t.top_z_m + t.net_height_m + flight.radius_m;
@@ -182,31 +166,31 @@ impl ReturnAim {
 
     /// The forecast landing of a hit at `p` with the ball's velocity `v_b`, the racket's
     /// velocity `v_r` and the total roll `roll` (rad). `None`: `p` out of reach or no
-    /// landing.
+    /// landing. The roll is measured from the rest angle of DoF3; the arm, its racket, the
+    /// table and the flight are the scene's.
     pub fn forecast(
         &self,
-        geom: &ArmGeometry,
-        flight: &FlightParams,
+        scene: &LoopScene,
         p: &[f64; 3],
         v_b: &[f64; 3],
         v_r: &[f64; 3],
         roll: f64,
     ) -> Option<Landing> {
-        let q = geom.ik_world(p).ok()?;
-        let n = self
+        let arm = &scene.arm;
+        let q = arm.geometry.ik_world(p).ok()?;
+        let n = arm
             .racket
-            .pose(geom, &[q[0], q[1], q[2], lbic_arm::REST_Q_RAD[3] + roll])
+            .pose(&arm.geometry, &[q[0], q[1], q[2], arm.rest_q_rad[3] + roll])
             .normal;
         let v = self.after_racket(&n, v_b, v_r);
-        self.landing(flight, p, &v)
+        self.landing(scene, p, &v)
     }
 
     /// The total roll for a hit (see the module doc) and its forecast landing; `None` when
     /// no roll of the range returns the ball onto the opponent's half.
     pub fn best_roll(
         &self,
-        geom: &ArmGeometry,
-        flight: &FlightParams,
+        scene: &LoopScene,
         p: &[f64; 3],
         v_b: &[f64; 3],
         v_r: &[f64; 3],
@@ -216,7 +200,7 @@ impl ReturnAim {
         let roll = |k: usize| lo + k as f64 * ROLL_STEP_RAD;
         let good: Vec<bool> = (0..=n)
             .map(|k| {
-                self.forecast(geom, flight, p, v_b, v_r, roll(k))
+                self.forecast(scene, p, v_b, v_r, roll(k))
                     .is_some_and(|l| l.on_far_half)
             })
             .collect();
@@ -238,7 +222,7 @@ impl ReturnAim {
             return None;
         }
         let r = lo + (best.0 as f64 + 0.5 * (best.1 - 1) as f64) * ROLL_STEP_RAD;
-        let l = self.forecast(geom, flight, p, v_b, v_r, r)?;
+        let l = self.forecast(scene, p, v_b, v_r, r)?;
         Some((r, l))
     }
 }
@@ -246,6 +230,7 @@ impl ReturnAim {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use lbic_ball::FlightParams;
 
     #[test]
     fn the_racket_law_reflects_the_normal_and_damps_the_tangent() {
@@ -267,10 +252,14 @@ mod tests {
             spin_decay_per_s: 0.0,
             ..FlightParams::default()
         };
+        let scene = LoopScene {
+            flight,
+            ..LoopScene::default()
+        };
         let (p, v) = ([0.4, 0.3, 1.1], [0.0, 4.0, 1.5]);
-        let l = aim.landing(&flight, &p, &v).unwrap();
+        let l = aim.landing(&scene, &p, &v).unwrap();
         let g = flight.g_mps2;
-        let dz = p[2] - (aim.table.top_z_m + flight.radius_m);
+        let dz = p[2] - (scene.table.top_z_m + flight.radius_m);
         let t = (v[2] + (v[2] * v[2] + 2.0 * g * dz).sqrt()) / g;
         // Linear interpolation inside the last 5 ms step: about g dt^2 / 8 = 3e-5 m in z.
         assert!((l.flight_s - t).abs() < 1e-4, "{} vs {t}", l.flight_s);
@@ -279,7 +268,7 @@ mod tests {
         assert!(l.clears_net && l.on_far_half, "{l:?}");
         // Flat and slow: into the net.
         let low = aim
-            .landing(&flight, &[0.4, 0.3, 0.95], &[0.0, 3.0, -0.5])
+            .landing(&scene, &[0.4, 0.3, 0.95], &[0.0, 3.0, -0.5])
             .unwrap();
         assert!(!low.on_far_half);
     }
@@ -287,18 +276,18 @@ mod tests {
     #[test]
     fn the_best_roll_is_the_centre_of_the_rolls_that_return_the_ball() {
         let aim = ReturnAim::default();
-        let geom = ArmGeometry::default();
-        let flight = FlightParams::default();
+        let scene = LoopScene::default();
+        let geom = scene.arm.geometry;
         // A hit in front of the shoulder, ball falling slowly towards the robot.
         let p = [0.6, 0.1, 1.05];
         let q0 = (p[1] - geom.shoulder_in_world_m[1]).atan2(p[0] - geom.shoulder_in_world_m[0]);
         let v_r = [-5.0 * q0.sin(), 5.0 * q0.cos(), 0.0];
         let v_b = [0.0, -3.5, -0.5];
         let good = |r: f64| {
-            aim.forecast(&geom, &flight, &p, &v_b, &v_r, r)
+            aim.forecast(&scene, &p, &v_b, &v_r, r)
                 .is_some_and(|l| l.on_far_half)
         };
-        let (roll, l) = aim.best_roll(&geom, &flight, &p, &v_b, &v_r).unwrap();
+        let (roll, l) = aim.best_roll(&scene, &p, &v_b, &v_r).unwrap();
         assert!(l.on_far_half, "{l:?}");
         // Walk out from the chosen roll to both failures: equally far (within a grid step).
         let walk = |dir: f64| {
@@ -313,18 +302,15 @@ mod tests {
         assert!((down - up).abs() <= 0.011, "margins {down} / {up}");
         // Below the run the ball goes into the net, above it beyond the end.
         let low = aim
-            .forecast(&geom, &flight, &p, &v_b, &v_r, roll - down - 0.01)
+            .forecast(&scene, &p, &v_b, &v_r, roll - down - 0.01)
             .unwrap();
         let high = aim
-            .forecast(&geom, &flight, &p, &v_b, &v_r, roll + up + 0.01)
+            .forecast(&scene, &p, &v_b, &v_r, roll + up + 0.01)
             .unwrap();
         assert!(!low.clears_net || low.xy_m[1] < 1.57, "{low:?}");
         assert!(high.clears_net && high.xy_m[1] > 2.94, "{high:?}");
         // A ball nothing can return (the racket moving away from the net): none.
         let back = [-v_r[0], -v_r[1], 0.0];
-        assert!(
-            aim.best_roll(&geom, &flight, &p, &[0.0, 3.0, 0.0], &back)
-                .is_none()
-        );
+        assert!(aim.best_roll(&scene, &p, &[0.0, 3.0, 0.0], &back).is_none());
     }
 }

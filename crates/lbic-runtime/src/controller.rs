@@ -3,7 +3,7 @@
 //!
 //! At tick `t` with the observation `q(t)`, the reference sample `k = (t - t0) / 10 ms`
 //! (`r = q_rest + q_rel[k]` for DoF0-2 while `0 <= k < len`, else rest; DoF3 always held at
-//! `q_rest[3] + racket_roll_rad` plus the reference's `roll_extra_rad` once a plan exists,
+//! `q_rest[3] + racket_roll_rad` (the scene's arm) plus the reference's `roll_extra_rad` once a plan exists,
 //! the blade's tilt for the return)
 //! and the feedforward row `u_ff[k]` (0 outside it, or if it belongs to another origin):
 //!
@@ -13,8 +13,8 @@
 //!                                                 lbic_control::tracking::lbic_law)
 //! ```
 
-use lbic_arm::{PressureLimits, REST_Q_RAD};
-use lbic_control::{ControlError, PidConfig, PidState};
+use lbic_arm::{ArmScene, PressureLimits};
+use lbic_control::{PidConfig, PidState};
 use lbic_core::time::CONTROL_PERIOD_NS;
 use lbic_core::{CONTROL_DT_S, NUM_DOFS, NUM_LEARNED_DOFS, TimeNs};
 use serde::{Deserialize, Serialize};
@@ -22,60 +22,23 @@ use serde::{Deserialize, Serialize};
 use crate::error::ConfigError;
 use crate::messages::{CommandMsg, FeedforwardMsg, ObservationMsg, ReferenceMsg};
 
-/// Parameters of the low-level controller (`Default`: FACTS tracking gains and limits).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// Parameters of the low-level controller (`Default`: FACTS tracking gains and limits). The
+/// rest posture and the held racket roll are the scene's ([`ArmScene`], given to
+/// [`Controller::new`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerParams {
     /// PID gains per DoF.
     pub pid: PidConfig,
     /// Pressure limits (the command is clipped into `u_range`).
     pub limits: PressureLimits,
-    /// Rest posture, rad (absolute).
-    pub rest_q_rad: [f64; NUM_DOFS],
-    /// DoF3 (racket roll about the forearm) is held at `rest_q_rad[3] + racket_roll_rad`,
-    /// rad: a positive roll opens the blade face upwards (lbic-arm's racket pose) and
-    /// gives the returned ball the lift to clear the net.
-    pub racket_roll_rad: f64,
 }
-
-impl Default for ControllerParams {
-    fn default() -> Self {
-        Self {
-            pid: PidConfig::default(),
-            limits: PressureLimits::default(),
-            rest_q_rad: REST_Q_RAD,
-            racket_roll_rad: DEFAULT_RACKET_ROLL_RAD,
-        }
-    }
-}
-
-/// Default DoF3 hold roll, rad (see [`ControllerParams::racket_roll_rad`]).
-pub const DEFAULT_RACKET_ROLL_RAD: f64 = 0.05;
 
 impl ControllerParams {
-    /// Checks the gains, the limits and that the rest posture is finite.
+    /// Checks the gains and the limits.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.pid.validate()?;
         self.limits.validate()?;
-        if let Some((i, &v)) = self
-            .rest_q_rad
-            .iter()
-            .enumerate()
-            .find(|(_, v)| !v.is_finite())
-        {
-            return Err(ConfigError::Control(ControlError::InvalidParameter {
-                field: format!("controller.rest_q_rad[{i}]"),
-                value: v,
-                reason: "must be finite",
-            }));
-        }
-        if !(self.racket_roll_rad.is_finite() && self.racket_roll_rad.abs() <= 1.0) {
-            return Err(ConfigError::Control(ControlError::InvalidParameter {
-                field: "controller.racket_roll_rad".into(),
-                value: self.racket_roll_rad,
-                reason: "must be finite and within +-1 rad",
-            }));
-        }
         Ok(())
     }
 }
@@ -84,6 +47,8 @@ impl ControllerParams {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Controller {
     params: ControllerParams,
+    /// The rest posture with DoF3 at its held roll, rad.
+    held_rad: [f64; NUM_DOFS],
 }
 
 /// PID states of DoF0..3.
@@ -94,10 +59,14 @@ pub struct ControllerState {
 }
 
 impl Controller {
-    /// Validates the parameters.
-    pub fn new(params: ControllerParams) -> Result<Self, ConfigError> {
+    /// Validates the parameters and the arm; the controller holds the arm at `arm`'s rest
+    /// posture, DoF3 at its held roll (`rest_q_rad[3] + racket_roll_rad`).
+    pub fn new(params: ControllerParams, arm: &ArmScene) -> Result<Self, ConfigError> {
         params.validate()?;
-        Ok(Self { params })
+        arm.validate()?;
+        let mut held_rad = arm.rest_q_rad;
+        held_rad[3] = arm.held_roll_q_rad();
+        Ok(Self { params, held_rad })
     }
 
     /// The parameters.
@@ -114,8 +83,7 @@ impl Controller {
         ff: &FeedforwardMsg,
         t_ns: TimeNs,
     ) -> CommandMsg {
-        let mut r = self.params.rest_q_rad;
-        r[3] += self.params.racket_roll_rad;
+        let mut r = self.held_rad;
         let mut u_ff = [0.0; NUM_DOFS];
         if reference.version > 0 {
             r[3] += reference.roll_extra_rad;
@@ -148,6 +116,7 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use lbic_arm::REST_Q_RAD;
 
     #[test]
     fn the_lbic_law_is_the_robot_descriptions_clip_of_the_sum() {
@@ -176,11 +145,11 @@ mod tests {
 
     #[test]
     fn dof3_is_held_at_the_racket_roll_and_a_bad_roll_is_refused() {
-        let params = ControllerParams {
+        let arm = ArmScene {
             racket_roll_rad: 0.3,
-            ..ControllerParams::default()
+            ..ArmScene::default()
         };
-        let c = Controller::new(params).unwrap();
+        let c = Controller::new(ControllerParams::default(), &arm).unwrap();
         let mut st = ControllerState::default();
         let obs = ObservationMsg {
             t_ns: 0,
@@ -209,11 +178,13 @@ mod tests {
         assert!(cmd.u[3] != 0.0);
         assert!(cmd.u[..3].iter().all(|u| *u == 0.0), "{:?}", cmd.u);
         for bad in [f64::NAN, 1.5] {
-            let p = ControllerParams {
+            let arm = ArmScene {
                 racket_roll_rad: bad,
-                ..ControllerParams::default()
+                ..ArmScene::default()
             };
-            let e = Controller::new(p).unwrap_err().to_string();
+            let e = Controller::new(ControllerParams::default(), &arm)
+                .unwrap_err()
+                .to_string();
             assert!(e.contains("racket_roll_rad"), "{e}");
         }
     }

@@ -17,9 +17,12 @@ pub enum ConfigError {
     /// PID gains.
     #[error("controller: {0}")]
     Control(lbic_control::ControlError),
-    /// Pressure limits, arm geometry or racket.
+    /// Pressure limits, or the scene's arm (geometry, rest, joint ranges, racket).
     #[error("arm: {0}")]
     Arm(lbic_arm::ArmError),
+    /// The scene's table or flight model.
+    #[error("scene: {0}")]
+    Scene(lbic_ball::ParamError),
     /// Another field of the round configuration.
     #[error("round.{field} = {value}: must be {bound}")]
     Round {

@@ -39,6 +39,7 @@ pub mod planning;
 pub mod predictor;
 pub mod realtime;
 pub mod round;
+pub mod scene;
 pub mod schedule;
 pub mod shm;
 pub mod slot;
@@ -59,6 +60,7 @@ pub use realtime::{
     RealtimeConfig, RealtimeRun, TaskTiming, run_round_realtime, run_round_realtime_on,
 };
 pub use round::{LoopComponents, RoundConfig, replay_round, run_round, run_round_on};
+pub use scene::LoopScene;
 pub use schedule::{Rates, Schedule, Task};
 pub use shm::{LoopSlots, ShmBus, ShmError, ShmLayout, ShmMessage, ShmName, ShmRegion};
 pub use slot::{Latest, ReadError, Slot, SlotView};

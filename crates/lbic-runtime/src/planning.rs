@@ -9,22 +9,23 @@
 //! acceleration); the published reference keeps the samples before `tau_now` and takes the
 //! new plan's from there on, so it always starts at rest at `t0` (what the feedforward needs).
 
-use lbic_ball::FlightParams;
+use lbic_arm::ArmScene;
 use lbic_core::TimeNs;
 use lbic_core::time::{CONTROL_PERIOD_NS, ns_to_s, s_to_ns};
-use lbic_plan::{CylinderPlan, HitTarget, PlanConfig, PlanError, Planner};
+use lbic_plan::{CylinderPlan, HitTarget, PlanConfig, PlanError, PlanTuning, Planner};
 use serde::{Deserialize, Serialize};
 
 use crate::aim::ReturnAim;
 use crate::messages::{MAX_REF_SAMPLES, PredictionMsg, ReferenceMsg};
+use crate::scene::LoopScene;
 use crate::slot::Latest;
 
 /// Parameters of the planning component.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlanningParams {
-    /// The planner.
-    pub plan: PlanConfig,
+    /// The planner's settings (its arm is the scene's: [`PlanningComponent::new`]).
+    pub plan: PlanTuning,
     /// Re-plan when the predicted interception time moved by more than this, s (0.01).
     pub replan_dt_s: f64,
     /// Re-plan when the predicted interception point moved by more than this, m (0.02).
@@ -69,7 +70,7 @@ pub struct PlanningParams {
 impl Default for PlanningParams {
     fn default() -> Self {
         Self {
-            plan: PlanConfig::default(),
+            plan: PlanTuning::default(),
             replan_dt_s: 0.01,
             replan_dist_m: 0.02,
             min_accepted: 10,
@@ -104,8 +105,9 @@ pub enum PlanningError {
 }
 
 impl PlanningParams {
-    /// Checks the thresholds and the planner configuration (its `dt_s` must be 0.01 s).
-    pub fn validate(&self) -> Result<(), PlanningError> {
+    /// Checks the thresholds and the planner's settings for `arm` (its `dt_s` must be
+    /// 0.01 s).
+    pub fn validate(&self, arm: &ArmScene) -> Result<(), PlanningError> {
         let pos = |field, value: f64| {
             if value.is_finite() && value > 0.0 {
                 Ok(())
@@ -174,7 +176,7 @@ impl PlanningParams {
                 bound: "0.01 s (the control period)",
             });
         }
-        self.plan.validate()?;
+        PlanConfig::for_arm(&self.plan, arm).validate()?;
         Ok(())
     }
 }
@@ -315,17 +317,25 @@ pub struct PlanningOutput {
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanningComponent {
     params: PlanningParams,
+    scene: LoopScene,
     planner: Planner,
 }
 
 impl PlanningComponent {
-    /// Validates the parameters and builds the planner.
-    pub fn new(params: PlanningParams) -> Result<Self, PlanningError> {
-        params.validate()?;
+    /// Validates the parameters and builds the planner for the scene's arm; the hit
+    /// selection and the return aim use the scene's flight model, table, net and racket.
+    pub fn new(params: PlanningParams, scene: &LoopScene) -> Result<Self, PlanningError> {
+        params.validate(&scene.arm)?;
         Ok(Self {
             params,
-            planner: Planner::new(params.plan)?,
+            scene: *scene,
+            planner: Planner::new(PlanConfig::for_arm(&params.plan, &scene.arm))?,
         })
+    }
+
+    /// The scene the component plans in.
+    pub fn scene(&self) -> &LoopScene {
+        &self.scene
     }
 
     /// The parameters.
@@ -500,9 +510,9 @@ impl PlanningComponent {
     /// Returns (point, world m; time, ns).
     pub fn hit_on_flight(&self, pred: &PredictionMsg) -> ([f64; 3], TimeNs) {
         const GRID_S: f64 = 1e-3;
-        let g = FlightParams::default().g_mps2;
+        let g = self.scene.flight.g_mps2;
         let (a, v) = (pred.apex_m, pred.apex_v_mps);
-        let s = self.params.plan.geometry.shoulder_in_world_m;
+        let s = self.scene.arm.geometry.shoulder_in_world_m;
         let at = |d: f64| [a[0] + v[0] * d, a[1] + v[1] * d, a[2] - 0.5 * g * d * d];
         let [lo, hi] = self.params.q0_window_rad;
         let r_max = self.params.max_hit_distance_m;
@@ -555,7 +565,7 @@ impl PlanningComponent {
 
     /// Extra DoF3 roll (over the controller's held roll) for the hit at `point` and
     /// `t_hit_ns` on the flight of `pred`: with `aim.enabled`, the forecast's best roll
-    /// ([`ReturnAim::best_roll`]) minus `aim.held_roll_rad`, for the ball's velocity
+    /// ([`ReturnAim::best_roll`]) minus the scene's held roll (`arm.racket_roll_rad`), for the ball's velocity
     /// `(v_x, v_y, -g (t_hit - t_apex))` and the plan's racket velocity
     /// `sign v_hit (-sin q0, cos q0, 0)`; else (or when the forecast finds no landing)
     /// [`Self::roll_extra`]. Rad.
@@ -564,16 +574,16 @@ impl PlanningComponent {
         if !aim.enabled {
             return self.roll_extra(pred, t_hit_ns);
         }
-        let flight = FlightParams::default();
+        let g = self.scene.flight.g_mps2;
         let plan = &self.params.plan;
-        let s = plan.geometry.shoulder_in_world_m;
+        let s = self.scene.arm.geometry.shoulder_in_world_m;
         let q0 = (point[1] - s[1]).atan2(point[0] - s[0]);
         let speed = plan.swing.sign(q0) * plan.v_hit_mps;
         let v_r = [-speed * q0.sin(), speed * q0.cos(), 0.0];
         let d = ns_to_s(t_hit_ns - pred.t_apex_ns);
-        let v_b = [pred.apex_v_mps[0], pred.apex_v_mps[1], -flight.g_mps2 * d];
-        match aim.best_roll(&plan.geometry, &flight, point, &v_b, &v_r) {
-            Some((roll, _)) => roll - aim.held_roll_rad,
+        let v_b = [pred.apex_v_mps[0], pred.apex_v_mps[1], -g * d];
+        match aim.best_roll(&self.scene, point, &v_b, &v_r) {
+            Some((roll, _)) => roll - self.scene.arm.racket_roll_rad,
             None => self.roll_extra(pred, t_hit_ns),
         }
     }
@@ -582,7 +592,7 @@ impl PlanningComponent {
     /// `k max(0, g (t_hit - t_apex))`, rad (k = `roll_per_fall_rad_s_per_m`; the ball falls
     /// at `g (t_hit - t_apex)` m/s after the apex).
     pub fn roll_extra(&self, pred: &PredictionMsg, t_hit_ns: TimeNs) -> f64 {
-        let fall_mps = FlightParams::default().g_mps2 * ns_to_s(t_hit_ns - pred.t_apex_ns);
+        let fall_mps = self.scene.flight.g_mps2 * ns_to_s(t_hit_ns - pred.t_apex_ns);
         self.params.roll_per_fall_rad_s_per_m * fall_mps.max(0.0)
     }
 
@@ -635,7 +645,7 @@ mod tests {
 
     #[test]
     fn first_plan_then_replans_only_beyond_the_thresholds() {
-        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let c = PlanningComponent::new(PlanningParams::default(), &LoopScene::default()).unwrap();
         let mut st = PlanningState::default();
         let p0 = [0.6, 0.2, 1.07];
         // Not enough measurements yet: waiting.
@@ -716,7 +726,7 @@ mod tests {
             freeze_before_hit_s: 0.2,
             ..PlanningParams::default()
         };
-        let c = PlanningComponent::new(params).unwrap();
+        let c = PlanningComponent::new(params, &LoopScene::default()).unwrap();
         let mut st = PlanningState::default();
         let t1 = 103_333_333;
         let p0 = [0.6, 0.2, 1.07];
@@ -741,12 +751,12 @@ mod tests {
             freeze_before_hit_s: f64::NAN,
             ..PlanningParams::default()
         };
-        assert!(PlanningComponent::new(bad).is_err());
+        assert!(PlanningComponent::new(bad, &LoopScene::default()).is_err());
     }
 
     #[test]
     fn an_apex_outside_the_return_window_is_hit_along_its_flight() {
-        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let c = PlanningComponent::new(PlanningParams::default(), &LoopScene::default()).unwrap();
         let [lo, hi] = c.params().q0_window_rad;
         let q0 = |p: &[f64; 3]| p[1].atan2(p[0]);
         // Inside the window: the apex itself.
@@ -778,20 +788,23 @@ mod tests {
         assert_eq!(t, deep.t_apex_ns - 100_000_000);
         assert!(q0(&p) < lo && q0(&p) > (-30f64).to_radians());
         // Disabled: the apex.
-        let off = PlanningComponent::new(PlanningParams {
-            max_hit_shift_s: 0.0,
-            ..PlanningParams::default()
-        })
+        let off = PlanningComponent::new(
+            PlanningParams {
+                max_hit_shift_s: 0.0,
+                ..PlanningParams::default()
+            },
+            &LoopScene::default(),
+        )
         .unwrap();
         assert_eq!(off.hit_on_flight(&short), (short.apex_m, short.t_apex_ns));
     }
 
     #[test]
     fn a_ball_beyond_the_hit_distance_is_hit_nearer_or_pulled_in() {
-        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let c = PlanningComponent::new(PlanningParams::default(), &LoopScene::default()).unwrap();
         let r_max = c.params().max_hit_distance_m;
         let [lo, hi] = c.params().q0_window_rad;
-        let s = c.params().plan.geometry.shoulder_in_world_m;
+        let s = c.scene().arm.geometry.shoulder_in_world_m;
         let r = |p: &[f64; 3]| dist(p, &s);
         let q0 = |p: &[f64; 3]| (p[1] - s[1]).atan2(p[0] - s[0]);
         // In the window (q0 = 20 deg) but 0.747 m out, flying towards -y at 1.5 m/s: a later
@@ -821,10 +834,13 @@ mod tests {
             );
         }
         // Without the bound (r_max beyond the ball) the apex itself.
-        let loose = PlanningComponent::new(PlanningParams {
-            max_hit_distance_m: 0.9,
-            ..PlanningParams::default()
-        })
+        let loose = PlanningComponent::new(
+            PlanningParams {
+                max_hit_distance_m: 0.9,
+                ..PlanningParams::default()
+            },
+            &LoopScene::default(),
+        )
         .unwrap();
         assert_eq!(loose.hit_on_flight(&far), (far.apex_m, far.t_apex_ns));
         // The bound is validated.
@@ -832,12 +848,12 @@ mod tests {
             max_hit_distance_m: -1.0,
             ..PlanningParams::default()
         };
-        assert!(PlanningComponent::new(bad).is_err());
+        assert!(PlanningComponent::new(bad, &LoopScene::default()).is_err());
     }
 
     #[test]
     fn the_roll_comes_from_the_return_forecast_unless_disabled() {
-        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let c = PlanningComponent::new(PlanningParams::default(), &LoopScene::default()).unwrap();
         let p = pred([0.6, 0.1, 1.1], 900_000_000, 0).value;
         let t_hit = 950_000_000;
         let (point, _) = (p.apex_m, p.t_apex_ns);
@@ -846,27 +862,27 @@ mod tests {
         let q0 = point[1].atan2(point[0]);
         let v_r = [-5.0 * q0.sin(), 5.0 * q0.cos(), 0.0];
         let v_b = [0.0, -1.5, -9.802 * 0.05];
-        let geom = c.params().plan.geometry;
-        let (roll, landing) = aim
-            .best_roll(&geom, &FlightParams::default(), &point, &v_b, &v_r)
-            .unwrap();
+        let (roll, landing) = aim.best_roll(c.scene(), &point, &v_b, &v_r).unwrap();
         assert!(landing.on_far_half);
         let extra = c.roll_for(&p, &point, t_hit);
-        assert!((extra - (roll - aim.held_roll_rad)).abs() < 1e-12);
-        let off = PlanningComponent::new(PlanningParams {
-            aim: ReturnAim {
-                enabled: false,
-                ..ReturnAim::default()
+        assert!((extra - (roll - c.scene().arm.racket_roll_rad)).abs() < 1e-12);
+        let off = PlanningComponent::new(
+            PlanningParams {
+                aim: ReturnAim {
+                    enabled: false,
+                    ..ReturnAim::default()
+                },
+                ..PlanningParams::default()
             },
-            ..PlanningParams::default()
-        })
+            &LoopScene::default(),
+        )
         .unwrap();
         assert_eq!(off.roll_for(&p, &point, t_hit), off.roll_extra(&p, t_hit));
     }
 
     #[test]
     fn a_late_hit_opens_the_blade_by_the_fall_speed() {
-        let c = PlanningComponent::new(PlanningParams::default()).unwrap();
+        let c = PlanningComponent::new(PlanningParams::default(), &LoopScene::default()).unwrap();
         let k = c.params().roll_per_fall_rad_s_per_m;
         let p = pred([0.6, 0.1, 1.1], 900_000_000, 0).value;
         assert_eq!(c.roll_extra(&p, 900_000_000), 0.0);

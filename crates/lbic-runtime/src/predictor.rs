@@ -6,19 +6,26 @@
 //! apex there are no more predictions (the rules allow no later interception).
 
 use lbic_ball::predict::PredictError;
-use lbic_ball::{Ekf, EkfParams, EkfState, ParamError, PredictParams, UpdateOutcome, predict_apex};
+use lbic_ball::{
+    BallModel, Ekf, EkfParams, EkfState, ImpactModel, ParamError, PredictParams, UpdateOutcome,
+    predict_apex,
+};
 use lbic_core::TimeNs;
 use lbic_core::time::{ns_to_s, s_to_ns};
 use serde::{Deserialize, Serialize};
 
 use crate::messages::{PredictionMsg, VisionWindow};
+use crate::scene::LoopScene;
 
 /// Parameters of the ball-prediction component (`Default`: the authors' filter, FACTS).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PredictorParams {
-    /// The EKF.
+    /// The EKF's noise, gating and track rules.
     pub ekf: EkfParams,
+    /// The table impact of the filter's model (`v+ = Gamma v-`; FACTS' Gamma). The rest of
+    /// the model, its flight and its table, is the scene's ([`BallPredictor::new`]).
+    pub impact: ImpactModel,
     /// The apex roll-out.
     pub predict: PredictParams,
 }
@@ -27,6 +34,7 @@ impl PredictorParams {
     /// Checks the EKF and prediction parameters.
     pub fn validate(&self) -> Result<(), ParamError> {
         self.ekf.validate()?;
+        self.impact.validate()?;
         self.predict.validate()
     }
 }
@@ -36,6 +44,17 @@ impl PredictorParams {
 pub struct BallPredictor {
     params: PredictorParams,
     ekf: Ekf,
+}
+
+/// The filter's motion model in `scene`: its flight model and table, with the impact of
+/// `params`.
+pub fn loop_ball_model(params: &PredictorParams, scene: &LoopScene) -> BallModel {
+    BallModel {
+        flight: scene.flight,
+        table: scene.table,
+        impact: params.impact,
+        ..BallModel::default()
+    }
 }
 
 /// Mutable state of the predictor.
@@ -66,12 +85,13 @@ pub struct PredictorOutput {
 }
 
 impl BallPredictor {
-    /// Validates the parameters.
-    pub fn new(params: PredictorParams) -> Result<Self, ParamError> {
+    /// Validates the parameters and builds the filter over the scene's flight model and
+    /// table ([`loop_ball_model`]).
+    pub fn new(params: PredictorParams, scene: &LoopScene) -> Result<Self, ParamError> {
         params.validate()?;
         Ok(Self {
             params,
-            ekf: Ekf::new(params.ekf)?,
+            ekf: Ekf::new(params.ekf, loop_ball_model(&params, scene))?,
         })
     }
 
@@ -127,7 +147,7 @@ impl BallPredictor {
         }
         let e = &st.ekf;
         match predict_apex(
-            &self.params.ekf.model,
+            self.ekf.model(),
             &e.x,
             &e.p,
             e.t_s,

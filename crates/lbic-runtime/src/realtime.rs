@@ -235,7 +235,7 @@ pub fn run_round_realtime_on(
     let max_ns = until_ns.unwrap_or(s_to_ns(cfg.max_duration_s));
     let cap = |hz: u32| (max_ns / 1_000_000_000 + 2) as usize * hz as usize;
 
-    let mut physics = PhysicsTask::new(plant, cfg.geometry(), cfg.racket);
+    let mut physics = PhysicsTask::new(plant, parts.scene.arm.geometry, parts.scene.arm.racket);
     let mut vision = VisionTask::default();
     let mut predict = PredictTask::new(parts.predictor);
     let mut plan = PlanTask::new(parts.planning.clone());
@@ -365,7 +365,7 @@ pub fn run_round_realtime_on(
         feedforward,
         control,
         &*world,
-        &cfg,
+        &parts.scene,
     );
     Ok(RealtimeRun { log, timing })
 }

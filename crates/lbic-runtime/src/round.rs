@@ -11,7 +11,6 @@
 //! see [`crate::shm`]) that other processes map to watch the round (the log is the
 //! same bit for bit: the slots only change where the words live).
 
-use lbic_arm::{ArmGeometry, Racket};
 use lbic_core::time::{ns_to_s, s_to_ns};
 use lbic_core::{Feedforward, Plant, PlantError, PlantStats, TimeNs};
 use serde::{Deserialize, Serialize};
@@ -23,11 +22,14 @@ use crate::log::{PhysicsRecord, RoundLog, RoundOutcome};
 use crate::messages::Bus;
 use crate::planning::{PlanningComponent, PlanningParams};
 use crate::predictor::{BallPredictor, PredictorParams};
+use crate::scene::LoopScene;
 use crate::schedule::{Rates, Schedule, Task};
 use crate::tasks::{ControlTask, FeedforwardTask, PhysicsTask, PlanTask, PredictTask, VisionTask};
 use crate::world::{BallWorld, ReplaySensor, TimedMeasurement};
 
-/// Configuration of a round (`Default`: paper/FACTS values).
+/// Configuration of a round (`Default`: paper/FACTS values): the components' own
+/// settings. The world they act in (arm, racket, table and net, flight model) is the
+/// [`LoopScene`] given beside it to [`LoopComponents::new`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RoundConfig {
@@ -39,12 +41,8 @@ pub struct RoundConfig {
     pub planning: PlanningParams,
     /// Low-level control.
     pub controller: ControllerParams,
-    /// Racket blade.
-    pub racket: Racket,
     /// Longest round without a plan, s (3.0).
     pub max_duration_s: f64,
-    /// y of the net plane; a return must first touch the table at larger y, m (1.57).
-    pub net_y_m: f64,
 }
 
 impl Default for RoundConfig {
@@ -54,30 +52,19 @@ impl Default for RoundConfig {
             predictor: PredictorParams::default(),
             planning: PlanningParams::default(),
             controller: ControllerParams::default(),
-            racket: Racket::default(),
             max_duration_s: 3.0,
-            net_y_m: 1.57,
         }
     }
 }
 
 impl RoundConfig {
-    /// Checks every part.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    /// Checks every part, the planner's settings for the arm of `scene`.
+    pub fn validate(&self, scene: &LoopScene) -> Result<(), ConfigError> {
+        scene.validate()?;
         self.rates.validate()?;
         self.predictor.validate()?;
-        self.planning.validate()?;
+        self.planning.validate(&scene.arm)?;
         self.controller.validate()?;
-        let (aim, held) = (&self.planning.aim, self.controller.racket_roll_rad);
-        if aim.enabled && aim.held_roll_rad != held {
-            return Err(ConfigError::Planning(
-                crate::planning::PlanningError::Invalid {
-                    field: "aim.held_roll_rad",
-                    value: aim.held_roll_rad,
-                    bound: "equal to controller.racket_roll_rad",
-                },
-            ));
-        }
         if !(self.max_duration_s.is_finite()
             && self.max_duration_s > 0.0
             && self.max_duration_s <= 60.0)
@@ -88,52 +75,18 @@ impl RoundConfig {
                 bound: "in (0, 60] s",
             });
         }
-        for (field, v) in [
-            ("racket.blade_width_m", self.racket.blade_width_m),
-            ("racket.blade_height_m", self.racket.blade_height_m),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(ConfigError::Round {
-                    field,
-                    value: v,
-                    bound: "finite and > 0 m",
-                });
-            }
-        }
-        for d in 0..3 {
-            let (a, b) = (
-                self.controller.rest_q_rad[d],
-                self.planning.plan.rest_q_rad[d],
-            );
-            if a != b {
-                return Err(ConfigError::Round {
-                    field: "controller.rest_q_rad",
-                    value: a,
-                    bound: "equal to planning.plan.rest_q_rad (one rest posture)",
-                });
-            }
-        }
-        if !self.net_y_m.is_finite() {
-            return Err(ConfigError::Round {
-                field: "net_y_m",
-                value: self.net_y_m,
-                bound: "finite",
-            });
-        }
         Ok(())
-    }
-
-    /// Arm geometry (that of the planner).
-    pub fn geometry(&self) -> ArmGeometry {
-        self.planning.plan.geometry
     }
 }
 
-/// The validated components of the loop (immutable; shareable between rounds).
+/// The validated components of the loop in their scene (immutable; shareable between
+/// rounds).
 #[derive(Debug, Clone)]
 pub struct LoopComponents {
     /// Configuration.
     pub config: RoundConfig,
+    /// The world the components act in.
+    pub scene: LoopScene,
     /// Ball prediction.
     pub predictor: BallPredictor,
     /// Planning.
@@ -143,14 +96,16 @@ pub struct LoopComponents {
 }
 
 impl LoopComponents {
-    /// Validates `config` and builds the components.
-    pub fn new(config: RoundConfig) -> Result<Self, ConfigError> {
-        config.validate()?;
+    /// Validates `config` in `scene` and builds the components, each reading its part of
+    /// the scene.
+    pub fn new(config: RoundConfig, scene: LoopScene) -> Result<Self, ConfigError> {
+        config.validate(&scene)?;
         Ok(Self {
             config,
-            predictor: BallPredictor::new(config.predictor)?,
-            planning: PlanningComponent::new(config.planning)?,
-            controller: Controller::new(config.controller)?,
+            scene,
+            predictor: BallPredictor::new(config.predictor, &scene)?,
+            planning: PlanningComponent::new(config.planning, &scene)?,
+            controller: Controller::new(config.controller, &scene.arm)?,
         })
     }
 }
@@ -184,7 +139,7 @@ pub fn run_round_on(
 ) -> Result<RoundLog, RoundError> {
     let cfg = &parts.config;
     let ff_name = ff.name();
-    let mut physics = PhysicsTask::new(plant, cfg.geometry(), cfg.racket);
+    let mut physics = PhysicsTask::new(plant, parts.scene.arm.geometry, parts.scene.arm.racket);
     let mut vision = VisionTask::default();
     let mut predict = PredictTask::new(parts.predictor);
     let mut plan = PlanTask::new(parts.planning.clone());
@@ -219,7 +174,7 @@ pub fn run_round_on(
         feedforward,
         control,
         world,
-        cfg,
+        &parts.scene,
     ))
 }
 
@@ -235,7 +190,7 @@ pub(crate) fn finish_log(
     feedforward: FeedforwardTask,
     control: ControlTask,
     world: &dyn BallWorld,
-    cfg: &RoundConfig,
+    scene: &LoopScene,
 ) -> RoundLog {
     let mut log = RoundLog {
         feedforward_name: ff_name,
@@ -253,7 +208,7 @@ pub(crate) fn finish_log(
         plan.st.version,
         plan.st.rejected,
         feedforward.st.failures,
-        cfg,
+        scene.net_y_m(),
     );
     log
 }
@@ -265,7 +220,7 @@ fn outcome(
     plans: u64,
     rejected: u64,
     ff_failures: u64,
-    cfg: &RoundConfig,
+    net_y_m: f64,
 ) -> RoundOutcome {
     let last_plan = log.plans.iter().rev().find(|p| p.from_index.is_some());
     let planned_point = last_plan.map(|p| p.target_point_m);
@@ -283,7 +238,7 @@ fn outcome(
     RoundOutcome {
         planned: planned_point.is_some(),
         intercepted: hit.is_some(),
-        returned: landing.is_some_and(|l| l.ball_m[1] > cfg.net_y_m),
+        returned: landing.is_some_and(|l| l.ball_m[1] > net_y_m),
         plans,
         rejected_plans: rejected,
         planned_point_m: planned_point,
@@ -366,7 +321,7 @@ pub fn replay_round(
     log: &RoundLog,
     ff: Box<dyn Feedforward + Send>,
 ) -> Result<RoundLog, RoundError> {
-    let mut plant = LogPlant::new(log, parts.config.controller.rest_q_rad);
+    let mut plant = LogPlant::new(log, parts.scene.arm.rest_q_rad);
     let mut sensor = ReplaySensor::new(
         log.vision
             .iter()

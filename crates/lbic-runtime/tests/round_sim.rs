@@ -5,10 +5,11 @@ mod common;
 
 use lbic_core::ZeroFeedforward;
 use lbic_core::time::CONTROL_PERIOD_NS;
+use lbic_runtime::LoopScene;
 use lbic_runtime::{LoopComponents, PlanEvent, RoundConfig, RoundLog, replay_round, run_round};
 
 fn round(seed: u64, index: u64, inverse: bool) -> (LoopComponents, RoundLog) {
-    let parts = LoopComponents::new(RoundConfig::default()).unwrap();
+    let parts = LoopComponents::new(RoundConfig::default(), LoopScene::default()).unwrap();
     let mut plant = common::arm(seed);
     let mut world = common::ball_world(seed, index);
     let ff: Box<dyn lbic_core::Feedforward + Send> = if inverse {
@@ -76,10 +77,10 @@ fn quick_round_runs_and_logs_consistently() {
                 assert_eq!(c.r_rad[d], rest[d] + q[k][d]);
             }
             // DoF3 is held at its roll plus the plan's extra roll (the return aim).
-            let roll = RoundConfig::default().controller.racket_roll_rad;
+            let roll = LoopScene::default().arm.racket_roll_rad;
             assert_eq!(c.r_rad[3], rest[3] + roll + extra);
         } else if c.t_ns < t0 {
-            let roll = RoundConfig::default().controller.racket_roll_rad;
+            let roll = LoopScene::default().arm.racket_roll_rad;
             assert_eq!(c.r_rad[..3], rest[..3]);
             assert_eq!(c.r_rad[3], rest[3] + roll);
             assert_eq!(c.u_ff, [0.0; 4]);
@@ -150,7 +151,7 @@ fn replay_reproduces_the_outputs_exactly() {
 #[test]
 fn realtime_runner_runs_a_short_round_with_the_same_records() {
     // 0.3 s of wall-clock time; no timing assertions, only the bookkeeping and the log.
-    let parts = LoopComponents::new(RoundConfig::default()).unwrap();
+    let parts = LoopComponents::new(RoundConfig::default(), LoopScene::default()).unwrap();
     let mut plant = common::arm(9);
     let mut world = common::ball_world(9, 0);
     let run = lbic_runtime::run_round_realtime(
@@ -205,23 +206,23 @@ fn config_errors_name_the_field() {
         ..RoundConfig::default()
     };
     assert!(
-        LoopComponents::new(c)
+        LoopComponents::new(c, LoopScene::default())
             .unwrap_err()
             .to_string()
             .contains("max_duration_s")
     );
-    let mut c = RoundConfig::default();
-    c.controller.rest_q_rad[1] += 0.1;
+    let mut scene = LoopScene::default();
+    scene.arm.rest_q_rad[1] = 3.0;
     assert!(
-        LoopComponents::new(c)
+        LoopComponents::new(RoundConfig::default(), scene)
             .unwrap_err()
             .to_string()
-            .contains("rest_q_rad")
+            .contains("arm.rest_q_rad[1]")
     );
     let mut c = RoundConfig::default();
     c.rates.plan_hz = 0;
     assert!(
-        LoopComponents::new(c)
+        LoopComponents::new(c, LoopScene::default())
             .unwrap_err()
             .to_string()
             .contains("plan_hz")
@@ -229,7 +230,7 @@ fn config_errors_name_the_field() {
     let mut c = RoundConfig::default();
     c.planning.replan_dist_m = 0.0;
     assert!(
-        LoopComponents::new(c)
+        LoopComponents::new(c, LoopScene::default())
             .unwrap_err()
             .to_string()
             .contains("replan_dist_m")
@@ -237,4 +238,57 @@ fn config_errors_name_the_field() {
     let text = serde_json::to_string(&RoundConfig::default()).unwrap();
     let back: RoundConfig = serde_json::from_str(&text).unwrap();
     assert_eq!(back, RoundConfig::default());
+    // The world's fields are the scene's, not the configuration's.
+    for old in ["racket", "net_y_m"] {
+        let e = serde_json::from_str::<RoundConfig>(&format!("{{\"{old}\": 1}}"));
+        assert!(e.is_err(), "{old}");
+    }
+}
+
+#[test]
+fn every_component_reads_its_part_of_the_one_scene() {
+    // A scene with another rest posture, held roll, shoulder and flight: the controller
+    // holds the new rest and roll, the planner starts and ends there and plans for the new
+    // shoulder, the return aim and the hit selection use the new gravity, and the round's
+    // outcome judges returns at the new net.
+    let mut scene = LoopScene::default();
+    scene.arm.rest_q_rad[1] += 0.05;
+    scene.arm.racket_roll_rad = 0.12;
+    scene.arm.geometry.shoulder_in_world_m[2] = 1.25;
+    scene.flight.g_mps2 = 9.6;
+    scene.table.center_xy_m[1] = 1.6;
+    let parts = LoopComponents::new(RoundConfig::default(), scene).unwrap();
+    let plan_cfg = parts.planning.planner().config();
+    assert_eq!(
+        plan_cfg.rest_q_rad,
+        [
+            scene.arm.rest_q_rad[0],
+            scene.arm.rest_q_rad[1],
+            scene.arm.rest_q_rad[2]
+        ]
+    );
+    assert_eq!(plan_cfg.geometry, scene.arm.geometry);
+    assert_eq!(parts.planning.scene(), &scene);
+    assert_eq!(parts.scene.net_y_m(), 1.6);
+    let obs = lbic_runtime::messages::ObservationMsg {
+        t_ns: 0,
+        q_rad: scene.arm.rest_q_rad,
+    };
+    let cmd = parts.controller.step(
+        &mut Default::default(),
+        &obs,
+        &Default::default(),
+        &Default::default(),
+        0,
+    );
+    assert_eq!(cmd.r_rad[..3], scene.arm.rest_q_rad[..3]);
+    assert_eq!(cmd.r_rad[3], scene.arm.rest_q_rad[3] + 0.12);
+    // The late-hit roll rule reads the scene's gravity: k g dt.
+    let pred = lbic_runtime::messages::PredictionMsg {
+        t_apex_ns: 0,
+        ..Default::default()
+    };
+    let k = parts.planning.params().roll_per_fall_rad_s_per_m;
+    let extra = parts.planning.roll_extra(&pred, 100_000_000);
+    assert!((extra - k * 9.6 * 0.1).abs() < 1e-12, "{extra}");
 }

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use lbic_core::time::s_to_ns;
 use lbic_core::{Feedforward, TimeNs};
+use lbic_runtime::LoopScene;
 use lbic_runtime::messages::{Measurement, VisionWindow};
 use lbic_runtime::shm::{ShmError, ShmLayout, ShmName, ShmRegion, names};
 use lbic_runtime::world::{BallTruth, Landing, RacketHit, RacketSweep};
@@ -57,7 +58,7 @@ fn open_loop_region(path: &Path) -> ShmRegion {
 #[test]
 fn a_round_on_a_shared_region_matches_the_heap_round_and_stays_readable() {
     let (seed, index) = (3, 0);
-    let parts = LoopComponents::new(RoundConfig::default()).unwrap();
+    let parts = LoopComponents::new(RoundConfig::default(), LoopScene::default()).unwrap();
     let heap = run_round(
         &parts,
         &mut common::arm(seed),
@@ -193,7 +194,7 @@ fn an_external_vision_process_feeds_the_realtime_loop_through_its_own_mapping() 
     let dir = TempDir::new("external_vision");
     let path = dir.file("loop");
     let bus = Bus::create_shm(&path).unwrap();
-    let parts = LoopComponents::new(RoundConfig::default()).unwrap();
+    let parts = LoopComponents::new(RoundConfig::default(), LoopScene::default()).unwrap();
     let meas: Vec<_> = common::measurements(seed, index)
         .into_iter()
         .filter(|m| m.available_ns <= until_ns)

@@ -443,3 +443,53 @@ fn intercept_over_shared_memory_leaves_the_last_values_for_other_processes() {
     drop(region);
     let _ = std::fs::remove_file(&path);
 }
+
+#[test]
+fn intercept_plays_in_the_scene_given_and_refuses_a_bad_one_by_file_and_field() {
+    let dir = tmp("scene");
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[table]\nlength_m = -2.0\n").unwrap();
+    let out = dir.join("run");
+    let args = |scene: &Path| {
+        [
+            "intercept",
+            "--feedforward",
+            "inverse",
+            "--trials",
+            "1",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .map(String::from)
+    };
+    let o = lbic(&args(&bad).iter().map(String::as_str).collect::<Vec<_>>());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("bad.toml") && err.contains("table.length_m"),
+        "{err}"
+    );
+    assert!(
+        !out.join("config.json").exists(),
+        "nothing written for a bad scene"
+    );
+    // A scene with the net moved 10 cm towards the opponent and another held roll: the run
+    // records it (scene.toml and config.json) and its outcome judges returns at that net.
+    let good = dir.join("good.toml");
+    std::fs::write(
+        &good,
+        "[arm]\nracket_roll_rad = 0.06\n[table]\ncenter_xy_m = [0.4, 1.67]\n",
+    )
+    .unwrap();
+    let o = lbic(&args(&good).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let written = std::fs::read_to_string(out.join("scene.toml")).unwrap();
+    assert!(written.contains("racket_roll_rad = 0.06"), "{written}");
+    let cfg = json(&out.join("config.json"));
+    assert_eq!(cfg["scene"]["table"]["center_xy_m"][1], 1.67);
+    assert_eq!(cfg["ball_world"]["truth"]["table"]["center_xy_m"][1], 1.67);
+    let _ = std::fs::remove_dir_all(&dir);
+}

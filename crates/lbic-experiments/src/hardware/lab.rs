@@ -25,12 +25,13 @@ use lbic_hw::tennicam::{Frame, FrameTransform};
 use lbic_hw::tennicam_net::{TennicamPublisher, unix_ns};
 use lbic_hw::{Emulator, EmulatorOptions, EmulatorReport, Faults, RobotConfig};
 use lbic_runtime::world::RacketSweep;
-use lbic_runtime::{BallWorld, ContactBallWorld, RoundConfig};
+use lbic_runtime::{BallWorld, ContactBallWorld};
 use lbic_sim::ballworld::BallWorldParams;
 use rand::RngExt;
 use serde::Serialize;
 
-use crate::intercept::{LauncherKind, ball_world, launcher};
+use crate::intercept::{LauncherKind, ball_world};
+use crate::scene::Scene;
 
 /// Vision frame rate, Hz.
 const FRAME_HZ: f64 = 180.0;
@@ -99,20 +100,18 @@ impl LabWorld {
         shot_rest_s: f64,
         publisher: Option<TennicamPublisher>,
     ) -> Result<Self> {
-        let round = RoundConfig::default();
-        let params = BallWorldParams {
-            launcher: launcher(launcher_kind),
-            ..BallWorldParams::default()
-        };
+        // The emulated lab is the default scene (its launcher with the setting applied).
+        let scene = crate::intercept::scene_with_launcher(&Scene::default(), launcher_kind);
+        let params = scene.ball_world(&BallWorldParams::default());
         params.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
         if !(shot_rest_s.is_finite() && shot_rest_s >= 0.0) {
             anyhow::bail!("--shot-rest-s must be finite and >= 0, got {shot_rest_s}");
         }
         Ok(Self {
             arm: crate::sim_plant(seed)?,
-            geometry: round.geometry(),
-            racket: round.racket,
-            net_y_m: round.net_y_m,
+            geometry: scene.arm.geometry,
+            racket: scene.arm.racket,
+            net_y_m: scene.for_loop().net_y_m(),
             params,
             ball_seed: derive_seed(seed, "ball-world"),
             next_ball: 0,

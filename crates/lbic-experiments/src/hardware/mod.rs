@@ -153,6 +153,20 @@ pub fn open_plant(
     }
 }
 
+/// [`open_plant`] with the simulated plant in the arm of a scene (its rest posture and
+/// joint ranges, [`crate::plant::make_plant_in`]); a robot is its own arm.
+pub fn open_plant_in(
+    kind: PlantKind,
+    robot: Option<&RobotSpec>,
+    seed: u64,
+    arm: &lbic_arm::ArmScene,
+) -> Result<Box<dyn Plant + Send>> {
+    match robot {
+        Some(r) => r.connect(),
+        None => crate::plant::make_plant_in(kind, seed, arm),
+    }
+}
+
 /// The driver, reporting its run when it ends (shutdown or drop).
 struct ReportingDriver {
     driver: Option<Pamy2Driver>,

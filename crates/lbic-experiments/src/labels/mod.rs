@@ -19,7 +19,9 @@ use anyhow::{Context, Result, anyhow};
 use lbic_arm::ArmGeometry;
 use lbic_control::{Ilc, IlcConfig, IlcOutcome, TransferFunction};
 use lbic_core::Plant;
-use lbic_plan::{PlanConfig, SamplerConfig};
+use lbic_plan::{PlanConfig, PlanTuning, SamplerConfig};
+
+use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
 
 use references::LabelReference;
@@ -40,8 +42,11 @@ pub struct LabelConfig {
     pub seed: u64,
     /// The ILC (default Table 1, 30 iterations).
     pub ilc: IlcConfig,
-    /// The planner of the references.
-    pub plan: PlanConfig,
+    /// The planner's settings for the references (its arm is the scene's).
+    pub plan: PlanTuning,
+    /// The world: the arm the references are planned for, and the table, flight model and
+    /// launcher of the launcher and online sources.
+    pub scene: Scene,
     /// The sampler of interceptions (default jitter 0.02 m and 0.02 s around the recorded
     /// interceptions, so that no two references coincide).
     pub sampler: SamplerConfig,
@@ -83,7 +88,8 @@ impl Default for LabelConfig {
             train_fraction: 30.0 / 43.0,
             seed: 0,
             ilc: IlcConfig::default(),
-            plan: PlanConfig::default(),
+            plan: PlanTuning::default(),
+            scene: Scene::default(),
             sampler: SamplerConfig {
                 jitter_pos_m: 0.02,
                 jitter_t_s: 0.02,
@@ -96,6 +102,11 @@ impl Default for LabelConfig {
 }
 
 impl LabelConfig {
+    /// The planner of the references: the settings `plan` for the scene's arm.
+    pub fn plan_config(&self) -> PlanConfig {
+        PlanConfig::for_arm(&self.plan, &self.scene.arm)
+    }
+
     /// Checks the fields (and the nested configs); errors name the field.
     pub fn validate(&self) -> Result<()> {
         if !(1..=MAX_REFERENCES).contains(&self.references) {
@@ -111,7 +122,8 @@ impl LabelConfig {
             ));
         }
         self.ilc.validate().context("label config `ilc`")?;
-        self.plan
+        self.scene.validate().context("label config `scene`")?;
+        self.plan_config()
             .validate()
             .map_err(|e| anyhow!("label config `plan`: {e}"))?;
         self.sampler
@@ -196,7 +208,7 @@ pub fn run_reference(
             })
         })
         .with_context(|| format!("running the ILC on reference {}", r.index))?;
-    let geom = cfg.plan.geometry;
+    let geom = cfg.scene.arm.geometry;
     let ee: Vec<f64> = run
         .iterations
         .iter()

@@ -23,8 +23,8 @@ use anyhow::{Context, Result, bail};
 use lbic_arm::cylinder::world_from_cylinder;
 use lbic_core::time::{ns_to_s, s_to_ns};
 use lbic_plan::{
-    Interception, InterceptionSet, PlanConfig, Planner, ReferenceSampler, SamplerConfig, Split,
-    load_pamy1_interceptions,
+    Interception, InterceptionSet, PlanConfig, PlanTuning, Planner, ReferenceSampler,
+    SamplerConfig, Split, load_pamy1_interceptions,
 };
 use lbic_runtime::messages::PredictionMsg;
 use lbic_runtime::{PlanningComponent, PlanningParams};
@@ -33,6 +33,7 @@ use rand::RngExt;
 use serde::Serialize;
 
 use super::{LabelConfig, ReferenceSource};
+use crate::scene::Scene;
 
 /// Which split a reference belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -291,19 +292,24 @@ fn draw_per_split(
 /// `first_plan_s` after the launch (`T1 = t_hit - first_plan_s`), as the online first
 /// plan does. Balls whose plan fails (out of reach, joint range) are skipped.
 pub fn launcher_references(
-    plan: &PlanConfig,
+    plan: &PlanTuning,
+    scene: &Scene,
     n: usize,
     n_train: usize,
     seed: u64,
     first_plan_s: f64,
 ) -> Result<(Vec<LabelReference>, ReferenceOrigin)> {
-    let planner = Planner::new(*plan).context("invalid plan configuration")?;
-    let planning = PlanningComponent::new(PlanningParams {
-        plan: *plan,
-        ..PlanningParams::default()
-    })
+    let planner = Planner::new(PlanConfig::for_arm(plan, &scene.arm))
+        .context("invalid plan configuration")?;
+    let planning = PlanningComponent::new(
+        PlanningParams {
+            plan: *plan,
+            ..PlanningParams::default()
+        },
+        &scene.for_loop(),
+    )
     .context("planning parameters of the launcher references")?;
-    let balls = BallWorldParams::default();
+    let balls = scene.ball_world(&BallWorldParams::default());
     let (out, tried) = draw_per_split(
         n,
         n_train,
@@ -346,7 +352,7 @@ pub fn references_for(
 ) -> Result<(Vec<LabelReference>, ReferenceOrigin)> {
     match cfg.source {
         ReferenceSource::Recorded => sample_references(
-            &cfg.plan,
+            &cfg.plan_config(),
             &cfg.sampler,
             cfg.references,
             cfg.n_train(),
@@ -355,14 +361,19 @@ pub fn references_for(
         ),
         ReferenceSource::Launcher => launcher_references(
             &cfg.plan,
+            &cfg.scene,
             cfg.references,
             cfg.n_train(),
             cfg.seed,
             cfg.launcher_first_plan_s,
         ),
-        ReferenceSource::Online => {
-            online_references(&cfg.plan, cfg.references, cfg.n_train(), cfg.seed)
-        }
+        ReferenceSource::Online => online_references(
+            &cfg.plan,
+            &cfg.scene,
+            cfg.references,
+            cfg.n_train(),
+            cfg.seed,
+        ),
     }
 }
 
@@ -379,17 +390,18 @@ const ONLINE_TRIES_PER_REFERENCE: usize = 5;
 /// round's final stitched reference from its origin `t0`, and the interception its last
 /// target (`T1 = t_hit - t0`).
 pub fn online_references(
-    plan: &PlanConfig,
+    plan: &PlanTuning,
+    scene: &Scene,
     n: usize,
     n_train: usize,
     seed: u64,
 ) -> Result<(Vec<LabelReference>, ReferenceOrigin)> {
     let mut round = lbic_runtime::RoundConfig::default();
     round.planning.plan = *plan;
-    let parts = lbic_runtime::LoopComponents::new(round)
+    let parts = lbic_runtime::LoopComponents::new(round, scene.for_loop())
         .map_err(|e| anyhow::anyhow!("round configuration: {e}"))?;
-    let balls = BallWorldParams::default();
-    let rest = plan.rest_q_rad;
+    let balls = scene.ball_world(&BallWorldParams::default());
+    let rest = scene.arm.rest_q3_rad();
     let (out, tried) = draw_per_split(
         n,
         n_train,
@@ -401,9 +413,10 @@ pub fn online_references(
             if !playable {
                 return Ok(None);
             }
-            let mut plant = crate::plant::make_plant(
+            let mut plant = crate::plant::make_plant_in(
                 crate::plant::PlantKind::Sim,
                 lbic_core::derive_seed(master, &format!("arm{ball}")),
+                &scene.arm,
             )?;
             let log = lbic_runtime::run_round(
                 &parts,

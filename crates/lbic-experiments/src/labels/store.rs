@@ -578,7 +578,7 @@ pub fn write_synthetic(dir: &Path, seed: u64) -> Result<()> {
     };
     let csv = lbic_core::data::shared_data_file("pamy1_interceptions.csv");
     let (refs, origin) = crate::labels::references::sample_references(
-        &cfg.plan,
+        &cfg.plan_config(),
         &cfg.sampler,
         cfg.references,
         cfg.n_train(),

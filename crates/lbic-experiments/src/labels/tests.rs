@@ -50,8 +50,15 @@ fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
 #[test]
 fn resume_after_a_killed_run_gives_the_same_data_set() {
     let cfg = small_config();
-    let (refs, origin) =
-        sample_references(&cfg.plan, &cfg.sampler, 3, cfg.n_train(), cfg.seed, None).unwrap();
+    let (refs, origin) = sample_references(
+        &cfg.plan_config(),
+        &cfg.sampler,
+        3,
+        cfg.n_train(),
+        cfg.seed,
+        None,
+    )
+    .unwrap();
     assert_eq!(origin.source, "built-in");
     assert_eq!(refs.len(), 3);
     let models = presets::set_a().to_vec();
@@ -145,8 +152,15 @@ fn recorded_interceptions_give_the_authors_split() {
         return;
     }
     let cfg = LabelConfig::default();
-    let (refs, origin) =
-        sample_references(&cfg.plan, &cfg.sampler, 43, cfg.n_train(), 0, Some(path)).unwrap();
+    let (refs, origin) = sample_references(
+        &cfg.plan_config(),
+        &cfg.sampler,
+        43,
+        cfg.n_train(),
+        0,
+        Some(path),
+    )
+    .unwrap();
     assert_eq!(origin.source, "recorded");
     assert_eq!(
         refs.iter()
@@ -192,8 +206,9 @@ fn launcher_references_lie_on_the_true_flights_inside_the_window() {
     use crate::labels::references::{LabelSplit, launcher_interception, launcher_references};
     use lbic_runtime::{PlanningComponent, PlanningParams};
     use lbic_sim::ballworld::{BallWorldParams, simulate_truth};
-    let plan = lbic_plan::PlanConfig::default();
-    let (refs, origin) = launcher_references(&plan, 6, 4, 3, 0.1).unwrap();
+    let plan = lbic_plan::PlanTuning::default();
+    let scene = crate::Scene::default();
+    let (refs, origin) = launcher_references(&plan, &scene, 6, 4, 3, 0.1).unwrap();
     assert_eq!(origin.source, "launcher");
     assert_eq!(refs.len(), 6);
     let splits: Vec<_> = refs.iter().map(|r| r.split).collect();
@@ -201,11 +216,11 @@ fn launcher_references_lie_on_the_true_flights_inside_the_window() {
         splits.iter().filter(|s| **s == LabelSplit::Train).count(),
         4
     );
-    let (again, _) = launcher_references(&plan, 6, 4, 3, 0.1).unwrap();
+    let (again, _) = launcher_references(&plan, &scene, 6, 4, 3, 0.1).unwrap();
     assert_eq!(refs, again);
-    let planning = PlanningComponent::new(PlanningParams::default()).unwrap();
+    let planning = PlanningComponent::new(PlanningParams::default(), &scene.for_loop()).unwrap();
     let [lo, hi] = planning.params().q0_window_rad;
-    let s = plan.geometry.shoulder_in_world_m;
+    let s = scene.arm.geometry.shoulder_in_world_m;
     let balls = BallWorldParams::default();
     for r in &refs {
         let master = lbic_core::derive_seed(3, &format!("labels-launcher-{}", r.split.as_str()));
@@ -247,17 +262,18 @@ fn launcher_references_lie_on_the_true_flights_inside_the_window() {
 #[test]
 fn online_references_pass_through_their_interceptions() {
     use crate::labels::references::{LabelSplit, online_references};
-    let plan = lbic_plan::PlanConfig::default();
-    let (refs, origin) = online_references(&plan, 3, 2, 5).unwrap();
+    let plan = lbic_plan::PlanTuning::default();
+    let scene = crate::Scene::default();
+    let (refs, origin) = online_references(&plan, &scene, 3, 2, 5).unwrap();
     assert_eq!(origin.source, "online");
     assert_eq!(refs.len(), 3);
     assert_eq!(
         refs.iter().filter(|r| r.split == LabelSplit::Train).count(),
         2
     );
-    let (again, _) = online_references(&plan, 3, 2, 5).unwrap();
+    let (again, _) = online_references(&plan, &scene, 3, 2, 5).unwrap();
     assert_eq!(refs, again);
-    let geom = plan.geometry;
+    let geom = scene.arm.geometry;
     for r in &refs {
         let q = r.t_s.len();
         assert!((0..3).all(|d| r.y_des[d][0].abs() < 1e-3), "starts at rest");

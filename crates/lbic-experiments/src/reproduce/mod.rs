@@ -54,6 +54,10 @@ pub struct ReproduceOptions {
     pub rl_baseline: Option<PathBuf>,
     /// Episodes in the baseline's rolling rates.
     pub rl_window: usize,
+    /// The world of the labels, the policy's online validation and the interception
+    /// trials (written to DIR/scene.toml). The identification and the evaluation run on
+    /// the default simulated arm.
+    pub scene: crate::scene::Scene,
 }
 
 impl ReproduceOptions {
@@ -70,6 +74,7 @@ impl ReproduceOptions {
             fresh: false,
             rl_baseline: None,
             rl_window: crate::baseline::DEFAULT_WINDOW,
+            scene: crate::scene::Scene::default(),
         }
     }
 }
@@ -127,6 +132,9 @@ pub struct ReproduceSettings {
     /// Robot-time protocol (absent in folders written before it existed: the paper's).
     #[serde(default)]
     pub protocol: Protocol,
+    /// The scene (absent in folders written before it existed: the default scene).
+    #[serde(default)]
+    pub scene: crate::scene::Scene,
 }
 
 /// What `stages.json` records.
@@ -277,7 +285,10 @@ fn run_stage(
                     references: o.quick.then_some(6),
                     iterations: o.quick.then_some(6),
                     source: Some(o.source),
-                    labels: o.protocol.labels(),
+                    labels: crate::labels::LabelConfig {
+                        scene: o.scene,
+                        ..o.protocol.labels()
+                    },
                     ..IlcOptions::new(&dir, PlantKind::Sim, nominal, o.seed)
                 },
                 reporter,
@@ -308,6 +319,7 @@ fn run_stage(
             let r = run_intercept(
                 &InterceptOptions {
                     realtime,
+                    scene: o.scene,
                     ..InterceptOptions::new(out.join("policy"), trials, &dir, o.seed)
                 },
                 reporter,
@@ -356,6 +368,7 @@ fn policy_stage(out: &Path, o: &ReproduceSettings, reporter: &dyn Reporter) -> R
         let r = run_intercept(
             &InterceptOptions {
                 fresh: true,
+                scene: o.scene,
                 ..InterceptOptions::new(&cand, SELECTION_TRIALS, &val_dir, seed)
             },
             reporter,
@@ -434,7 +447,9 @@ pub fn settings(opts: &ReproduceOptions) -> Result<ReproduceSettings> {
             .unwrap_or(if opts.quick { 1 } else { 5 }),
         source: opts.source,
         protocol: opts.protocol,
+        scene: opts.scene,
     };
+    s.scene.validate()?;
     if s.trials == 0 {
         bail!("--trials must be at least 1");
     }
@@ -474,6 +489,7 @@ pub fn run_reproduce(opts: &ReproduceOptions, reporter: &dyn Reporter) -> Result
         }
     }
     log.settings = Some(o.clone());
+    o.scene.write_beside(out)?;
     for (k, stage) in Stage::ALL.into_iter().enumerate() {
         let name = stage.name();
         if log.done.iter().any(|(s, _)| s == name) {

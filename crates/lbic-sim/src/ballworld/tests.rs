@@ -136,7 +136,7 @@ fn predict_until(
         ekf.update(&mut st, m.t_s, m.p_m);
     }
     let pred = lbic_ball::predict_apex(
-        &ekf.params().model,
+        ekf.model(),
         &st.x,
         &st.p,
         st.t_s,
@@ -150,7 +150,11 @@ fn predict_until(
 #[test]
 fn ekf_on_simulated_vision_predicts_the_true_apex() {
     let params = BallWorldParams::default();
-    let ekf = lbic_ball::Ekf::new(lbic_ball::EkfParams::default()).unwrap();
+    let ekf = lbic_ball::Ekf::new(
+        lbic_ball::EkfParams::default(),
+        lbic_ball::BallModel::default(),
+    )
+    .unwrap();
     let mut errs = [Vec::new(), Vec::new()];
     let (mut outliers_made, mut outliers_rejected, mut bad_accepted) = (0, 0, 0);
     for i in 0..12 {
@@ -270,7 +274,11 @@ fn default_filter_is_conservative_on_the_simulated_world() {
     // filter's model; FACTS' Q and R (1 cm) are loose, so the normalised errors
     // must come out below their expected values (6 and 3), never far above.
     let params = BallWorldParams::default();
-    let ekf = lbic_ball::Ekf::new(lbic_ball::EkfParams::default()).unwrap();
+    let ekf = lbic_ball::Ekf::new(
+        lbic_ball::EkfParams::default(),
+        lbic_ball::BallModel::default(),
+    )
+    .unwrap();
     let (mut nees_sum, mut nis_sum, mut n) = (0.0, 0.0, 0usize);
     for i in 0..8 {
         let ball = simulate_ball(&params, 21, i, None).unwrap();

@@ -70,10 +70,16 @@ pub struct InterceptArgs {
     #[arg(long)]
     pub fresh: bool,
     /// Loop configuration as TOML (fields of `RoundConfig`: rates, predictor, planning,
-    /// controller, racket, max_duration_s, net_y_m; missing ones take the defaults), e.g.
-    /// `[controller]\nracket_roll_rad = 0.05` or `[planning.plan]\nv_hit_mps = 4.0`.
+    /// controller, max_duration_s; missing ones take the defaults), e.g.
+    /// `[planning.plan]\nv_hit_mps = 4.0` or `[controller.pid]...`. The world (arm, racket
+    /// and its held roll, table, flight model, launcher) is --scene.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// The scene as TOML (sections arm, table, flight, launcher; missing ones take the
+    /// defaults), e.g. `[arm]\nracket_roll_rad = 0.05`; see docs/scene.md. Written to
+    /// DIR/scene.toml. --launcher spread replaces its launcher.
+    #[arg(long, value_name = "FILE")]
+    pub scene: Option<PathBuf>,
     /// Run the loop's latest-value slots in the shared-memory file /dev/shm/NAME (NAME a
     /// plain name of letters, digits, `.`, `_`, `-`; re-created for every trial), so that
     /// another process can watch or feed the loop: it opens the file with
@@ -115,6 +121,7 @@ impl InterceptArgs {
             fig_trial: self.fig_trial,
             fresh: self.fresh,
             round,
+            scene: super::scene_arg(self.scene.as_deref())?,
             shm: self.shm.clone(),
             shm_keep: self.shm_keep,
             robot: self.robot.spec(self.vision.as_deref())?,
@@ -124,20 +131,13 @@ impl InterceptArgs {
 
 /// Fig. 9 of every trial, Fig. 7 and Fig. 8 of the round kept.
 pub fn figures(out: &Path, r: &InterceptOutcome) -> Result<()> {
-    let round_cfg = &r.config.round;
-    let geom = round_cfg.geometry();
-    let rest = round_cfg.controller.rest_q_rad;
+    let scene = &r.config.scene;
+    let geom = scene.arm.geometry;
+    let rest = scene.arm.rest_q_rad;
     fig9(&out.join("fig9_distance_errors.png"), &r.rows)?;
     if let Some((k, log)) = &r.fig_log {
         fig7(&out.join("fig7_joint_tracking.png"), *k, log, &rest)?;
-        fig8(
-            &out.join("fig8_round.png"),
-            *k,
-            log,
-            &geom,
-            &rest,
-            round_cfg,
-        )?;
+        fig8(&out.join("fig8_round.png"), *k, log, &geom, &rest, scene)?;
     }
     Ok(())
 }
@@ -258,7 +258,7 @@ fn fig8(
     log: &RoundLog,
     geom: &ArmGeometry,
     rest: &[f64; 4],
-    cfg: &RoundConfig,
+    scene: &lbic_experiments::Scene,
 ) -> Result<()> {
     let t_hit_ns = log.outcome.hit.map(|h| h.t_ns);
     let (mut before, mut after): (Vec<[f64; 3]>, Vec<[f64; 3]>) = (Vec::new(), Vec::new());
@@ -323,9 +323,18 @@ fn fig8(
                 3,
             ));
         }
+        let tg = &scene.table;
+        let (x0, x1) = (
+            tg.center_xy_m[0] - 0.5 * tg.width_m,
+            tg.center_xy_m[0] + 0.5 * tg.width_m,
+        );
+        let (y0, y1) = (
+            tg.center_xy_m[1] - 0.5 * tg.length_m,
+            tg.center_xy_m[1] + 0.5 * tg.length_m,
+        );
+        let net_y = tg.center_xy_m[1];
         if table {
-            // table outline (x 0.4 -+ 0.7625, y 0.2 .. 2.94) and the net line
-            let (x0, x1, y0, y1) = (0.4 - 0.7625, 0.4 + 0.7625, 0.2, 2.94);
+            // the scene's table outline and the net line
             series.push(Series::new(
                 "table",
                 &[x0, x1, x1, x0, x0],
@@ -336,15 +345,15 @@ fn fig8(
             series.push(Series::new(
                 "net",
                 &[x0, x1],
-                &[cfg.net_y_m, cfg.net_y_m],
+                &[net_y, net_y],
                 Style::Dashed,
                 4,
             ));
         } else {
             series.push(Series::new(
                 "table top",
-                &[0.2, 2.94],
-                &[0.775, 0.775],
+                &[y0, y1],
+                &[tg.top_z_m, tg.top_z_m],
                 Style::Line,
                 4,
             ));

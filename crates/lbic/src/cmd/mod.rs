@@ -44,3 +44,12 @@ pub fn under_lock<T>(dir: &Path, draw: impl FnOnce() -> Result<T>) -> Result<T> 
         .with_context(|| format!("drawing the figures into {}", dir.display()))?;
     draw()
 }
+
+/// The scene of a `--scene FILE` option: the file's, validated (the error names the file
+/// and the field), or the default scene without one.
+pub fn scene_arg(path: Option<&Path>) -> Result<lbic_experiments::Scene> {
+    match path {
+        Some(p) => lbic_experiments::Scene::load(p),
+        None => Ok(lbic_experiments::Scene::default()),
+    }
+}

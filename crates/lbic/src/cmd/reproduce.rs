@@ -77,6 +77,11 @@ pub struct ReproduceArgs {
     /// Episodes in the baseline's rolling hit and return rates.
     #[arg(long, default_value_t = lbic_experiments::baseline::DEFAULT_WINDOW, value_parser = clap::value_parser!(usize))]
     pub rl_window: usize,
+    /// The scene as TOML (arm, racket, table and net, flight model, launcher; missing
+    /// fields take the defaults; docs/scene.md) of the labels, the policy's online
+    /// validation and the interception trials. Written to DIR/scene.toml.
+    #[arg(long, value_name = "FILE")]
+    pub scene: Option<PathBuf>,
 }
 
 /// Runs `lbic reproduce`.
@@ -92,6 +97,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         fresh: args.fresh,
         rl_baseline: args.rl_baseline.clone(),
         rl_window: args.rl_window,
+        scene: super::scene_arg(args.scene.as_deref())?,
     };
     let r = run_reproduce(&opts, &Bars::new())?;
     let metrics = &r.metrics;
