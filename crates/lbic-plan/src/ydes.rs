@@ -431,6 +431,11 @@ pub struct SamplerConfig {
     pub jitter_t_s: f64,
     /// Draws per requested reference before giving up (jittered draws may be unreachable).
     pub max_attempts: usize,
+    /// Draw the pool's interceptions with replacement (the earlier default: one run held
+    /// only 18 distinct training interceptions of 30 references). `false` (the default):
+    /// without replacement, each interception once per pass through a seeded permutation
+    /// of the pool, as the paper uses each recorded trajectory once.
+    pub with_replacement: bool,
 }
 
 impl Default for SamplerConfig {
@@ -439,6 +444,7 @@ impl Default for SamplerConfig {
             jitter_pos_m: 0.0,
             jitter_t_s: 0.0,
             max_attempts: 100,
+            with_replacement: false,
         }
     }
 }
@@ -504,21 +510,35 @@ impl ReferenceSampler {
         &self.pool
     }
 
-    /// Draws `n` references: uniform draws with replacement from the pool, jittered as
-    /// configured, each planned; a draw whose plan fails is redrawn (up to
-    /// `max_attempts` per reference, then the last planning error is returned).
-    /// Deterministic for a given RNG state.
+    /// Draws `n` references, jittered as configured, each planned. With replacement:
+    /// uniform draws from the pool, a draw whose plan fails redrawn (up to `max_attempts`
+    /// per reference, then the last planning error is returned). Without: the pool's
+    /// interceptions in the order of a seeded permutation (Fisher-Yates), a new permutation
+    /// after each full pass, so that `n <= pool.len()` references come from `n` distinct
+    /// interceptions; a jittered draw whose plan fails is drawn again from the same
+    /// interception, and after `max_attempts` the interception is passed over for the
+    /// next. Deterministic for a given RNG state.
     pub fn sample<R: Rng + ?Sized>(
         &self,
         rng: &mut R,
         n: usize,
     ) -> Result<Vec<SampledReference>, PlanError> {
         let mut out = Vec::with_capacity(n);
-        for _ in 0..n {
+        let mut order: Vec<usize> = Vec::new();
+        let mut passed_over = 0usize;
+        while out.len() < n {
+            if !self.cfg.with_replacement && order.is_empty() {
+                order = (0..self.pool.len()).collect();
+                for k in (1..order.len()).rev() {
+                    order.swap(k, rng.random_range(0..=k));
+                }
+                order.reverse();
+            }
+            let fixed = (!self.cfg.with_replacement).then(|| order.pop()).flatten();
             let mut last_err = None;
             let mut done = false;
             for _ in 0..self.cfg.max_attempts {
-                let i = rng.random_range(0..self.pool.len());
+                let i = fixed.unwrap_or_else(|| rng.random_range(0..self.pool.len()));
                 let mut c = self.pool[i];
                 if self.cfg.jitter_pos_m > 0.0 {
                     for v in c.point_world_m.iter_mut() {
@@ -543,7 +563,13 @@ impl ReferenceSampler {
                     Err(e) => last_err = Some(e),
                 }
             }
-            if !done {
+            if done {
+                continue;
+            }
+            passed_over += 1;
+            // With replacement every reference may try the whole pool; without, give up
+            // once a whole pass's worth of interceptions has been passed over.
+            if self.cfg.with_replacement || passed_over >= self.pool.len() {
                 return Err(last_err.unwrap_or(PlanError::invalid(
                     "max_attempts",
                     self.cfg.max_attempts as f64,
@@ -680,6 +706,64 @@ mod tests {
         assert_eq!(set.reachable.len(), 1, "{set:?}");
         assert_eq!(set.source_index, vec![0]);
         assert_eq!((set.unreachable, set.no_interception), (1, 1));
+    }
+
+    #[test]
+    fn without_replacement_each_interception_is_drawn_once_per_pass() {
+        let planner = Planner::new(PlanConfig::default()).unwrap();
+        let pool: Vec<Interception> = (0..7)
+            .map(|k| Interception {
+                point_world_m: [0.6 + 0.01 * k as f64, -0.1 + 0.03 * k as f64, 1.06],
+                t_hit_s: 0.9,
+            })
+            .collect();
+        let cfg = SamplerConfig {
+            jitter_pos_m: 0.005,
+            jitter_t_s: 0.005,
+            ..SamplerConfig::default()
+        };
+        let s = ReferenceSampler::new(planner.clone(), pool.clone(), cfg).unwrap();
+        let mut rng = lbic_core::rng_for(3, "sampler-test");
+        let drawn = s.sample(&mut rng, 7).unwrap();
+        let mut idx: Vec<usize> = drawn.iter().map(|r| r.pool_index).collect();
+        assert_ne!(
+            idx,
+            (0..7).collect::<Vec<_>>(),
+            "a permutation, not the pool's order"
+        );
+        idx.sort_unstable();
+        assert_eq!(idx, (0..7).collect::<Vec<_>>(), "each interception once");
+        // 17 draws: two full passes and 3 of a third, no interception more than 3 times.
+        let mut rng = lbic_core::rng_for(4, "sampler-test");
+        let many = s.sample(&mut rng, 17).unwrap();
+        let count = |i: usize| many.iter().filter(|r| r.pool_index == i).count();
+        assert!((0..7).all(|i| (2..=3).contains(&count(i))));
+        for pass in many[..14].chunks(7) {
+            let mut p: Vec<usize> = pass.iter().map(|r| r.pool_index).collect();
+            p.sort_unstable();
+            assert_eq!(p, (0..7).collect::<Vec<_>>());
+        }
+        // With replacement (the earlier sampler) 7 draws from 7 repeat one almost surely:
+        // with this seed they do.
+        let with = ReferenceSampler::new(
+            planner,
+            pool,
+            SamplerConfig {
+                with_replacement: true,
+                ..cfg
+            },
+        )
+        .unwrap();
+        let mut rng = lbic_core::rng_for(3, "sampler-test");
+        let mut w: Vec<usize> = with
+            .sample(&mut rng, 7)
+            .unwrap()
+            .iter()
+            .map(|r| r.pool_index)
+            .collect();
+        w.sort_unstable();
+        w.dedup();
+        assert!(w.len() < 7, "{w:?}");
     }
 
     #[test]
