@@ -86,6 +86,24 @@ pub struct ReferenceOrigin {
     /// Training / validation pools: reachable interceptions (recorded, built-in), or the
     /// balls tried to make the references (launcher, online).
     pub pool_sizes: [usize; 2],
+    /// Distinct interceptions of the pool among the training / validation references
+    /// (recorded, built-in: without replacement, all of them while the split's count is
+    /// at most its pool; launcher, online: one ball each, all distinct).
+    pub distinct: [usize; 2],
+}
+
+/// Distinct pool interceptions among the references of each split (training, validation).
+pub fn distinct_per_split(refs: &[LabelReference]) -> [usize; 2] {
+    [LabelSplit::Train, LabelSplit::Validation].map(|split| {
+        let mut idx: Vec<usize> = refs
+            .iter()
+            .filter(|r| r.split == split)
+            .map(|r| r.pool_index)
+            .collect();
+        idx.sort_unstable();
+        idx.dedup();
+        idx.len()
+    })
 }
 
 fn lift(
@@ -157,6 +175,7 @@ pub fn sample_references(
                 source: "recorded".into(),
                 file: Some(path.display().to_string()),
                 pool_sizes: [t.len(), v.len()],
+                distinct: [0; 2],
             };
             (t, v, o)
         }
@@ -166,6 +185,7 @@ pub fn sample_references(
                 source: "built-in".into(),
                 file: None,
                 pool_sizes: [pool.len(), pool.len()],
+                distinct: [0; 2],
             };
             (pool.clone(), pool, o)
         }
@@ -340,6 +360,7 @@ pub fn launcher_references(
         source: "launcher".into(),
         file: None,
         pool_sizes: tried,
+        distinct: [0; 2],
     };
     Ok((out, origin))
 }
@@ -347,6 +368,15 @@ pub fn launcher_references(
 /// The references of a label configuration: [`sample_references`] for
 /// `ReferenceSource::Recorded`, [`launcher_references`] for `ReferenceSource::Launcher`.
 pub fn references_for(
+    cfg: &LabelConfig,
+    recorded_csv: Option<&Path>,
+) -> Result<(Vec<LabelReference>, ReferenceOrigin)> {
+    let (refs, mut origin) = references_by_source(cfg, recorded_csv)?;
+    origin.distinct = distinct_per_split(&refs);
+    Ok((refs, origin))
+}
+
+fn references_by_source(
     cfg: &LabelConfig,
     recorded_csv: Option<&Path>,
 ) -> Result<(Vec<LabelReference>, ReferenceOrigin)> {
@@ -461,6 +491,7 @@ pub fn online_references(
         source: "online".into(),
         file: None,
         pool_sizes: tried,
+        distinct: [0; 2],
     };
     Ok((out, origin))
 }

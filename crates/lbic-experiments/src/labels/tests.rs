@@ -169,6 +169,13 @@ fn recorded_interceptions_give_the_authors_split() {
         30
     );
     assert_eq!(refs.len(), 43);
+    // Drawn without replacement: each reachable recorded interception of a split once, as
+    // many as the split's pool holds (the earlier bootstrap held 18 of 30 in one run).
+    let d = references::distinct_per_split(&refs);
+    assert_eq!(
+        d,
+        [30.min(origin.pool_sizes[0]), 13.min(origin.pool_sizes[1])]
+    );
     for r in &refs {
         // Lifted: starts one sample after rest, q = 255..268 samples.
         assert!((250..=275).contains(&r.t_s.len()), "q = {}", r.t_s.len());
