@@ -28,12 +28,14 @@ pub mod error;
 pub mod evaluate;
 pub mod flight;
 pub mod impact_fit;
+pub mod launch;
 pub mod model;
 pub mod offline;
 pub mod params;
 pub mod predict;
 pub mod segment;
 pub mod spin;
+pub mod spin_online;
 
 pub use data::{Trajectory, load_dir, load_trajectory};
 pub use ekf::{Ekf, EkfParams, EkfState, UpdateOutcome};

@@ -421,6 +421,7 @@ fn gauss_newton(
     free: &[bool; NP],
     basis: &nalgebra::Matrix3<f64>,
     opts: &SpinFitOptions,
+    max_iter: usize,
 ) -> Option<Params> {
     let mut x = x0;
     let n = ts.len();
@@ -438,7 +439,7 @@ fn gauss_newton(
     };
     let mut c = cost(&x, &mut base);
     let mut mu = 1e-6;
-    for _ in 0..12 {
+    for _ in 0..max_iter {
         positions_back(&x, basis, ts, opts.g_mps2, &mut base);
         let mut jtj = SMatrix::<f64, NP, NP>::zeros();
         let mut jtr = Params::zeros();
@@ -522,6 +523,100 @@ fn gauss_newton(
     Some(x)
 }
 
+/// Gauss-Newton iterations of a fit from scratch (per stage).
+const FULL_ITERS: usize = 12;
+
+/// Spin basis: across the horizontal heading of the chord, vertical, along the heading
+/// (identity when the spin is free about every axis or the chord is vertical).
+fn spin_basis(zs: &[Vector3<f64>], opts: &SpinFitOptions) -> nalgebra::Matrix3<f64> {
+    let chord = zs[zs.len() - 1] - zs[0];
+    let h = Vector3::new(chord.x, chord.y, 0.0);
+    if opts.across_heading_only && h.norm() > 1e-9 {
+        let h = h.normalize();
+        let ez = Vector3::new(0.0, 0.0, 1.0);
+        nalgebra::Matrix3::from_columns(&[ez.cross(&h), ez, h])
+    } else {
+        nalgebra::Matrix3::identity()
+    }
+}
+
+impl SpinArc {
+    /// `(p, v)` of this arc carried to `t_s` (earlier or later) with its constant
+    /// `a = km w` and drag, RK4 sub-steps of at most 6 ms; `g` in m/s^2.
+    pub fn carried_to(&self, t_s: f64, g: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (mut p, mut v) = (v3(self.p), v3(self.v));
+        let a = v3(self.a);
+        let dt = t_s - self.t_ref_s;
+        let m = ((dt.abs() / 0.006).ceil() as usize).max(1);
+        let h = dt / m as f64;
+        for _ in 0..m {
+            (p, v) = rk4(&p, &v, &a, self.kd_per_m, g, h);
+        }
+        (p, v)
+    }
+}
+
+/// Refits the arc of [`fit_spin_arc`] to `(ts, ps)` (ascending, at least 6 samples of
+/// the same flight) starting from `prev`, an earlier fit of that flight carried to the
+/// last sample: at most `max_iters` Gauss-Newton/Levenberg-Marquardt steps on
+/// `(p, v, a)` with the options' drag and spin axes (`with_spin` false: `prev`'s `a` is
+/// held and only `(p, v)` are fitted), no outlier refit. The warm start of
+/// the online predictor ([`crate::spin_online`]): with `prev` from the tick before, one
+/// or two steps reach the minimum a fit from scratch finds. `None` when it fails.
+pub fn refit_spin_arc(
+    ts: &[f64],
+    ps: &[[f64; 3]],
+    prev: &SpinArc,
+    opts: &SpinFitOptions,
+    max_iters: usize,
+) -> Option<SpinArc> {
+    let n = ts.len();
+    if n < 6 || n != ps.len() || ts[n - 1].partial_cmp(&ts[0]) != Some(std::cmp::Ordering::Greater)
+    {
+        return None;
+    }
+    let zs: Vec<Vector3<f64>> = ps.iter().map(|z| v3(*z)).collect();
+    let basis = spin_basis(&zs, opts);
+    let (p, v) = prev.carried_to(ts[n - 1], opts.g_mps2);
+    let a_b = basis.transpose() * v3(prev.a);
+    let mut x = Params::zeros();
+    for c in 0..3 {
+        x[c] = p[c];
+        x[3 + c] = v[c];
+        x[6 + c] = a_b[c];
+    }
+    x[9] = opts.kd_per_m;
+    let mut free = [true; NP];
+    free[9] = false;
+    if !opts.with_spin {
+        // The spin of `prev` is held (e.g. the spin carried through a bounce).
+        free[6] = false;
+        free[7] = false;
+        free[8] = false;
+    } else if opts.across_heading_only && basis != nalgebra::Matrix3::identity() {
+        free[8] = false;
+        x[8] = 0.0;
+    }
+    let x = gauss_newton(ts, &zs, x, &free, &basis, opts, max_iters)?;
+    let mut buf = Vec::new();
+    positions_back(&x, &basis, ts, opts.g_mps2, &mut buf);
+    let ss: f64 = buf
+        .iter()
+        .zip(&zs)
+        .map(|(a, b)| (a - b).norm_squared())
+        .sum();
+    let a = basis * Vector3::new(x[6], x[7], x[8]);
+    Some(SpinArc {
+        t_ref_s: ts[n - 1],
+        p: [x[0], x[1], x[2]],
+        v: [x[3], x[4], x[5]],
+        a: [a.x, a.y, a.z],
+        kd_per_m: x[9],
+        rms_m: (ss / n as f64).sqrt(),
+        used: n,
+    })
+}
+
 /// Fits an arc with spin to the samples `(ts[i], ps[i])` (ascending, at least 6):
 /// `(p, v, km w)` at the last sample (and `kd` with `fit_kd`), Gauss-Newton with
 /// Levenberg-Marquardt damping; one refit without the samples whose residual exceeds
@@ -546,30 +641,21 @@ pub fn fit_spin_arc(ts: &[f64], ps: &[[f64; 3]], opts: &SpinFitOptions) -> Optio
         x[3 + c] = vel_end[c];
     }
     x[9] = opts.kd_per_m;
-    // Spin basis: across the horizontal heading, vertical, along the heading.
-    let chord = zs[n - 1] - zs[0];
-    let h = Vector3::new(chord.x, chord.y, 0.0);
-    let basis = if opts.across_heading_only && h.norm() > 1e-9 {
-        let h = h.normalize();
-        let ez = Vector3::new(0.0, 0.0, 1.0);
-        nalgebra::Matrix3::from_columns(&[ez.cross(&h), ez, h])
-    } else {
-        nalgebra::Matrix3::identity()
-    };
+    let basis = spin_basis(&zs, opts);
     let mut free = [true; NP];
     free[9] = false;
     for f in free.iter_mut().skip(6).take(3) {
         *f = false;
     }
     // Stage 1: no spin (robust start); stage 2: everything asked for.
-    x = gauss_newton(ts, &zs, x, &free, &basis, opts)?;
+    x = gauss_newton(ts, &zs, x, &free, &basis, opts, FULL_ITERS)?;
     if opts.with_spin {
         free[6] = true;
         free[7] = true;
         free[8] = !(opts.across_heading_only && basis != nalgebra::Matrix3::identity());
     }
     free[9] = opts.fit_kd;
-    x = gauss_newton(ts, &zs, x, &free, &basis, opts)?;
+    x = gauss_newton(ts, &zs, x, &free, &basis, opts, FULL_ITERS)?;
     let mut buf = Vec::new();
     positions_back(&x, &basis, ts, opts.g_mps2, &mut buf);
     let res: Vec<f64> = buf.iter().zip(&zs).map(|(a, b)| (a - b).norm()).collect();
@@ -582,7 +668,7 @@ pub fn fit_spin_arc(ts: &[f64], ps: &[[f64; 3]], opts: &SpinFitOptions) -> Optio
     if keep.len() < n && keep.len() >= 6 && keep.last() == Some(&(n - 1)) {
         t_used = keep.iter().map(|&i| ts[i]).collect();
         z_used = keep.iter().map(|&i| zs[i]).collect();
-        if let Some(x2) = gauss_newton(&t_used, &z_used, x, &free, &basis, opts) {
+        if let Some(x2) = gauss_newton(&t_used, &z_used, x, &free, &basis, opts, FULL_ITERS) {
             x = x2;
         }
     }

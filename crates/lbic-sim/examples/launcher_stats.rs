@@ -4,18 +4,29 @@
 //! `PlanningParams::q0_window_rad`). The numbers of the
 //! launcher's module doc come from here.
 //!
-//! `cargo run --release -p lbic-sim --example launcher_stats -- [PX PY PZ VX VY VZ]`
-//! (launch position, m, and velocity, m/s; default: the default launcher).
+//! `cargo run --release -p lbic-sim --example launcher_stats -- [PX PY PZ VX VY VZ | SETTING]`
+//! (launch position, m, and velocity, m/s; or a launcher setting's name, `lab`, `no-spin`,
+//! `no-spin-1200`, `backspin`, `topspin`, with its truth; default: the default launcher).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use lbic_sim::ballworld::{BallWorldParams, simulate_truth};
+use lbic_sim::ballworld::{BallWorldParams, LauncherSetting, simulate_truth};
 
 fn main() {
-    let args: Vec<f64> = std::env::args()
-        .skip(1)
-        .map(|a| a.parse().expect("numbers: PX PY PZ VX VY VZ"))
-        .collect();
+    let raw: Vec<String> = std::env::args().skip(1).collect();
     let mut params = BallWorldParams::default();
+    if let [name] = raw.as_slice() {
+        let setting: LauncherSetting = name.parse().expect("a launcher setting");
+        params.launcher = setting.launcher();
+        params.truth = setting.truth(&params.truth);
+        println!("setting {setting}: launcher {:?}", params.launcher);
+    }
+    let args: Vec<f64> = if raw.len() == 6 {
+        raw.iter()
+            .map(|a| a.parse().expect("numbers: PX PY PZ VX VY VZ"))
+            .collect()
+    } else {
+        Vec::new()
+    };
     if args.len() == 6 {
         params.launcher.position_m = [args[0], args[1], args[2]];
         params.launcher.velocity_mps = [args[3], args[4], args[5]];

@@ -3,10 +3,12 @@
 //! seed via [`lbic_core::rng_for`]).
 
 pub mod launcher;
+pub mod setting;
 pub mod truth;
 pub mod vision;
 
 pub use launcher::LauncherParams;
+pub use setting::LauncherSetting;
 pub use truth::{TruthParams, TruthTrajectory, simulate_truth};
 pub use vision::{VisionParams, VisionSample, observe};
 
