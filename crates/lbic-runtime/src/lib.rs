@@ -55,7 +55,7 @@ pub use messages::Bus;
 pub use planning::{
     PlanEvent, PlanningComponent, PlanningParams, PlanningState, RejectReason, WaitReason,
 };
-pub use predictor::{BallPredictor, PredictorParams, PredictorState};
+pub use predictor::{BallPredictor, PredictorModel, PredictorParams, PredictorState};
 pub use realtime::{
     RealtimeConfig, RealtimeRun, TaskTiming, run_round_realtime, run_round_realtime_on,
 };

@@ -4,8 +4,15 @@
 //! Once a track of the round has bounced, predictions are of the apex after that bounce
 //! even if the track restarts (a round has one ball), and once the estimate has passed that
 //! apex there are no more predictions (the rules allow no later interception).
+//!
+//! With `model = Spin` ([`PredictorModel`]) the apex comes from the online spin predictor
+//! ([`lbic_ball::spin_online`]: the samples of the current flight, the spin arc refitted
+//! warm-started every tick, the physical bounce); the EKF still runs (track, bounce and
+//! past-apex state), and its linear-Gamma apex is published while the spin predictor has
+//! too few samples or fails.
 
 use lbic_ball::predict::PredictError;
+use lbic_ball::spin_online::{OnlineSpinParams, OnlineSpinState};
 use lbic_ball::{
     BallModel, Ekf, EkfParams, EkfState, ImpactModel, ParamError, PredictParams, UpdateOutcome,
     predict_apex,
@@ -28,6 +35,21 @@ pub struct PredictorParams {
     pub impact: ImpactModel,
     /// The apex roll-out.
     pub predict: PredictParams,
+    /// The model of the apex prediction (default: the EKF with the linear Gamma).
+    pub model: PredictorModel,
+    /// The online spin predictor (used with `model = Spin`).
+    pub spin: OnlineSpinParams,
+}
+
+/// Which model predicts the apex.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PredictorModel {
+    /// The EKF's state rolled out with the linear impact Gamma ([`predict_apex`]).
+    #[default]
+    Linear,
+    /// The online spin predictor ([`lbic_ball::spin_online`]).
+    Spin,
 }
 
 impl PredictorParams {
@@ -35,7 +57,8 @@ impl PredictorParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         self.ekf.validate()?;
         self.impact.validate()?;
-        self.predict.validate()
+        self.predict.validate()?;
+        self.spin.validate()
     }
 }
 
@@ -71,6 +94,8 @@ pub struct PredictorState {
     pub seen_bounce: bool,
     /// The ball passed the apex after its first bounce: no more predictions this round.
     pub past_apex: bool,
+    /// The online spin predictor's buffer and warm start (`model = Spin`).
+    pub spin: OnlineSpinState,
 }
 
 /// What one predictor tick produced.
@@ -118,6 +143,10 @@ impl BallPredictor {
         for i in first..window.count {
             if let Some(m) = window.get(i) {
                 updates.push(self.ekf.update(&mut st.ekf, ns_to_s(m.t_capture_ns), m.p_m));
+                if self.params.model == PredictorModel::Spin {
+                    st.spin
+                        .push(&self.params.spin, ns_to_s(m.t_capture_ns), m.p_m);
+                }
             }
         }
         st.consumed = window.count;
@@ -143,6 +172,25 @@ impl BallPredictor {
                 },
                 updates,
                 error: Some("the ball is past the apex after its first bounce".into()),
+            };
+        }
+        if self.params.model == PredictorModel::Spin
+            && let Ok(a) = st.spin.predict(&self.params.spin)
+        {
+            return PredictorOutput {
+                prediction: PredictionMsg {
+                    valid: true,
+                    apex_m: a.apex.1,
+                    t_apex_ns: s_to_ns(a.apex.0),
+                    apex_v_mps: a.apex_v_mps,
+                    // No covariance: the fit's residual as the spread.
+                    apex_sd_m: a.rms_m,
+                    t_apex_sd_s: 0.0,
+                    accepted,
+                    t_estimate_ns: s_to_ns(a.state.t_s),
+                },
+                updates,
+                error: None,
             };
         }
         let e = &st.ekf;
@@ -186,4 +234,75 @@ impl BallPredictor {
 
 fn describe(e: &PredictError) -> String {
     e.to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::messages::Measurement;
+    use lbic_ball::spin::{SpinModel, SpinState, rollout};
+
+    /// A backspin ball (world frame, flight along -y, table plane 0.795 m), sampled at
+    /// 180 Hz with the spin model: with `model = Spin` the predictor's apex at the last
+    /// tick before the bounce is within 2 cm of the true apex, and closer than the default
+    /// linear-Gamma EKF's (which does not know the spin); the default stays `Linear`.
+    #[test]
+    fn spin_model_predicts_a_spinning_ball() {
+        assert_eq!(PredictorParams::default().model, PredictorModel::Linear);
+        let model = SpinModel {
+            km: 0.00181,
+            restitution: 0.962,
+            friction: 0.272,
+            kd_per_m: 0.1475,
+            ..SpinModel::default()
+        };
+        let s0 = SpinState {
+            t_s: 0.0,
+            p: [0.6, 3.0, 1.11],
+            v: [0.0, -5.0, 2.0],
+            w: [-262.0, 0.0, 0.0],
+        };
+        let plane = 0.795;
+        let truth = rollout(&model, &s0, plane, &[], 0.0005, 2.0);
+        let (tb, apex) = (truth.bounce.unwrap().0, truth.apex.unwrap());
+        let ts: Vec<f64> = (0..)
+            .map(|k| k as f64 / 180.0)
+            .take_while(|&t| t < tb)
+            .collect();
+        let ps = rollout(&model, &s0, plane, &ts, 0.0005, 2.0).at;
+        let run = |params: PredictorParams| {
+            let pred = BallPredictor::new(params, &crate::scene::LoopScene::default()).unwrap();
+            let mut st = PredictorState::default();
+            let mut w = VisionWindow::default();
+            let mut last = None;
+            for (k, (&t, &p)) in ts.iter().zip(&ps).enumerate() {
+                w.push(Measurement {
+                    t_capture_ns: s_to_ns(t),
+                    p_m: p,
+                });
+                if k % 3 == 2 {
+                    let out = pred.step(&mut st, &w, s_to_ns(t));
+                    if out.prediction.valid {
+                        last = Some(out.prediction.apex_m);
+                    }
+                }
+            }
+            let a = last.unwrap();
+            ((a[0] - apex.1[0]).powi(2) + (a[1] - apex.1[1]).powi(2) + (a[2] - apex.1[2]).powi(2))
+                .sqrt()
+        };
+        let linear = run(PredictorParams::default());
+        let spin = run(PredictorParams {
+            model: PredictorModel::Spin,
+            spin: OnlineSpinParams {
+                model,
+                plane_z_m: plane,
+                ..OnlineSpinParams::default()
+            },
+            ..PredictorParams::default()
+        });
+        assert!(spin < 0.02, "spin model apex error {spin} m");
+        assert!(spin < linear, "spin {spin} m vs linear {linear} m");
+    }
 }
