@@ -294,14 +294,14 @@ mod tests {
         cfg.peak_u[1] = 1e9;
         let r = resolve_sysid_config(cfg.clone(), true, 0, &sim).unwrap();
         assert!(r.peak_u[1] < 1800.0);
-        // A robot's narrower limits (Pamy2's pam.json: DoF0 -2500..+1500) narrow the peaks.
+        // A robot's narrower limits (Pamy2's pam.json: DoF1 -3250..+3250) narrow the peaks.
         let pamy2 = lbic_hw::RobotConfig::pamy2().pressures;
         let r = resolve_sysid_config(SysidConfig::default(), false, 0, &pamy2).unwrap();
         for d in 0..lbic_core::NUM_DOFS {
             let (lo, hi) = pamy2.u_range(d);
             assert!(r.peak_u[d] <= 0.9 * lo.abs().min(hi) + 1e-9, "DoF{d}");
         }
-        assert!(r.peak_u[0] <= 1350.0 + 1e-9, "{:?}", r.peak_u);
+        assert!(r.peak_u[1] <= 0.9 * 3250.0 + 1e-9, "{:?}", r.peak_u);
     }
 
     #[test]

@@ -6,7 +6,9 @@
 //! the rest from the defaults, unknown keys refused) or the lab's `pam.json`
 //! (`nb_dofs`, `min_pressures_ago`, `max_pressures_ago`, `min_pressures_antago`,
 //! `max_pressures_antago`; `control_period`, `sensor_period` and `server_frequency` are
-//! accepted and ignored), whose limits replace the defaults' limits.
+//! accepted and ignored), whose limits replace the defaults' limits and whose anchors are
+//! then centred in those limits ([`centred_anchors`]); our own format keeps the anchors
+//! it gives.
 //!
 //! Pressure limits are in `lbic`'s muscle order (the lab's logical order, which is also
 //! pam.json's); [`WireMap::swap_muscles`] says on which DoF the telegram's agonist field
@@ -335,16 +337,17 @@ struct PamJson {
 impl RobotConfig {
     /// The Pamy2 defaults: the lab's address, pam.json limits (ago min 15000, 15000,
     /// 13000, 13000, max 25000, 21500, 21000, 19000; antago min 16000, 16000, 13000,
-    /// 13000, max 25000, 25000, 21000, 21900), `lbic`'s anchors and pressure-difference
-    /// limits, joint ranges of `lbic-arm`.
+    /// 13000, max 25000, 25000, 21000, 21900), anchors centred in those limits
+    /// ([`centred_anchors`]: agonist 20000, 18250, 17000, 16000, antagonist 20500, 20500,
+    /// 17000, 17450), `lbic`'s pressure-difference limits, joint ranges of `lbic-arm`.
     pub fn pamy2() -> Self {
-        let pressures = PressureLimits {
+        let pressures = with_centred_anchors(PressureLimits {
             ago_min: [15000.0, 15000.0, 13000.0, 13000.0],
             ago_max: [25000.0, 21500.0, 21000.0, 19000.0],
             ant_min: [16000.0, 16000.0, 13000.0, 13000.0],
             ant_max: [25000.0, 25000.0, 21000.0, 21900.0],
             ..PressureLimits::default()
-        };
+        });
         Self {
             address: PAMY2_ADDRESS.to_string(),
             pressures,
@@ -520,7 +523,37 @@ impl RobotConfig {
         self.pressures.ago_max = take("max_pressures_ago", &pam.max_pressures_ago)?;
         self.pressures.ant_min = take("min_pressures_antago", &pam.min_pressures_antago)?;
         self.pressures.ant_max = take("max_pressures_antago", &pam.max_pressures_antago)?;
+        self.pressures = with_centred_anchors(self.pressures);
         Ok(self)
+    }
+}
+
+/// Anchors (rest pressures) centred in each muscle's limits, units:
+/// `anchor = floor((min + max) / 2)` per muscle and DoF (an integer pressure, as pam.json
+/// holds).
+///
+/// With `p_ago = anchor_ago + u` and `p_ant = anchor_ant - u`, DoF d admits
+/// `max(ago_min - anchor_ago, anchor_ant - ant_max) <= u <= min(ago_max - anchor_ago,
+/// anchor_ant - ant_min)` (then cut by `u_min`/`u_max`). Centring each muscle makes both
+/// muscles' intervals symmetric about `u = 0`, so their intersection is `|u| <=
+/// min(ago_max - ago_min, ant_max - ant_min) / 2`: centred on rest and as wide as any
+/// choice of anchors allows (the intersection of two intervals is never wider than the
+/// narrower one). The rule and Pamy2's resulting ranges are in docs/hardware.md.
+pub fn centred_anchors(p: &PressureLimits) -> ([f64; NUM_DOFS], [f64; NUM_DOFS]) {
+    let mid = |lo: f64, hi: f64| ((lo + hi) / 2.0).floor();
+    (
+        std::array::from_fn(|d| mid(p.ago_min[d], p.ago_max[d])),
+        std::array::from_fn(|d| mid(p.ant_min[d], p.ant_max[d])),
+    )
+}
+
+/// `p` with its anchors replaced by [`centred_anchors`].
+pub fn with_centred_anchors(p: PressureLimits) -> PressureLimits {
+    let (anchor_ago, anchor_ant) = centred_anchors(&p);
+    PressureLimits {
+        anchor_ago,
+        anchor_ant,
+        ..p
     }
 }
 
@@ -562,14 +595,119 @@ mod tests {
         assert_eq!(c.pressures.ant_max[3], 21900.0);
         assert_eq!(c.timing.exchange_period_us, 2000);
         assert_eq!(c.min_pressures()[1], [15000.0, 16000.0]);
-        // Admissible pressure differences with lbic's anchors (docs/hardware.md).
+        // The anchors centred in the limits, and the admissible pressure differences they
+        // leave (docs/hardware.md).
+        assert_eq!(c.pressures.anchor_ago, [20000.0, 18250.0, 17000.0, 16000.0]);
+        assert_eq!(c.pressures.anchor_ant, [20500.0, 20500.0, 17000.0, 17450.0]);
         assert_eq!(
             c.pressures.u_ranges(),
             (
-                [-2500.0, -5700.0, -3000.0, -2000.0],
-                [1500.0, 300.0, 3000.0, 2000.0]
+                [-4500.0, -3250.0, -4000.0, -3000.0],
+                [4500.0, 3250.0, 4000.0, 3000.0]
             )
         );
+        // lbic's simulated-arm anchors in the same limits left DoF1 +300 units one way.
+        let lbic_anchors = PressureLimits {
+            anchor_ago: PressureLimits::default().anchor_ago,
+            anchor_ant: PressureLimits::default().anchor_ant,
+            ..c.pressures
+        };
+        assert_eq!(lbic_anchors.u_range(1), (-5700.0, 300.0));
+    }
+
+    /// The half-width of the narrower muscle's range, and the u limits.
+    fn best_half_width(p: &PressureLimits, d: usize) -> (f64, f64) {
+        let h = ((p.ago_max[d] - p.ago_min[d]).min(p.ant_max[d] - p.ant_min[d]) / 2.0).floor();
+        (h.min(-p.u_min[d]), h.min(p.u_max[d]))
+    }
+
+    #[test]
+    fn centred_anchors_give_the_widest_range_centred_on_rest() {
+        // Closed form: with integer limits the range is -h..+h, h the half-width of the
+        // narrower muscle (rounded down), cut by u_min/u_max.
+        let c = RobotConfig::pamy2();
+        for d in 0..NUM_DOFS {
+            let (lo, hi) = c.pressures.u_range(d);
+            let (hl, hh) = best_half_width(&c.pressures, d);
+            assert!(
+                lo >= -hl - 0.5 && lo <= -hl + 0.5 && (hi - hh).abs() <= 0.5,
+                "DoF{d}"
+            );
+        }
+        // Against a search over anchors: no pair of anchors in the limits gives DoF d a
+        // wider range than the centred ones (grid of 250 units).
+        for d in 0..NUM_DOFS {
+            let p = c.pressures;
+            let (lo, hi) = p.u_range(d);
+            let mut best: f64 = 0.0;
+            let mut a = p.ago_min[d];
+            while a <= p.ago_max[d] {
+                let mut b = p.ant_min[d];
+                while b <= p.ant_max[d] {
+                    let mut q = p;
+                    q.anchor_ago[d] = a;
+                    q.anchor_ant[d] = b;
+                    let (l, h) = q.u_range(d);
+                    best = best.max(h - l);
+                    b += 250.0;
+                }
+                a += 250.0;
+            }
+            assert!(hi - lo >= best - 1e-9, "DoF{d}: {} < {best}", hi - lo);
+        }
+    }
+
+    /// Two later versions of the lab's Pamy2 pam.json (intelligent-soft-robots/
+    /// pam_configuration, `config/pam_interface/pamy2/config/pam.json`, commits 282a118
+    /// and 60dc1b7): lbic's simulated-arm anchors lie outside both (DoF1's antagonist
+    /// anchor 16300 is below the antagonist minimum, 20500 and 16500).
+    const LAB_PAM_JSON_282A118: &str = r#"{"control_period": -1,
+        "max_pressures_ago": [22000, 22500, 24800, 21500],
+        "max_pressures_antago": [22000, 22500, 24800, 20500],
+        "min_pressures_ago": [13500, 18500, 12200, 12600],
+        "min_pressures_antago": [13700, 20500, 12200, 12600],
+        "nb_dofs": 4, "sensor_period": -1, "server_frequency": -1}"#;
+    const LAB_PAM_JSON_60DC1B7: &str = r#"{"control_period": -1,
+        "max_pressures_ago": [22000, 21000, 24000, 20500],
+        "max_pressures_antago": [22000, 21000, 24000, 20500],
+        "min_pressures_ago": [12000, 15500, 13500, 13000],
+        "min_pressures_antago": [12500, 16500, 13500, 13000],
+        "nb_dofs": 4, "sensor_period": -1, "server_frequency": -1}"#;
+
+    #[test]
+    fn a_lab_pam_json_gets_anchors_centred_in_its_limits() {
+        for (text, ago, ant, half) in [
+            (
+                LAB_PAM_JSON_282A118,
+                [17750.0, 20500.0, 18500.0, 17050.0],
+                [17850.0, 21500.0, 18500.0, 16550.0],
+                [4150.0, 1000.0, 6000.0, 3950.0],
+            ),
+            (
+                LAB_PAM_JSON_60DC1B7,
+                [17000.0, 18250.0, 18750.0, 16750.0],
+                [17250.0, 18750.0, 18750.0, 16750.0],
+                [4500.0, 2250.0, 5250.0, 3750.0],
+            ),
+        ] {
+            let c = RobotConfig::from_json_str(text, "pam.json").unwrap();
+            assert_eq!(c.pressures.anchor_ago, ago);
+            assert_eq!(c.pressures.anchor_ant, ant);
+            let (lo, hi) = c.pressures.u_ranges();
+            assert_eq!(hi, half);
+            assert_eq!(lo, half.map(|h| -h));
+            // With lbic's simulated-arm anchors the file would not load at all.
+            let mut kept = c.clone();
+            kept.pressures.anchor_ago = PressureLimits::default().anchor_ago;
+            kept.pressures.anchor_ant = PressureLimits::default().anchor_ant;
+            assert!(kept.validate().is_err());
+        }
+        // Our own format keeps the anchors it gives.
+        let mut own = RobotConfig::pamy2();
+        own.pressures.anchor_ago[0] = 19000.0;
+        let text = serde_json::to_string(&own).unwrap();
+        let back = RobotConfig::from_json_str(&text, "own.json").unwrap();
+        assert_eq!(back.pressures.anchor_ago[0], 19000.0);
     }
 
     #[test]

@@ -7,7 +7,7 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use lbic_core::derive_seed;
 
@@ -21,15 +21,15 @@ fn zerr(e: ZmtpError) -> TennicamError {
     TennicamError::Transport(e.to_string())
 }
 
-/// Nanoseconds of the Unix epoch now.
+/// Nanoseconds of the Unix epoch now (the clock of the frames' time stamps on one host).
 pub fn unix_ns() -> i64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_nanos() as i64)
-        .unwrap_or(0)
+    crate::zmtp::unix_now_ns()
 }
 
-/// A SUB socket on a tennicam publisher, passing on each new frame once, in the world frame.
+/// A SUB socket on a tennicam publisher, passing on each new frame once, in the world
+/// frame. Each message is stamped with its arrival by the socket's reader thread; the
+/// latency figures count the frames read fresh (`tennicam::BallStream::accept`), and
+/// [`drain`](Self::drain) discards what queued while nobody read.
 pub struct TennicamSubscriber {
     sock: Subscriber,
     stream: BallStream,
@@ -56,10 +56,13 @@ impl TennicamSubscriber {
             if left.is_zero() {
                 return Ok(None);
             }
-            let Some(msg) = self.sock.recv_timeout(left) else {
+            let Some(msg) = self.sock.recv_stamped_timeout(left) else {
                 return Ok(None);
             };
-            if let Some(s) = self.stream.accept(&msg, unix_ns()) {
+            if let Some(s) = self
+                .stream
+                .accept(&msg.body, msg.arrival_unix_ns, unix_ns())
+            {
                 return Ok(Some(s));
             }
         }
@@ -67,17 +70,41 @@ impl TennicamSubscriber {
 
     /// The next new frame among the messages already received (no wait).
     pub fn try_recv(&mut self) -> Option<BallSample> {
-        while let Some(msg) = self.sock.try_recv() {
-            if let Some(s) = self.stream.accept(&msg, unix_ns()) {
+        while let Some(msg) = self.sock.try_recv_stamped() {
+            if let Some(s) = self
+                .stream
+                .accept(&msg.body, msg.arrival_unix_ns, unix_ns())
+            {
                 return Some(s);
             }
         }
         None
     }
 
-    /// Counters so far (messages, new frames, nulls, repeats, latency).
+    /// Discards every message waiting in the queue (they queued while nobody read the
+    /// source, e.g. during a reset); returns how many. Their frame ids still count for
+    /// the de-duplication; they enter no latency figure (`drained` in the stats).
+    pub fn drain(&mut self) -> u64 {
+        self.stream.count_drain();
+        let mut n = 0;
+        while let Some(msg) = self.sock.try_recv_stamped() {
+            self.stream.discard(&msg.body);
+            n += 1;
+        }
+        n
+    }
+
+    /// Messages waiting in the queue now.
+    pub fn queued(&self) -> usize {
+        self.sock.queued()
+    }
+
+    /// Counters so far (messages, new frames, nulls, repeats, drained and stale counts,
+    /// the fresh frames' latency and queue delay).
     pub fn stats(&self) -> BallSourceStats {
-        self.stream.stats()
+        let mut st = self.stream.stats();
+        st.queue_full_dropped = self.sock.dropped();
+        st
     }
 }
 

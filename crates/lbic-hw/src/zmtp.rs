@@ -18,7 +18,7 @@
 
 use std::io::{ErrorKind, Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream, ToSocketAddrs};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -384,12 +384,32 @@ fn serve_peer(mut stream: TcpStream, peers: Arc<Mutex<Vec<Peer>>>) {
 
 /// A SUB socket connected to a PUB endpoint, subscribed to every message; a thread reads
 /// the messages (reconnecting every 100 ms while the publisher is away) into a bounded
-/// queue (1000 messages; newer ones are dropped and counted when it is full).
+/// queue (1000 messages; newer ones are dropped and counted when it is full), each
+/// stamped with its arrival time ([`Received`]).
 pub struct Subscriber {
-    rx: Receiver<Vec<u8>>,
+    rx: Receiver<Received>,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
     dropped: Arc<std::sync::atomic::AtomicU64>,
+    queued: Arc<AtomicUsize>,
+}
+
+/// One message as the subscriber's reader thread took it off the connection.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Received {
+    /// The message's body (the frames of a multi-frame message joined).
+    pub body: Vec<u8>,
+    /// When the reader thread had read its last frame, ns of the Unix epoch
+    /// (`SystemTime`): the message's arrival, before any wait in the queue.
+    pub arrival_unix_ns: i64,
+}
+
+/// Nanoseconds of the Unix epoch now (0 if the clock is before 1970).
+pub fn unix_now_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(0)
 }
 
 impl Subscriber {
@@ -402,30 +422,53 @@ impl Subscriber {
         let (tx, rx) = sync_channel(RECV_QUEUE);
         let stop = Arc::new(AtomicBool::new(false));
         let dropped = Arc::new(std::sync::atomic::AtomicU64::new(0));
-        let (s2, d2) = (Arc::clone(&stop), Arc::clone(&dropped));
+        let queued = Arc::new(AtomicUsize::new(0));
+        let (s2, d2, q2) = (Arc::clone(&stop), Arc::clone(&dropped), Arc::clone(&queued));
         let thread = std::thread::Builder::new()
             .name("zmtp-sub".into())
-            .spawn(move || sub_loop(&addr, &tx, &s2, &d2))
+            .spawn(move || sub_loop(&addr, &tx, &s2, &d2, &q2))
             .map_err(|e| ZmtpError(format!("spawn: {e}")))?;
         Ok(Self {
             rx,
             stop,
             thread: Some(thread),
             dropped,
+            queued,
         })
     }
 
     /// The next message, waiting up to `timeout`; `None` at the timeout.
     pub fn recv_timeout(&self, timeout: Duration) -> Option<Vec<u8>> {
-        match self.rx.recv_timeout(timeout) {
-            Ok(m) => Some(m),
-            Err(RecvTimeoutError::Timeout) | Err(RecvTimeoutError::Disconnected) => None,
-        }
+        self.recv_stamped_timeout(timeout).map(|r| r.body)
     }
 
     /// The next message if one is waiting (no wait).
     pub fn try_recv(&self) -> Option<Vec<u8>> {
-        self.rx.try_recv().ok()
+        self.try_recv_stamped().map(|r| r.body)
+    }
+
+    /// The next message with its arrival time, waiting up to `timeout`; `None` at the
+    /// timeout.
+    pub fn recv_stamped_timeout(&self, timeout: Duration) -> Option<Received> {
+        match self.rx.recv_timeout(timeout) {
+            Ok(m) => {
+                self.queued.fetch_sub(1, Ordering::SeqCst);
+                Some(m)
+            }
+            Err(RecvTimeoutError::Timeout) | Err(RecvTimeoutError::Disconnected) => None,
+        }
+    }
+
+    /// The next message with its arrival time, if one is waiting (no wait).
+    pub fn try_recv_stamped(&self) -> Option<Received> {
+        let m = self.rx.try_recv().ok()?;
+        self.queued.fetch_sub(1, Ordering::SeqCst);
+        Some(m)
+    }
+
+    /// Messages waiting in the queue (an upper bound while the reader thread is adding one).
+    pub fn queued(&self) -> usize {
+        self.queued.load(Ordering::SeqCst)
     }
 
     /// Messages dropped because the queue was full.
@@ -445,9 +488,10 @@ impl Drop for Subscriber {
 
 fn sub_loop(
     addr: &str,
-    tx: &SyncSender<Vec<u8>>,
+    tx: &SyncSender<Received>,
     stop: &AtomicBool,
     dropped: &std::sync::atomic::AtomicU64,
+    queued: &AtomicUsize,
 ) {
     while !stop.load(Ordering::SeqCst) {
         let Some(sa) = addr.to_socket_addrs().ok().and_then(|mut a| a.next()) else {
@@ -494,10 +538,16 @@ fn sub_loop(
             if f.more() {
                 continue;
             }
-            let msg = std::mem::take(&mut parts);
+            let msg = Received {
+                body: std::mem::take(&mut parts),
+                arrival_unix_ns: unix_now_ns(),
+            };
+            // Counted before it can be received, so that `queued` never goes below 0.
+            queued.fetch_add(1, Ordering::SeqCst);
             match tx.try_send(msg) {
                 Ok(()) => {}
                 Err(TrySendError::Full(_)) => {
+                    queued.fetch_sub(1, Ordering::SeqCst);
                     dropped.fetch_add(1, Ordering::SeqCst);
                 }
                 Err(TrySendError::Disconnected(_)) => return,

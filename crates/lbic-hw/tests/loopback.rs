@@ -257,9 +257,11 @@ fn steps_track_the_plant() {
     let p = obs.pressures.unwrap();
     assert!((p[1][0] - (anchors[1][0] + u[1])).abs() < 0.05, "{p:?}");
     assert!((p[3][1] - (anchors[3][1] - u[3])).abs() < 0.05, "{p:?}");
-    // A command beyond the limits is clipped and counted.
-    driver.step(&[1e6, 0.0, 0.0, 0.0]).unwrap();
-    assert_eq!(driver.stats().clipped, [1, 0, 0, 0]);
+    // A command beyond the limits is clipped and counted (on DoF2, where the clipped
+    // command's steady angle stays inside the joint range: this plant's DoF0 gain would
+    // take the arm out of it and the supervisor would stop the run).
+    driver.step(&[u[0], u[1], 1e6, u[3]]).unwrap();
+    assert_eq!(driver.stats().clipped, [0, 0, 1, 0]);
     let link = driver.link_stats();
     let report = driver.finish();
     assert_eq!(report.stop, StopReason::Shutdown);

@@ -96,3 +96,76 @@ fn a_silent_publisher_times_out() {
     assert!(t.elapsed() >= Duration::from_millis(100));
     assert!(TennicamSubscriber::connect("nonsense", FrameTransform::identity()).is_err());
 }
+
+/// Waits (no bound asserted on the time it takes) until `cond` holds; fails after 20 s.
+fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !cond() {
+        assert!(t0.elapsed() < Duration::from_secs(20), "never: {what}");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[test]
+fn frames_queued_during_a_reset_are_drained_and_left_out_of_the_latency() {
+    use lbic_hw::tennicam::Frame;
+    use lbic_hw::tennicam_net::{TennicamPublisher, unix_ns};
+    let publisher = TennicamPublisher::bind("tcp://127.0.0.1:*").unwrap();
+    let mut sub =
+        TennicamSubscriber::connect(publisher.endpoint(), FrameTransform::identity()).unwrap();
+    let frame = |num: i64, time: i64| Frame {
+        num,
+        time,
+        proc_time: None,
+        obs: Some([0.0, 2.5, 1.0]),
+    };
+    // Frame 0 once the subscription is in place (a publish before it reaches nobody).
+    wait_until("the subscription", || {
+        publisher.publish(&frame(0, unix_ns())) == 1
+    });
+    wait_until("frame 0 queued", || sub.queued() == 1);
+    let first = sub.recv_timeout(Duration::from_secs(5)).unwrap().unwrap();
+    assert_eq!(first.num, 0);
+    // A reset: 50 frames queue while nobody reads. Their time stamps are 1 ns after the
+    // epoch, so that their latency (56 years) would show in any figure that counted them.
+    for k in 1..=50 {
+        assert_eq!(publisher.publish(&frame(k, 1)), 1);
+    }
+    wait_until("50 frames queued", || sub.queued() == 50);
+    assert_eq!(sub.drain(), 50);
+    assert_eq!(sub.queued(), 0);
+    // After the drain: a repeat of a drained id is refused; 30 new frames pass, in order.
+    assert_eq!(publisher.publish(&frame(40, unix_ns())), 1);
+    for k in 51..=80 {
+        assert_eq!(publisher.publish(&frame(k, unix_ns())), 1);
+    }
+    let mut got = Vec::new();
+    while got.len() < 30 {
+        let s = sub
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .expect("the frames published after the drain");
+        got.push(s.num);
+    }
+    assert_eq!(got, (51..=80).collect::<Vec<_>>());
+    let st = sub.stats();
+    assert_eq!((st.drains, st.drained), (1, 50));
+    assert_eq!(st.out_of_order, 1, "the drained id 40 sent again");
+    assert_eq!(st.frames, 31);
+    assert_eq!(st.fresh + st.stale, 31);
+    assert_eq!(st.latency.samples, st.fresh);
+    assert_eq!(st.messages, 1 + 50 + 1 + 30);
+    // No drained frame in the figures: none of them is an hour old, let alone 56 years.
+    assert!(st.latency.max_ms < 3.6e6, "{st:?}");
+    assert!(st.latency.mean_ms < 3.6e6, "{st:?}");
+    eprintln!(
+        "fresh {} stale {} drained {}; latency ms mean {:.3} p99 {:.3} max {:.3}; queue delay ms max {:.3}",
+        st.fresh,
+        st.stale,
+        st.drained,
+        st.latency.mean_ms,
+        st.latency.p99_ms,
+        st.latency.max_ms,
+        st.queue_delay.max_ms
+    );
+}

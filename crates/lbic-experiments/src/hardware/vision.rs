@@ -113,14 +113,17 @@ impl ContactJudge {
     }
 }
 
-/// Figures of the vision over a run.
+/// Figures of the vision over a run (DIR/vision.json): the stream's counters, with the
+/// latency over the frames read fresh only (docs/hardware.md, "Vision latency").
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct VisionReport {
-    /// The stream's counters (frames, nulls, repeats, latency).
+    /// The stream's counters (frames, nulls, repeats, drained and stale counts) and the
+    /// fresh frames' latency and queue delay.
     pub stream: BallSourceStats,
-    /// Mean latency (receive minus frame time), ms.
+    /// Mean latency of the fresh frames (arrival at the subscriber minus the frame's
+    /// time stamp), ms.
     pub mean_latency_ms: f64,
-    /// Largest latency, ms.
+    /// Largest latency of a fresh frame, ms.
     pub max_latency_ms: f64,
 }
 
@@ -151,12 +154,18 @@ impl VisionBallWorld {
     /// towards the robot) for at most `timeout`, watching `stop` and calling `tick` (one
     /// 10 ms period of the robot held at rest) whenever no frame is waiting; then starts a
     /// round at once (t = 0 now) with this ball's frames so far.
+    ///
+    /// First it drains the subscriber's queue: what queued while nobody read it (the
+    /// reset, the posture move, the end of the last round) is discarded and counted
+    /// (`drained`), so that neither the search for a new ball nor the latency figures see
+    /// frames that are seconds old.
     pub fn wait_for_ball(
         &mut self,
         timeout: Duration,
         stop: &AtomicBool,
         tick: &mut dyn FnMut() -> Result<()>,
     ) -> Result<()> {
+        self.sub.drain();
         let end = Instant::now() + timeout;
         let mut seen: Vec<BallSample> = Vec::new();
         loop {
@@ -227,7 +236,8 @@ impl VisionBallWorld {
         });
     }
 
-    fn drain(&mut self) {
+    /// Takes the frames received since the last look (the loop reads every period).
+    fn read_new(&mut self) {
         while let Some(s) = self.sub.try_recv() {
             self.take(&s);
         }
@@ -238,19 +248,20 @@ impl VisionBallWorld {
         let st = self.sub.stats();
         VisionReport {
             stream: st,
-            mean_latency_ms: if st.frames > 0 {
-                st.latency_sum_ns as f64 / st.frames as f64 * 1e-6
-            } else {
-                0.0
-            },
-            max_latency_ms: st.max_latency_ns as f64 * 1e-6,
+            mean_latency_ms: st.latency.mean_ms,
+            max_latency_ms: st.latency.max_ms,
         }
+    }
+
+    /// Messages waiting in the subscriber's queue now.
+    pub fn queued(&self) -> usize {
+        self.sub.queued()
     }
 }
 
 impl BallSensor for VisionBallWorld {
     fn poll(&mut self, t_ns: TimeNs, out: &mut Vec<Measurement>) {
-        self.drain();
+        self.read_new();
         while let Some(m) = self.pending.front() {
             if m.t_capture_ns > t_ns {
                 break;
@@ -263,7 +274,7 @@ impl BallSensor for VisionBallWorld {
 
 impl BallWorld for VisionBallWorld {
     fn advance(&mut self, _t_ns: TimeNs, _sweep: &RacketSweep) -> Result<(), String> {
-        self.drain();
+        self.read_new();
         Ok(())
     }
     /// The latest seen position (velocity unknown): on hardware there is no truth.
@@ -316,5 +327,69 @@ mod tests {
             j.push((t * 1e9) as i64, [0.6, 3.0 - 5.0 * t, 1.0]);
         }
         assert!(j.hit.is_none() && j.landing.is_none());
+    }
+
+    /// Waits (no bound asserted on the time it takes) until `cond` holds; fails after 20 s.
+    fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
+        let t0 = Instant::now();
+        while !cond() {
+            assert!(t0.elapsed() < Duration::from_secs(20), "never: {what}");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    #[test]
+    fn the_wait_drains_what_queued_during_the_reset_and_starts_on_the_new_ball() {
+        use lbic_hw::tennicam::{Frame, FrameTransform};
+        use lbic_hw::tennicam_net::TennicamPublisher;
+        let publisher = TennicamPublisher::bind("tcp://127.0.0.1:*").unwrap();
+        let spec = VisionSpec {
+            endpoint: publisher.endpoint().to_string(),
+            transform: FrameTransform::identity(),
+        };
+        let mut world = VisionBallWorld::connect(&spec).unwrap();
+        let frame = |num: i64, time: i64, p: [f64; 3]| Frame {
+            num,
+            time,
+            proc_time: None,
+            obs: Some(p),
+        };
+        // During the reset the vision saw a ball (x = -0.5) leave the launcher towards
+        // the robot; its 40 frames queue unread. Their time stamps are 1 ns after the
+        // epoch, so that any latency figure counting them would read 56 years.
+        let old = |k: i64| [-0.5, 2.9 - 0.03 * k as f64, 1.0];
+        wait_until("the subscription", || {
+            publisher.publish(&frame(0, 1, old(0))) == 1
+        });
+        for k in 1..40 {
+            assert_eq!(publisher.publish(&frame(k, 1, old(k))), 1);
+        }
+        wait_until("40 frames queued", || world.queued() == 40);
+        // The wait: every tick (a period of the arm held at rest) the vision sees one
+        // frame of the next ball (x = +0.4), fresh.
+        let mut k = 100i64;
+        let mut tick = || -> Result<()> {
+            let p = [0.4, 2.9 - 0.03 * (k - 100) as f64, 1.0];
+            publisher.publish(&frame(k, unix_ns(), p));
+            k += 1;
+            Ok(())
+        };
+        world
+            .wait_for_ball(Duration::from_secs(20), &AtomicBool::new(false), &mut tick)
+            .unwrap();
+        let r = world.report();
+        assert_eq!((r.stream.drains, r.stream.drained), (1, 40), "{r:?}");
+        assert_eq!(r.stream.latency.samples, r.stream.fresh);
+        assert!(r.stream.fresh >= 2, "{r:?}");
+        assert!(
+            r.max_latency_ms < 3.6e6 && r.mean_latency_ms < 3.6e6,
+            "{r:?}"
+        );
+        // The round starts on the new ball's frames alone (without the drain the queued
+        // frames of the old one, beyond y = 2.3 m and incoming, would have started it).
+        let mut out = Vec::new();
+        world.poll(TimeNs::MAX, &mut out);
+        assert!(out.len() >= 2, "{out:?}");
+        assert!(out.iter().all(|m| m.p_m[0] == 0.4), "{out:?}");
     }
 }

@@ -58,7 +58,8 @@ pub struct RobotArgs {
     #[arg(long, value_name = "udp://HOST:PORT")]
     pub robot: Option<String>,
     /// Robot configuration (JSON): our format (limits, timing, safety, posture,
-    /// realtime) or the lab's pam.json (its pressure limits). Default: Pamy2's.
+    /// realtime) or the lab's pam.json (its pressure limits; the anchors are then centred
+    /// in them, docs/hardware.md). Default: Pamy2's.
     #[arg(long, value_name = "FILE", requires = "robot")]
     pub robot_config: Option<PathBuf>,
     /// Ask for SCHED_FIFO at this priority (1-99) for the control thread (and one above
