@@ -20,7 +20,7 @@ use lbic_runtime::{
     Bus, ContactBallWorld, InverseModelFeedforward, LoopComponents, RealtimeConfig, RoundConfig,
     RoundLog, ShmName, TaskTiming, TimedMeasurement, run_round_on, run_round_realtime_on,
 };
-use lbic_sim::ballworld::{BallWorldParams, LauncherParams, simulate_ball};
+use lbic_sim::ballworld::{BallWorldParams, LauncherParams, LauncherSetting, simulate_ball};
 use serde::{Deserialize, Serialize};
 
 use crate::plant::{PlantKind, make_plant_in};
@@ -110,12 +110,38 @@ pub enum FeedforwardKind {
 /// Launcher setting.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "kebab-case")]
 pub enum LauncherKind {
-    /// One setting ([`LauncherParams::default`]).
+    /// One setting (the scene's launcher; by default [`LauncherParams::default`]).
     Fixed,
     /// Re-aimed between shots ([`LauncherParams::paper_spread`]).
     Spread,
+    /// The AIMY launcher without spin, calibrated from its recorded balls
+    /// ([`LauncherSetting::NoSpin`]: launch, spin spread, drag and the physical spin bounce;
+    /// docs/ball-spin.md).
+    NoSpin,
+    /// The AIMY "no spin" setting at 1200 rpm ([`LauncherSetting::NoSpin1200`]).
+    #[cfg_attr(feature = "clap", value(name = "no-spin-1200"))]
+    #[serde(rename = "no-spin-1200")]
+    NoSpin1200,
+    /// The AIMY backspin setting ([`LauncherSetting::Backspin`]).
+    Backspin,
+    /// The AIMY topspin setting ([`LauncherSetting::Topspin`]).
+    Topspin,
+}
+
+impl LauncherKind {
+    /// The calibrated launcher setting of the AIMY kinds (`None`: the scene's launcher,
+    /// or its spread re-aim, in the simulator's default truth).
+    pub fn setting(self) -> Option<LauncherSetting> {
+        match self {
+            LauncherKind::Fixed | LauncherKind::Spread => None,
+            LauncherKind::NoSpin => Some(LauncherSetting::NoSpin),
+            LauncherKind::NoSpin1200 => Some(LauncherSetting::NoSpin1200),
+            LauncherKind::Backspin => Some(LauncherSetting::Backspin),
+            LauncherKind::Topspin => Some(LauncherSetting::Topspin),
+        }
+    }
 }
 
 /// The resolved configuration of a run (written to config.json; a resume needs it equal).
@@ -220,10 +246,23 @@ pub struct InterceptMetrics {
 
 /// The launcher of a setting.
 pub fn launcher(kind: LauncherKind) -> LauncherParams {
-    match kind {
-        LauncherKind::Spread => LauncherParams::paper_spread(),
-        LauncherKind::Fixed => LauncherParams::default(),
+    match (kind, kind.setting()) {
+        (_, Some(setting)) => setting.launcher(),
+        (LauncherKind::Spread, None) => LauncherParams::paper_spread(),
+        (_, None) => LauncherParams::default(),
     }
+}
+
+/// The simulated ball world of a run in `scene` with the launcher setting `kind`
+/// (`scene` already has the setting's launcher, [`scene_with_launcher`]): the scene's table
+/// and launcher; for an AIMY setting the truth of its calibration (drag, Magnus, the
+/// physical spin bounce, [`LauncherSetting::truth`]), else the simulator's default truth.
+pub fn ball_world_of(scene: &Scene, kind: LauncherKind) -> BallWorldParams {
+    let mut bw = scene.ball_world(&BallWorldParams::default());
+    if let Some(setting) = kind.setting() {
+        bw.truth = setting.truth(&bw.truth);
+    }
+    bw
 }
 
 /// `scene` with the launcher setting `kind`: `Fixed` keeps the scene's own launcher, any
@@ -444,7 +483,7 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
     scene.validate()?;
     let parts =
         LoopComponents::new(round_cfg, scene.for_loop()).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let bw = scene.ball_world(&BallWorldParams::default());
+    let bw = ball_world_of(&scene, opts.launcher);
     bw.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     let cfg = RunConfig {
         seed: opts.seed,
@@ -628,7 +667,7 @@ fn metrics_json(metrics: &InterceptMetrics, cfg: &RunConfig) -> serde_json::Valu
         "definitions": {
             "intercepted": "the racket blade (0.149 x 0.188 m) touched the ball",
             "playable": "balls whose first contact (without the racket) is the robot's half of the table; the launcher's recorded spread sends a few past the table's near edge, and those cannot be hit after a bounce",
-            "returned": "the ball's first table contact after the hit lies beyond the net (y > net_y_m)",
+            "returned": "the ball's first table contact after the hit lies beyond the net (y > the net: the scene's table centre y)",
             "mean_distance_m": "planned interception point vs the ball centre at the racket contact, over intercepted balls",
             "mean_tracking_error_m": "eq. (8) over the round: mean end-effector distance between the final stitched reference and the arm, over planned rounds",
             "mean_ee_to_target_m": "end effector vs planned point at the tick nearest the planned hit time",
@@ -659,5 +698,41 @@ mod tests {
         slow.launcher.velocity_mps = [0.0, -1.5, 1.0];
         let (_, playable) = ball_world(&slow, 7, 0).unwrap();
         assert!(!playable);
+    }
+}
+
+#[cfg(test)]
+mod setting_tests {
+    use super::*;
+
+    #[test]
+    fn an_aimy_setting_brings_its_launcher_and_truth_into_the_scenes_table() {
+        let mut scene = Scene::default();
+        scene.table.center_xy_m[1] = 1.6;
+        for kind in [LauncherKind::Fixed, LauncherKind::Spread] {
+            let s = scene_with_launcher(&scene, kind);
+            let bw = ball_world_of(&s, kind);
+            assert_eq!(bw.truth.flight, BallWorldParams::default().truth.flight);
+            assert_eq!(bw.launcher, s.launcher);
+        }
+        for (kind, setting) in [
+            (LauncherKind::NoSpin, LauncherSetting::NoSpin),
+            (LauncherKind::Backspin, LauncherSetting::Backspin),
+            (LauncherKind::Topspin, LauncherSetting::Topspin),
+        ] {
+            let s = scene_with_launcher(&scene, kind);
+            assert_eq!(s.launcher, setting.launcher());
+            let bw = ball_world_of(&s, kind);
+            assert_eq!(bw.launcher, setting.launcher());
+            assert_eq!(bw.truth.flight, setting.truth(&bw.truth).flight);
+            assert_ne!(bw.truth.flight, BallWorldParams::default().truth.flight);
+            assert_eq!(bw.truth.table.center_xy_m[1], 1.6, "the scene's table");
+            bw.validate().unwrap();
+        }
+        let names: Vec<String> = [LauncherKind::NoSpin1200, LauncherKind::Backspin]
+            .iter()
+            .map(|k| serde_json::to_string(k).unwrap())
+            .collect();
+        assert_eq!(names, ["\"no-spin-1200\"", "\"backspin\""]);
     }
 }

@@ -675,7 +675,11 @@ fn intercept(
             seed,
             realtime,
             feedforward: serde_enum(feedforward, "feedforward", "cnn, inverse, zero")?,
-            launcher: serde_enum(launcher, "launcher", "fixed, spread")?,
+            launcher: serde_enum(
+                launcher,
+                "launcher",
+                "fixed, spread, no-spin, no-spin-1200, backspin, topspin",
+            )?,
             plant: plant_kind(plant)?,
             fig_trial,
             fresh,
@@ -761,8 +765,11 @@ fn simulate_ball<'py>(
     params: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let ball = lib((|| {
-        let kind: lbic_experiments::intercept::LauncherKind =
-            serde_enum(launcher, "launcher", "fixed, spread")?;
+        let kind: lbic_experiments::intercept::LauncherKind = serde_enum(
+            launcher,
+            "launcher",
+            "fixed, spread, no-spin, no-spin-1200, backspin, topspin",
+        )?;
         let p = match params {
             Some(text) => serde_json::from_str(text).context("parsing ball world params")?,
             None => lbic_sim::ballworld::BallWorldParams {

@@ -493,3 +493,41 @@ fn intercept_plays_in_the_scene_given_and_refuses_a_bad_one_by_file_and_field() 
     assert_eq!(cfg["ball_world"]["truth"]["table"]["center_xy_m"][1], 1.67);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn intercept_plays_an_aimy_launcher_setting_by_its_name() {
+    let out = tmp("aimy-setting");
+    let o = lbic(&[
+        "intercept",
+        "--feedforward",
+        "zero",
+        "--trials",
+        "1",
+        "--launcher",
+        "no-spin-1200",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cfg = json(&out.join("config.json"));
+    assert_eq!(cfg["launcher"], "no-spin-1200");
+    // The setting's calibrated truth (its drag), not the simulator's default.
+    assert!(
+        (cfg["ball_world"]["truth"]["flight"]["kd_per_m"]
+            .as_f64()
+            .unwrap()
+            - 0.11)
+            .abs()
+            < 1e-9
+    );
+    let o = lbic(&[
+        "intercept",
+        "--launcher",
+        "sidespin",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no-spin-1200"));
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -115,3 +115,55 @@ fn tempfile_dir(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// The lab's Pamy2 pam.json (intelligent-soft-robots/pam_interface, `pamy2/config/pam.json`,
+/// with DoF3's antagonist maximum as 21900 instead of the file's 219000).
+const LAB_PAM_JSON: &str = r#"{"control_period": -1,
+    "max_pressures_ago": [25000, 21500, 21000, 19000],
+    "max_pressures_antago": [25000, 25000, 21000, 21900],
+    "min_pressures_ago": [15000, 15000, 13000, 13000],
+    "min_pressures_antago": [16000, 16000, 13000, 13000],
+    "nb_dofs": 4, "sensor_period": -1, "server_frequency": -1}"#;
+
+#[test]
+fn the_lab_pam_json_gives_the_run_anchors_centred_in_its_limits() {
+    let dir = tempfile_dir("pamjson");
+    let pam = dir.join("pam.json");
+    std::fs::write(&pam, LAB_PAM_JSON).unwrap();
+    // No robot at this address: the connection fails after its timeout, and the run's
+    // robot.json records the configuration it would have used.
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = format!("udp://{}", sock.local_addr().unwrap());
+    drop(sock);
+    let out = dir.join("sysid");
+    let res = lbic()
+        .args(["sysid", "--quick", "--robot", &addr, "--robot-config"])
+        .arg(&pam)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&res.stderr);
+    assert!(!res.status.success(), "{stderr}");
+    let log: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("robot.json")).unwrap()).unwrap();
+    let p = &log["config"]["pressures"];
+    let nums = |k: &str| -> Vec<f64> {
+        p[k].as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    assert_eq!(
+        nums("anchor_ago"),
+        [20000.0, 18250.0, 17000.0, 16000.0],
+        "{log}"
+    );
+    assert_eq!(
+        nums("anchor_ant"),
+        [20500.0, 20500.0, 17000.0, 17450.0],
+        "{log}"
+    );
+    assert_eq!(nums("ago_max"), [25000.0, 21500.0, 21000.0, 19000.0]);
+}

@@ -55,9 +55,12 @@ pub struct InterceptArgs {
     /// Feedforward in the loop.
     #[arg(long, value_enum, default_value_t = FeedforwardKind::Cnn)]
     pub feedforward: FeedforwardKind,
-    /// Launcher: `fixed` (one setting with the recorded launchers' shot-to-shot spread;
-    /// interception points over q0 of about -20..+40 deg, nearly all within reach) or `spread`
-    /// (also re-aimed between shots: a wider area, some balls out of reach).
+    /// Launcher: `fixed` (the scene's launcher, one setting with the recorded launchers'
+    /// shot-to-shot spread; interception points over q0 of about -20..+40 deg, nearly all
+    /// within reach), `spread` (also re-aimed between shots: a wider area, some balls out of
+    /// reach), or a setting of the AIMY launcher calibrated from its recorded balls, with its
+    /// spin, drag and the physical spin bounce (docs/ball-spin.md): `no-spin`,
+    /// `no-spin-1200`, `backspin`, `topspin`.
     #[arg(long, value_enum, default_value_t = LauncherKind::Fixed)]
     pub launcher: LauncherKind,
     /// Plant (the simulator by default).
