@@ -277,7 +277,9 @@ struct Prep {
     after: Vec<usize>,
 }
 
-fn median(v: &mut [f64]) -> Option<f64> {
+/// The median of `v` (sorted in place; the mean of the two middle values for an even
+/// count), `None` when empty.
+pub(crate) fn median(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
     }

@@ -142,16 +142,7 @@ fn v3(a: [f64; 3]) -> Vector3<f64> {
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    })
+    crate::evaluate::median(&mut v)
 }
 
 /// The fitted stretch of `tr`: `(first, last)` sample indices (inclusive) and the
