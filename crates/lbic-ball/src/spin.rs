@@ -598,23 +598,7 @@ pub fn refit_spin_arc(
         x[8] = 0.0;
     }
     let x = gauss_newton(ts, &zs, x, &free, &basis, opts, max_iters)?;
-    let mut buf = Vec::new();
-    positions_back(&x, &basis, ts, opts.g_mps2, &mut buf);
-    let ss: f64 = buf
-        .iter()
-        .zip(&zs)
-        .map(|(a, b)| (a - b).norm_squared())
-        .sum();
-    let a = basis * Vector3::new(x[6], x[7], x[8]);
-    Some(SpinArc {
-        t_ref_s: ts[n - 1],
-        p: [x[0], x[1], x[2]],
-        v: [x[3], x[4], x[5]],
-        a: [a.x, a.y, a.z],
-        kd_per_m: x[9],
-        rms_m: (ss / n as f64).sqrt(),
-        used: n,
-    })
+    Some(arc_of(&x, &basis, ts, &zs, ts[n - 1], opts.g_mps2))
 }
 
 /// Fits an arc with spin to the samples `(ts[i], ps[i])` (ascending, at least 6):
@@ -672,22 +656,37 @@ pub fn fit_spin_arc(ts: &[f64], ps: &[[f64; 3]], opts: &SpinFitOptions) -> Optio
             x = x2;
         }
     }
-    positions_back(&x, &basis, &t_used, opts.g_mps2, &mut buf);
-    let a = basis * Vector3::new(x[6], x[7], x[8]);
+    Some(arc_of(&x, &basis, &t_used, &z_used, ts[n - 1], opts.g_mps2))
+}
+
+/// The spin arc of the fitted parameters `x` (acceleration in the frame `basis`) at the
+/// reference time `t_ref_s`, with its RMS position residual over the samples `ts`, `zs` it
+/// was fitted to (the model integrated back from the last sample, [`positions_back`]).
+fn arc_of(
+    x: &Params,
+    basis: &nalgebra::Matrix3<f64>,
+    ts: &[f64],
+    zs: &[Vector3<f64>],
+    t_ref_s: f64,
+    g: f64,
+) -> SpinArc {
+    let mut buf = Vec::new();
+    positions_back(x, basis, ts, g, &mut buf);
     let ss: f64 = buf
         .iter()
-        .zip(&z_used)
+        .zip(zs)
         .map(|(a, b)| (a - b).norm_squared())
         .sum();
-    Some(SpinArc {
-        t_ref_s: ts[n - 1],
+    let a = basis * Vector3::new(x[6], x[7], x[8]);
+    SpinArc {
+        t_ref_s,
         p: [x[0], x[1], x[2]],
         v: [x[3], x[4], x[5]],
         a: [a.x, a.y, a.z],
         kd_per_m: x[9],
-        rms_m: (ss / t_used.len() as f64).sqrt(),
-        used: t_used.len(),
-    })
+        rms_m: (ss / ts.len() as f64).sqrt(),
+        used: ts.len(),
+    }
 }
 
 /// One arc of a table fit: the spin arc at the last sample before the bounce, the

@@ -1,7 +1,7 @@
 //! Test support shared by the crates' property tests (feature `testing`, used only as a
 //! dev-dependency): a proptest runner on a fixed seed, and mutations of valid input files
 //! for the parser property tests (any input must give `Ok` or a clear error, never a
-//! panic, abort or hang).
+//! panic, abort or hang); a bounded wait for a condition of a test that involves threads.
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
@@ -102,4 +102,18 @@ pub fn mutate(base: &str, edits: &[Edit]) -> String {
         }
     }
     s
+}
+
+/// Waits until `cond` holds, polling every 2 ms; panics naming `what` after 20 s. For tests
+/// of threads and sockets: no bound on the time it takes is asserted (timing belongs to the
+/// benchmarks), the 20 s only turns a hang into a failure.
+pub fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
+    let t0 = std::time::Instant::now();
+    while !cond() {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(20),
+            "never: {what}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
 }

@@ -12,46 +12,17 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::Still;
 use std::net::UdpSocket;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use lbic_core::{NUM_DOFS, Observation, Plant, PlantError, PlantStats};
+use lbic_core::{NUM_DOFS, Plant};
 use lbic_hw::telegram::{COMMAND_LEN, Command, CommandEncoder, Reply};
 use lbic_hw::{Emulator, EmulatorOptions, Pamy2Driver, RobotConfig};
-
-/// A plant that stays at rest.
-struct Still;
-
-impl Plant for Still {
-    fn reset(&mut self) -> Result<Observation, PlantError> {
-        Ok(self.obs())
-    }
-    fn step(&mut self, _u: &[f64; NUM_DOFS]) -> Result<Observation, PlantError> {
-        Ok(self.obs())
-    }
-    fn rest_q_rad(&self) -> [f64; NUM_DOFS] {
-        lbic_arm::REST_Q_RAD
-    }
-    fn stats(&self) -> PlantStats {
-        PlantStats::default()
-    }
-    fn name(&self) -> String {
-        "still".into()
-    }
-}
-
-impl Still {
-    fn obs(&self) -> Observation {
-        Observation {
-            t_ns: 0,
-            q_rad: lbic_arm::REST_Q_RAD,
-            dq_radps: None,
-            pressures: None,
-        }
-    }
-}
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;

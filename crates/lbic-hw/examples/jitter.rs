@@ -13,49 +13,22 @@
 //!
 //! Run it on an otherwise idle machine: the figure is the machine's as much as the code's.
 //! `--rt-priority N` asks for SCHED_FIFO N for the control thread and N + 1 for the
-//! exchange thread, locks the memory and pins the two threads to CPUs 0 and 1 (as `lbic
-//! --rt-priority` does); refusals are printed and the run goes on.
+//! exchange thread, locks the memory and pins both threads to CPU 0, leaving the other CPUs
+//! to the emulator in the same process (on a 2-core machine, the exchange thread pinned
+//! to CPU 1 at SCHED_FIFO starves the emulator, and the run stops at the 20 ms reply
+//! deadline); refusals are printed and the run goes on.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::Still;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use lbic_core::{NUM_DOFS, Observation, Plant, PlantError, PlantStats};
+use lbic_core::{NUM_DOFS, Plant};
 use lbic_hw::{Emulator, EmulatorOptions, Pamy2Driver, RobotConfig, rt};
-
-/// The emulated arm: stays at rest (the command path's timing does not depend on it).
-struct Still;
-
-impl Plant for Still {
-    fn reset(&mut self) -> Result<Observation, PlantError> {
-        Ok(Self::obs())
-    }
-    fn step(&mut self, _u: &[f64; NUM_DOFS]) -> Result<Observation, PlantError> {
-        Ok(Self::obs())
-    }
-    fn rest_q_rad(&self) -> [f64; NUM_DOFS] {
-        lbic_arm::REST_Q_RAD
-    }
-    fn stats(&self) -> PlantStats {
-        PlantStats::default()
-    }
-    fn name(&self) -> String {
-        "still".into()
-    }
-}
-
-impl Still {
-    fn obs() -> Observation {
-        Observation {
-            t_ns: 0,
-            q_rad: lbic_arm::REST_Q_RAD,
-            dq_radps: None,
-            pressures: None,
-        }
-    }
-}
 
 struct Args {
     seconds: f64,
@@ -114,7 +87,7 @@ fn main() {
         cfg.realtime = rt::RtRequest {
             fifo_priority: Some((p + 1).min(99)),
             lock_memory: false,
-            pin_cpu: Some(1),
+            pin_cpu: Some(0),
         };
     }
     let emu = Emulator::spawn(Box::new(Still), EmulatorOptions::new("127.0.0.1:0")).unwrap();

@@ -115,8 +115,19 @@ pub fn lock_memory() -> Result<(), String> {
     }
 }
 
-/// CPUs this process may run on (at least 1).
+/// CPUs of the machine that are online (at least 1). Not
+/// `std::thread::available_parallelism`: that counts the calling thread's affinity mask, so
+/// after a thread pinned itself to one CPU every later pin request (of a thread it spawned,
+/// say the driver's exchange thread) was taken modulo 1 and landed on the same CPU.
 pub fn cpu_count() -> usize {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: sysconf has no preconditions; it returns -1 on error.
+        let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+        if n >= 1 {
+            return n as usize;
+        }
+    }
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
@@ -285,6 +296,20 @@ impl JitterRecorder {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
+
+    #[test]
+    fn the_cpu_count_does_not_shrink_when_a_thread_pins_itself() {
+        // A pinned thread's affinity mask holds one CPU; the count of CPUs that later pin
+        // requests are taken modulo must still be the machine's.
+        let before = cpu_count();
+        let after = std::thread::spawn(|| {
+            let pinned = pin_to_cpu(0).is_ok();
+            (pinned, cpu_count())
+        })
+        .join()
+        .unwrap();
+        assert_eq!(after.1, before, "pinned: {}", after.0);
+    }
 
     #[test]
     fn sleep_until_never_returns_before_the_deadline() {

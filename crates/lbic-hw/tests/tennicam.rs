@@ -2,6 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use lbic_core::testing::wait_until;
 use std::time::{Duration, Instant};
 
 use lbic_hw::tennicam::FrameTransform;
@@ -95,15 +96,6 @@ fn a_silent_publisher_times_out() {
     );
     assert!(t.elapsed() >= Duration::from_millis(100));
     assert!(TennicamSubscriber::connect("nonsense", FrameTransform::identity()).is_err());
-}
-
-/// Waits (no bound asserted on the time it takes) until `cond` holds; fails after 20 s.
-fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
-    let t0 = Instant::now();
-    while !cond() {
-        assert!(t0.elapsed() < Duration::from_secs(20), "never: {what}");
-        std::thread::sleep(Duration::from_millis(2));
-    }
 }
 
 #[test]

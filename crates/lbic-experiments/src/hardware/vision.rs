@@ -293,6 +293,7 @@ impl BallWorld for VisionBallWorld {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
+    use lbic_core::testing::wait_until;
 
     /// A ball towards the robot at 5 m/s, hit at t = 0.5 s at y = 0.5 m, back at 4 m/s,
     /// falling onto the table (top at 0.76 m) at the far side.
@@ -327,15 +328,6 @@ mod tests {
             j.push((t * 1e9) as i64, [0.6, 3.0 - 5.0 * t, 1.0]);
         }
         assert!(j.hit.is_none() && j.landing.is_none());
-    }
-
-    /// Waits (no bound asserted on the time it takes) until `cond` holds; fails after 20 s.
-    fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
-        let t0 = Instant::now();
-        while !cond() {
-            assert!(t0.elapsed() < Duration::from_secs(20), "never: {what}");
-            std::thread::sleep(Duration::from_millis(2));
-        }
     }
 
     #[test]
