@@ -13,7 +13,7 @@ pub enum ConfigError {
     Predictor(lbic_ball::ParamError),
     /// The planning component.
     #[error(transparent)]
-    Planning(#[from] crate::planning::PlanningError),
+    Planning(#[from] PlanningError),
     /// PID gains.
     #[error("controller: {0}")]
     Control(lbic_control::ControlError),
@@ -53,6 +53,25 @@ impl From<lbic_arm::ArmError> for ConfigError {
     fn from(e: lbic_arm::ArmError) -> Self {
         Self::Arm(e)
     }
+}
+
+/// Invalid planning parameters ([`crate::planning::PlanningParams::validate`]; defined here,
+/// with the other configuration errors, so that this module depends on no component).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanningError {
+    /// A threshold is out of range.
+    #[error("planning.{field} = {value}: must be {bound}")]
+    Invalid {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The bound.
+        bound: &'static str,
+    },
+    /// The planner configuration is invalid.
+    #[error(transparent)]
+    Plan(#[from] lbic_plan::PlanError),
 }
 
 /// Why a round could not be run to its end.

@@ -24,12 +24,33 @@
 //! &ShmLayout::loop_layout())`, then `region.bus()?.loop_slots()?`) and reads or writes
 //! the loop's slots while it runs.
 //!
+//! Layers (each module uses only modules of its own or a lower layer; no module cycles,
+//! checked by `tests/layers.rs`):
+//! 1. transport, generic over the messages (it knows them only through
+//!    [`words::Words`] and [`shm::ShmMessage`]): [`words`] (word encoding) ->
+//!    [`slot`] (seqlock slots on the heap or over shared words) -> [`shm`] (regions in
+//!    `/dev/shm`: header, directory, layouts);
+//! 2. messages: [`messages`] (the message types, their type ids, and the one table of the
+//!    loop's slots that generates [`messages::Bus`], [`messages::LoopSlots`],
+//!    [`messages::names`] (also at `shm::names`) and [`shm::ShmLayout::loop_layout`]);
+//! 3. components: [`scene`], [`aim`], [`predictor`], [`planning`], [`feedforward`],
+//!    [`controller`], the ball seam [`world`], the records [`log`], and [`components`]
+//!    (the round's configuration and the validated components);
+//! 4. tasks: [`tasks`] (each task's tick, one construction of the round's tasks
+//!    [`tasks::LoopTasks`], the one round-end rule [`tasks::RoundEnd`]);
+//! 5. runners: [`round`] (deterministic, replay) and [`realtime`] (threads).
+//!
+//! [`error`] (configuration and round errors) and [`schedule`] (rates, the time grid)
+//! are shared definitions below the components; they use no other module but
+//! `error -> schedule`.
+//!
 //! The runtime never depends on the simulator: the ball side is the [`world::BallSensor`] /
 //! [`world::BallWorld`] seam; [`world::ContactBallWorld`] is a simulated ball built from
 //! `lbic-ball` types (the true flight with swept racket contact) fed with vision samples
 //! computed elsewhere (e.g. by `lbic-sim`).
 
 pub mod aim;
+pub mod components;
 pub mod controller;
 pub mod error;
 pub mod feedforward;
@@ -47,11 +68,12 @@ pub mod tasks;
 pub mod words;
 pub mod world;
 
+pub use components::{LoopComponents, RoundConfig};
 pub use controller::{Controller, ControllerParams, ControllerState};
-pub use error::{ConfigError, RoundError};
+pub use error::{ConfigError, PlanningError, RoundError};
 pub use feedforward::{FeedforwardComponent, FeedforwardState, InverseModelFeedforward};
 pub use log::{RoundLog, RoundOutcome};
-pub use messages::Bus;
+pub use messages::{Bus, LoopSlots};
 pub use planning::{
     PlanEvent, PlanningComponent, PlanningParams, PlanningState, RejectReason, WaitReason,
 };
@@ -59,9 +81,10 @@ pub use predictor::{BallPredictor, PredictorModel, PredictorParams, PredictorSta
 pub use realtime::{
     RealtimeConfig, RealtimeRun, TaskTiming, run_round_realtime, run_round_realtime_on,
 };
-pub use round::{LoopComponents, RoundConfig, replay_round, run_round, run_round_on};
+pub use round::{replay_round, run_round, run_round_on};
 pub use scene::LoopScene;
 pub use schedule::{Rates, Schedule, Task};
-pub use shm::{LoopSlots, ShmBus, ShmError, ShmLayout, ShmMessage, ShmName, ShmRegion};
+pub use shm::{ShmBus, ShmError, ShmLayout, ShmMessage, ShmName, ShmRegion};
 pub use slot::{Latest, ReadError, Slot, SlotView};
+pub use tasks::{LoopTasks, RoundEnd};
 pub use world::{BallSensor, BallWorld, ContactBallWorld, ReplaySensor, TimedMeasurement};

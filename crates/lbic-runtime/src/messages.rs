@@ -5,6 +5,17 @@
 //! shared region ([`Bus::create_shm`], [`Bus::open_shm`], [`Bus::from_shm`]; the
 //! region's layout is [`ShmLayout::loop_layout`]). The tasks cannot tell the two apart:
 //! the same [`Slot`] type reads and writes either storage through the same seqlock.
+//!
+//! The loop's slots are declared once, in the table at the [`Bus`] (`loop_slots!`): a
+//! slot's field name (which is also its name in a shared region), the constant of
+//! [`names`], its message type and its doc (writer -> readers). The table generates
+//! [`Bus`] with [`Bus::from_shm`], [`names`], [`ShmLayout::loop_layout`],
+//! [`ShmBus::loop_slots`] and [`LoopSlots`], all in the table's order (which is the
+//! order of the region's directory and enters its fingerprint), so adding a slot is one
+//! line. A new message type also gets its [`ShmMessage::TYPE_ID`] in the list below its
+//! definitions (`shm_message!`). The transport ([`crate::words`], [`crate::slot`],
+//! [`crate::shm`]) knows the messages only through [`Words`](crate::words::Words) and
+//! [`ShmMessage`].
 
 use std::path::Path;
 use std::sync::Arc;
@@ -12,8 +23,8 @@ use std::sync::Arc;
 use lbic_core::{NUM_DOFS, TimeNs};
 
 use crate::impl_words;
-use crate::shm::{ShmError, ShmLayout, ShmName, ShmRegion, names};
-use crate::slot::Slot;
+use crate::shm::{ShmBus, ShmError, ShmLayout, ShmMessage, ShmName, ShmRegion};
+use crate::slot::{Slot, SlotView};
 
 /// Longest reference (and feedforward) a slot carries: 400 samples = 4 s at 100 Hz.
 pub const MAX_REF_SAMPLES: usize = 400;
@@ -218,44 +229,109 @@ impl_words!(CommandMsg {
     r_rad: [f64; NUM_DOFS]
 });
 
-/// The slots of one interception loop (clones share the same slots).
-#[derive(Clone, Default)]
-pub struct Bus {
-    /// Vision -> predictor.
-    pub vision: Slot<VisionWindow>,
-    /// Predictor -> planner.
-    pub prediction: Slot<PredictionMsg>,
-    /// Planner -> feedforward, controller.
-    pub reference: Slot<ReferenceMsg>,
-    /// Feedforward -> controller.
-    pub feedforward: Slot<FeedforwardMsg>,
-    /// Plant -> controller.
-    pub observation: Slot<ObservationMsg>,
-    /// Controller -> actuation / plant.
-    pub command: Slot<CommandMsg>,
+/// The [`ShmMessage`] type ids of the messages (ids below `0x1000` are this crate's; a
+/// region's directory stores them, so they must not change).
+macro_rules! shm_message {
+    ($($ty:ident = $id:expr),* $(,)?) => {
+        $(impl ShmMessage for $ty {
+            const TYPE_ID: u32 = $id;
+            const TYPE_NAME: &'static str = stringify!($ty);
+        })*
+    };
+}
+
+shm_message!(
+    Measurement = 1,
+    VisionWindow = 2,
+    PredictionMsg = 3,
+    ReferenceMsg = 4,
+    FeedforwardMsg = 5,
+    ObservationMsg = 6,
+    CommandMsg = 7,
+);
+
+/// Generates everything that lists the loop's slots from one table (module doc): each
+/// row is `field / NAME_CONST: MessageType, "doc (writer -> readers)"`; the slot's name in
+/// a shared region is the field name.
+macro_rules! loop_slots {
+    ($($field:ident / $name:ident : $ty:ident, $doc:literal;)*) => {
+        /// Slot names of [`ShmLayout::loop_layout`] (the fields of [`Bus`], in order).
+        pub mod names {
+            $(
+                #[doc = concat!("[`", stringify!($ty), "`](crate::messages::", stringify!($ty), "): ", $doc)]
+                pub const $name: &str = stringify!($field);
+            )*
+        }
+
+        /// The slots of one interception loop (clones share the same slots).
+        #[derive(Clone, Default)]
+        pub struct Bus {
+            $(
+                #[doc = $doc]
+                pub $field: Slot<$ty>,
+            )*
+        }
+
+        impl Bus {
+            /// The slots of a shared region made with [`ShmLayout::loop_layout`] (each
+            /// field is the region's slot of the same name, see [`names`]): every task
+            /// reads and writes straight into the mapped file, so other processes that map
+            /// it see (and may feed) the loop. The bus (and its clones) keep the region
+            /// mapped. Errors when the region lacks one of the slots or holds another type
+            /// under its name (it was made with another layout).
+            pub fn from_shm(region: Arc<ShmRegion>) -> Result<Self, ShmError> {
+                Ok(Self {
+                    $($field: Slot::from_shm(&region, names::$name)?,)*
+                })
+            }
+        }
+
+        /// The loop's slots in a shared region (the shared-memory counterpart of
+        /// [`Bus`]).
+        pub struct LoopSlots<'a> {
+            $(
+                #[doc = $doc]
+                pub $field: SlotView<'a, $ty>,
+            )*
+        }
+
+        impl<'a> ShmBus<'a> {
+            /// The typed views of [`ShmLayout::loop_layout`]'s slots (the region must have
+            /// been opened with that layout).
+            pub fn loop_slots(&self) -> Result<LoopSlots<'a>, ShmError> {
+                Ok(LoopSlots {
+                    $($field: self.slot(names::$name)?,)*
+                })
+            }
+        }
+
+        impl ShmLayout {
+            #[doc = concat!(
+                "The slots of [`Bus`] under the names of [`names`], in this order: ",
+                $("`", stringify!($field), "` ([`", stringify!($ty), "`]), ",)*
+                "(the table of the module doc of [`crate::messages`])."
+            )]
+            pub fn loop_layout() -> Self {
+                Self::new()$(.with::<$ty>(names::$name))*
+            }
+        }
+    };
+}
+
+// The loop's slots: the one declaration (module doc).
+loop_slots! {
+    vision / VISION: VisionWindow, "Vision -> predictor.";
+    prediction / PREDICTION: PredictionMsg, "Predictor -> planner.";
+    reference / REFERENCE: ReferenceMsg, "Planner -> feedforward, controller.";
+    feedforward / FEEDFORWARD: FeedforwardMsg, "Feedforward -> controller.";
+    observation / OBSERVATION: ObservationMsg, "Plant -> controller.";
+    command / COMMAND: CommandMsg, "Controller -> actuation / plant.";
 }
 
 impl Bus {
     /// Empty slots on the heap (in-process only).
     pub fn new() -> Self {
         Self::default()
-    }
-
-    /// The six slots of a shared region made with [`ShmLayout::loop_layout`] (each field
-    /// is the region's slot of the same name, see [`crate::shm::names`]): every task
-    /// reads and writes straight into the mapped file, so other processes that map it
-    /// see (and may feed) the loop. The bus (and its clones) keep the region mapped.
-    /// Errors when the region lacks one of the slots or holds another type under its
-    /// name (it was made with another layout).
-    pub fn from_shm(region: Arc<ShmRegion>) -> Result<Self, ShmError> {
-        Ok(Self {
-            vision: Slot::from_shm(&region, names::VISION)?,
-            prediction: Slot::from_shm(&region, names::PREDICTION)?,
-            reference: Slot::from_shm(&region, names::REFERENCE)?,
-            feedforward: Slot::from_shm(&region, names::FEEDFORWARD)?,
-            observation: Slot::from_shm(&region, names::OBSERVATION)?,
-            command: Slot::from_shm(&region, names::COMMAND)?,
-        })
     }
 
     /// Creates (or replaces, see [`ShmRegion::create`]) the region at `path` with
@@ -293,7 +369,74 @@ impl Bus {
 
 #[cfg(test)]
 mod tests {
+    use std::sync::atomic::Ordering;
+
     use super::*;
+    use crate::words::Words;
+
+    fn write_times<T: Words + Default>(slot: &Slot<T>, n: u64) {
+        for i in 0..n {
+            slot.write(&T::default(), i as TimeNs);
+        }
+    }
+
+    /// What the slot table generates agrees: the layout is the hand-written one of
+    /// before the table (names, types, order, hence the fingerprint); each `Bus` field is
+    /// the layout's slot at its position; each `LoopSlots` view is the same slot.
+    #[test]
+    fn bus_layout_and_loop_slots_agree() {
+        let layout = ShmLayout::loop_layout();
+        let by_hand = ShmLayout::new()
+            .with::<VisionWindow>("vision")
+            .with::<PredictionMsg>("prediction")
+            .with::<ReferenceMsg>("reference")
+            .with::<FeedforwardMsg>("feedforward")
+            .with::<ObservationMsg>("observation")
+            .with::<CommandMsg>("command");
+        assert_eq!(layout.fingerprint(), by_hand.fingerprint());
+        assert_eq!(layout.directory_words(), by_hand.directory_words());
+        let consts = [
+            names::VISION,
+            names::PREDICTION,
+            names::REFERENCE,
+            names::FEEDFORWARD,
+            names::OBSERVATION,
+            names::COMMAND,
+        ];
+        let in_layout: Vec<&str> = layout.slots().iter().map(|s| s.name()).collect();
+        assert_eq!(in_layout, consts);
+
+        // Slot i written i + 1 times through its Bus field; the region's words at the
+        // layout's offset i and the LoopSlots view of the same name count as many writes.
+        let name = ShmName::new(&format!("lbic-test-slot-table-{}", std::process::id())).unwrap();
+        let bus = Bus::create_shm_named(&name, false).unwrap();
+        write_times(&bus.vision, 1);
+        write_times(&bus.prediction, 2);
+        write_times(&bus.reference, 3);
+        write_times(&bus.feedforward, 4);
+        write_times(&bus.observation, 5);
+        write_times(&bus.command, 6);
+        let region = bus.shm_region().unwrap();
+        for (i, (s, off)) in layout
+            .slots()
+            .iter()
+            .zip(layout.offsets_words())
+            .enumerate()
+        {
+            let seq = region.words()[off].load(Ordering::Acquire) / 2;
+            assert_eq!(seq, i as u64 + 1, "slot {i} '{}'", s.name());
+        }
+        let views = region.bus().unwrap().loop_slots().unwrap();
+        let seqs = [
+            views.vision.sequence(),
+            views.prediction.sequence(),
+            views.reference.sequence(),
+            views.feedforward.sequence(),
+            views.observation.sequence(),
+            views.command.sequence(),
+        ];
+        assert_eq!(seqs, [1, 2, 3, 4, 5, 6]);
+    }
 
     #[test]
     fn vision_window_keeps_the_last_items() {

@@ -12,7 +12,7 @@
 use lbic_arm::ArmScene;
 use lbic_core::TimeNs;
 use lbic_core::time::{CONTROL_PERIOD_NS, ns_to_s, s_to_ns};
-use lbic_plan::{CylinderPlan, HitTarget, PlanConfig, PlanError, PlanTuning, Planner};
+use lbic_plan::{CylinderPlan, HitTarget, PlanConfig, PlanTuning, Planner};
 use serde::{Deserialize, Serialize};
 
 use crate::aim::ReturnAim;
@@ -86,23 +86,7 @@ impl Default for PlanningParams {
     }
 }
 
-/// Invalid planning parameters.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PlanningError {
-    /// A threshold is out of range.
-    #[error("planning.{field} = {value}: must be {bound}")]
-    Invalid {
-        /// The field.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-        /// The bound.
-        bound: &'static str,
-    },
-    /// The planner configuration is invalid.
-    #[error(transparent)]
-    Plan(#[from] PlanError),
-}
+pub use crate::error::PlanningError;
 
 impl PlanningParams {
     /// Checks the thresholds and the planner's settings for `arm` (its `dt_s` must be

@@ -18,17 +18,16 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use lbic_core::time::{CONTROL_PERIOD_NS, s_to_ns};
+use lbic_core::time::s_to_ns;
 use lbic_core::{Feedforward, Plant, TimeNs};
 use serde::{Deserialize, Serialize};
 
+use crate::components::LoopComponents;
 use crate::error::RoundError;
-use crate::feedforward::FeedforwardState;
 use crate::log::RoundLog;
 use crate::messages::Bus;
-use crate::round::{LoopComponents, finish_log};
 use crate::schedule::{Task, instant_ns};
-use crate::tasks::{ControlTask, FeedforwardTask, PhysicsTask, PlanTask, PredictTask, VisionTask};
+use crate::tasks::{LoopTasks, RoundEnd};
 use crate::world::BallWorld;
 
 /// Timing statistics of one task (bookkeeping only; no policy).
@@ -199,9 +198,10 @@ fn periodic(
 }
 
 /// Runs one round in real time (module doc) over a fresh heap [`Bus`]
-/// (`run_round_realtime_on(&Bus::new(), ..)`). The round ends, as in the deterministic
-/// runner, when the reference is over or after `max_duration_s` without a plan (checked
-/// by the physics thread), or at `until_ns` if given.
+/// (`run_round_realtime_on(&Bus::new(), ..)`). The round ends by the deterministic
+/// runner's rule ([`RoundEnd`]: when the reference is over, after `max_duration_s`
+/// without a plan, or at `until_ns` if given), checked by the physics thread after each
+/// of its ticks.
 pub fn run_round_realtime(
     parts: &LoopComponents,
     rt: &RealtimeConfig,
@@ -227,20 +227,14 @@ pub fn run_round_realtime_on(
     ff: Box<dyn Feedforward + Send>,
     until_ns: Option<TimeNs>,
 ) -> Result<RealtimeRun, RoundError> {
-    let cfg = parts.config;
-    let rates = cfg.rates;
-    let ff_name = ff.name();
+    let rates = parts.config.rates;
     let stop = AtomicBool::new(false);
     let world = Mutex::new(world);
-    let max_ns = until_ns.unwrap_or(s_to_ns(cfg.max_duration_s));
+    let mut end = RoundEnd::new(s_to_ns(parts.config.max_duration_s), until_ns);
+    let max_ns = end.end_ns();
     let cap = |hz: u32| (max_ns / 1_000_000_000 + 2) as usize * hz as usize;
 
-    let mut physics = PhysicsTask::new(plant, parts.scene.arm.geometry, parts.scene.arm.racket);
-    let mut vision = VisionTask::default();
-    let mut predict = PredictTask::new(parts.predictor);
-    let mut plan = PlanTask::new(parts.planning.clone());
-    let mut feedforward = FeedforwardTask::new(FeedforwardState::new(ff));
-    let mut control = ControlTask::new(parts.controller);
+    let mut tasks = LoopTasks::new(parts, plant, ff);
     let mut recs: Vec<TimingRecorder> = Task::ALL[..6]
         .iter()
         .map(|&t| TimingRecorder::with_capacity(cap(rates.hz(t))))
@@ -259,29 +253,25 @@ pub fn run_round_realtime_on(
             task,
             reason: "ball world mutex poisoned".into(),
         };
-        let physics = &mut physics;
+        let LoopTasks {
+            physics,
+            vision,
+            predict,
+            plan,
+            feedforward,
+            control,
+            ..
+        } = &mut tasks;
+        let end = &mut end;
         let h_phys = sc.spawn(move || {
-            let mut ref_seq = 0u64;
-            let mut end_ns = max_ns;
             periodic(start, ph[0], rates.physics_hz, stop, &mut r_phys[0], |t| {
                 {
                     let mut w = world.lock().map_err(|_| lock_err("physics"))?;
                     physics.tick(&mut **w, bus, t)?;
                 }
-                if until_ns.is_none()
-                    && bus.reference.sequence() != ref_seq
-                    && let Ok(r) = bus.reference.read()
-                {
-                    ref_seq = r.sequence;
-                    if r.value.version > 0 {
-                        end_ns =
-                            r.value.t0_ns + (r.value.len as i64 - 1).max(0) * CONTROL_PERIOD_NS;
-                    }
-                }
-                Ok(t < end_ns)
+                Ok(t < end.follow(&bus.reference))
             })
         });
-        let vision = &mut vision;
         let h_vis = sc.spawn(move || {
             periodic(start, ph[1], rates.vision_hz, stop, &mut r_vis[0], |t| {
                 let mut w = world.lock().map_err(|_| lock_err("vision"))?;
@@ -289,21 +279,18 @@ pub fn run_round_realtime_on(
                 Ok(true)
             })
         });
-        let predict = &mut predict;
         let h_pred = sc.spawn(move || {
             periodic(start, ph[2], rates.predict_hz, stop, &mut r_pred[0], |t| {
                 predict.tick(bus, t);
                 Ok(true)
             })
         });
-        let plan = &mut plan;
         let h_plan = sc.spawn(move || {
             periodic(start, ph[3], rates.plan_hz, stop, &mut r_plan[0], |t| {
                 plan.tick(bus, t);
                 Ok(true)
             })
         });
-        let feedforward = &mut feedforward;
         let h_ff = sc.spawn(move || {
             periodic(
                 start,
@@ -317,7 +304,6 @@ pub fn run_round_realtime_on(
                 },
             )
         });
-        let control = &mut control;
         let h_ctl = sc.spawn(move || {
             periodic(start, ph[5], rates.control_hz, stop, &mut r_ctl[0], |t| {
                 control.control(bus, t);
@@ -356,17 +342,7 @@ pub fn run_round_realtime_on(
         task: "physics",
         reason: "ball world mutex poisoned".into(),
     })?;
-    let log = finish_log(
-        ff_name,
-        physics,
-        vision,
-        predict,
-        plan,
-        feedforward,
-        control,
-        &*world,
-        &parts.scene,
-    );
+    let log = tasks.into_log(&*world, &parts.scene);
     Ok(RealtimeRun { log, timing })
 }
 

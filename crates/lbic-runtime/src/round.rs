@@ -2,7 +2,9 @@
 //! or miss -> return to rest, on the deterministic single-threaded scheduler.
 //!
 //! The round ends when the reference is over (back at rest after the hold), or after
-//! `max_duration_s` if no plan was made. The same inputs give bit-identical logs: there is
+//! `max_duration_s` if no plan was made: the rule of [`RoundEnd`], shared with the
+//! real-time runner, checked after each planning tick (the schedule then runs every
+//! task up to and including the end instant). The same inputs give bit-identical logs: there is
 //! no wall clock and no thread; every random number comes from the plant and world the
 //! caller seeded.
 //!
@@ -11,104 +13,16 @@
 //! see [`crate::shm`]) that other processes map to watch the round (the log is the
 //! same bit for bit: the slots only change where the words live).
 
-use lbic_core::time::{ns_to_s, s_to_ns};
+use lbic_core::time::s_to_ns;
 use lbic_core::{Feedforward, Plant, PlantError, PlantStats, TimeNs};
-use serde::{Deserialize, Serialize};
 
-use crate::controller::{Controller, ControllerParams};
-use crate::error::{ConfigError, RoundError};
-use crate::feedforward::FeedforwardState;
-use crate::log::{PhysicsRecord, RoundLog, RoundOutcome};
+pub use crate::components::{LoopComponents, RoundConfig};
+use crate::error::RoundError;
+use crate::log::{PhysicsRecord, RoundLog};
 use crate::messages::Bus;
-use crate::planning::{PlanningComponent, PlanningParams};
-use crate::predictor::{BallPredictor, PredictorParams};
-use crate::scene::LoopScene;
-use crate::schedule::{Rates, Schedule, Task};
-use crate::tasks::{ControlTask, FeedforwardTask, PhysicsTask, PlanTask, PredictTask, VisionTask};
+use crate::schedule::{Schedule, Task};
+use crate::tasks::{LoopTasks, RoundEnd};
 use crate::world::{BallWorld, ReplaySensor, TimedMeasurement};
-
-/// Configuration of a round (`Default`: paper/FACTS values): the components' own
-/// settings. The world they act in (arm, racket, table and net, flight model) is the
-/// [`LoopScene`] given beside it to [`LoopComponents::new`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RoundConfig {
-    /// Task rates.
-    pub rates: Rates,
-    /// Ball prediction.
-    pub predictor: PredictorParams,
-    /// Planning.
-    pub planning: PlanningParams,
-    /// Low-level control.
-    pub controller: ControllerParams,
-    /// Longest round without a plan, s (3.0).
-    pub max_duration_s: f64,
-}
-
-impl Default for RoundConfig {
-    fn default() -> Self {
-        Self {
-            rates: Rates::default(),
-            predictor: PredictorParams::default(),
-            planning: PlanningParams::default(),
-            controller: ControllerParams::default(),
-            max_duration_s: 3.0,
-        }
-    }
-}
-
-impl RoundConfig {
-    /// Checks every part, the planner's settings for the arm of `scene`.
-    pub fn validate(&self, scene: &LoopScene) -> Result<(), ConfigError> {
-        scene.validate()?;
-        self.rates.validate()?;
-        self.predictor.validate()?;
-        self.planning.validate(&scene.arm)?;
-        self.controller.validate()?;
-        if !(self.max_duration_s.is_finite()
-            && self.max_duration_s > 0.0
-            && self.max_duration_s <= 60.0)
-        {
-            return Err(ConfigError::Round {
-                field: "max_duration_s",
-                value: self.max_duration_s,
-                bound: "in (0, 60] s",
-            });
-        }
-        Ok(())
-    }
-}
-
-/// The validated components of the loop in their scene (immutable; shareable between
-/// rounds).
-#[derive(Debug, Clone)]
-pub struct LoopComponents {
-    /// Configuration.
-    pub config: RoundConfig,
-    /// The world the components act in.
-    pub scene: LoopScene,
-    /// Ball prediction.
-    pub predictor: BallPredictor,
-    /// Planning.
-    pub planning: PlanningComponent,
-    /// Low-level control.
-    pub controller: Controller,
-}
-
-impl LoopComponents {
-    /// Validates `config` in `scene` and builds the components, each reading its part of
-    /// the scene.
-    pub fn new(config: RoundConfig, scene: LoopScene) -> Result<Self, ConfigError> {
-        config.validate(&scene)?;
-        Ok(Self {
-            config,
-            scene,
-            predictor: BallPredictor::new(config.predictor, &scene)?,
-            planning: PlanningComponent::new(config.planning, &scene)?,
-            controller: Controller::new(config.controller, &scene.arm)?,
-        })
-    }
-}
 
 /// Runs one round on the deterministic scheduler (module doc): `plant` (reset at t = 0),
 /// `world` (launch at t = 0) and the feedforward `ff`, over a fresh heap [`Bus`]
@@ -137,122 +51,24 @@ pub fn run_round_on(
     ff: Box<dyn Feedforward + Send>,
     until_ns: Option<TimeNs>,
 ) -> Result<RoundLog, RoundError> {
-    let cfg = &parts.config;
-    let ff_name = ff.name();
-    let mut physics = PhysicsTask::new(plant, parts.scene.arm.geometry, parts.scene.arm.racket);
-    let mut vision = VisionTask::default();
-    let mut predict = PredictTask::new(parts.predictor);
-    let mut plan = PlanTask::new(parts.planning.clone());
-    let mut feedforward = FeedforwardTask::new(FeedforwardState::new(ff));
-    let mut control = ControlTask::new(parts.controller);
-    let max_ns = s_to_ns(cfg.max_duration_s);
-    let mut schedule = Schedule::new(cfg.rates, until_ns.unwrap_or(max_ns));
+    let mut tasks = LoopTasks::new(parts, plant, ff);
+    let mut end = RoundEnd::new(s_to_ns(parts.config.max_duration_s), until_ns);
+    let mut schedule = Schedule::new(parts.config.rates, end.end_ns());
     while let Some((t, task)) = schedule.next() {
         match task {
-            Task::Physics => physics.tick(world, bus, t)?,
-            Task::Vision => vision.tick(world, bus, t),
-            Task::Predict => predict.tick(bus, t),
+            Task::Physics => tasks.physics.tick(world, bus, t)?,
+            Task::Vision => tasks.vision.tick(world, bus, t),
+            Task::Predict => tasks.predict.tick(bus, t),
             Task::Plan => {
-                plan.tick(bus, t);
-                if until_ns.is_none()
-                    && let Some(end) = plan.reference_end_ns()
-                {
-                    schedule.set_until(end.max(t));
-                }
+                tasks.plan.tick(bus, t);
+                schedule.set_until(end.follow(&bus.reference).max(t));
             }
-            Task::Feedforward => feedforward.tick(bus, t),
-            Task::Control => control.control(bus, t),
-            Task::Actuate => control.actuate(bus, t),
+            Task::Feedforward => tasks.feedforward.tick(bus, t),
+            Task::Control => tasks.control.control(bus, t),
+            Task::Actuate => tasks.control.actuate(bus, t),
         }
     }
-    Ok(finish_log(
-        ff_name,
-        physics,
-        vision,
-        predict,
-        plan,
-        feedforward,
-        control,
-        world,
-        &parts.scene,
-    ))
-}
-
-/// Gathers the tasks' records into the round's log and computes its outcome (shared by
-/// the deterministic and the real-time runner).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn finish_log(
-    ff_name: String,
-    physics: PhysicsTask<'_>,
-    vision: VisionTask,
-    predict: PredictTask,
-    plan: PlanTask,
-    feedforward: FeedforwardTask,
-    control: ControlTask,
-    world: &dyn BallWorld,
-    scene: &LoopScene,
-) -> RoundLog {
-    let mut log = RoundLog {
-        feedforward_name: ff_name,
-        physics: physics.log,
-        vision: vision.log,
-        predictions: predict.log,
-        plans: plan.log,
-        feedforward: feedforward.log,
-        commands: control.log,
-        outcome: RoundOutcome::default(),
-    };
-    log.outcome = outcome(
-        &log,
-        world,
-        plan.st.version,
-        plan.st.rejected,
-        feedforward.st.failures,
-        scene.net_y_m(),
-    );
-    log
-}
-
-/// The outcome of a finished round from its log and the world's contacts.
-fn outcome(
-    log: &RoundLog,
-    world: &dyn BallWorld,
-    plans: u64,
-    rejected: u64,
-    ff_failures: u64,
-    net_y_m: f64,
-) -> RoundOutcome {
-    let last_plan = log.plans.iter().rev().find(|p| p.from_index.is_some());
-    let planned_point = last_plan.map(|p| p.target_point_m);
-    let planned_t = last_plan.map(|p| p.target_t_hit_ns);
-    let hit = world.racket_hit();
-    let landing = world.landing();
-    let d = |a: &[f64; 3], b: &[f64; 3]| {
-        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-    };
-    let at_planned: Option<&PhysicsRecord> = planned_t.and_then(|th| {
-        log.physics
-            .iter()
-            .min_by_key(|r| (r.t_ns - th).unsigned_abs())
-    });
-    RoundOutcome {
-        planned: planned_point.is_some(),
-        intercepted: hit.is_some(),
-        returned: landing.is_some_and(|l| l.ball_m[1] > net_y_m),
-        plans,
-        rejected_plans: rejected,
-        planned_point_m: planned_point,
-        planned_t_hit_s: planned_t.map(ns_to_s),
-        hit,
-        distance_m: hit.zip(planned_point).map(|(h, p)| d(&h.ball_m, &p)),
-        ball_to_target_at_planned_hit_m: at_planned
-            .zip(planned_point)
-            .and_then(|(r, p)| r.ball.map(|b| d(&b.p_m, &p))),
-        ee_to_target_at_planned_hit_m: at_planned.zip(planned_point).map(|(r, p)| d(&r.ee_m, &p)),
-        landing,
-        duration_s: log.physics.last().map_or(0.0, |r| ns_to_s(r.t_ns)),
-        feedforward_failures: ff_failures,
-    }
+    Ok(tasks.into_log(world, &parts.scene))
 }
 
 /// A plant that replays the observations of a log (the command is ignored).

@@ -77,12 +77,19 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use memmap2::MmapMut;
 
-use crate::messages::{
-    CommandMsg, FeedforwardMsg, Measurement, ObservationMsg, PredictionMsg, ReferenceMsg,
-    VisionWindow,
+use std::any::Any;
+use std::sync::Arc;
+
+use crate::slot::{
+    HEADER_WORDS, LayoutError, SharedWords, Slot, SlotView, atomic_words, layout_tag,
 };
-use crate::slot::{HEADER_WORDS, LayoutError, SlotView, atomic_words, layout_tag};
 use crate::words::Words;
+
+/// The loop's slot names and typed views, declared with the loop's messages
+/// ([`crate::messages`], the one table of the loop's slots) and re-exported here under
+/// their former paths. Nothing else in this module knows the loop's messages: the region
+/// format is generic over [`ShmMessage`].
+pub use crate::messages::{LoopSlots, names};
 
 /// The directory of shared regions (a tmpfs on Linux); every region file lives directly
 /// in it.
@@ -111,26 +118,11 @@ pub const MAX_NAME_BYTES: usize = 32;
 /// of different slots do not share a cache line.
 pub const SLOT_ALIGN_WORDS: usize = 8;
 
-/// Slot names of [`ShmLayout::loop_layout`] (the fields of [`crate::messages::Bus`]).
-pub mod names {
-    /// [`crate::messages::VisionWindow`]: vision -> predictor.
-    pub const VISION: &str = "vision";
-    /// [`crate::messages::PredictionMsg`]: predictor -> planner.
-    pub const PREDICTION: &str = "prediction";
-    /// [`crate::messages::ReferenceMsg`]: planner -> feedforward, controller.
-    pub const REFERENCE: &str = "reference";
-    /// [`crate::messages::FeedforwardMsg`]: feedforward -> controller.
-    pub const FEEDFORWARD: &str = "feedforward";
-    /// [`crate::messages::ObservationMsg`]: plant -> controller.
-    pub const OBSERVATION: &str = "observation";
-    /// [`crate::messages::CommandMsg`]: controller -> actuation.
-    pub const COMMAND: &str = "command";
-}
-
 /// A slot value type that can be named in a shared region's layout.
 ///
 /// `TYPE_ID` must differ between types sharing a region; ids below `0x1000` are taken by
-/// this crate's messages. Together with [`Words::WORDS`] it forms the slot tag
+/// this crate's messages (their ids are listed in [`crate::messages`]). Together with
+/// [`Words::WORDS`] it forms the slot tag
 /// ([`layout_tag`]) and enters the layout fingerprint.
 pub trait ShmMessage: Words {
     /// Type id stored in the directory and the slot tag.
@@ -138,25 +130,6 @@ pub trait ShmMessage: Words {
     /// Type name for error messages.
     const TYPE_NAME: &'static str;
 }
-
-macro_rules! shm_message {
-    ($($ty:ident = $id:expr),* $(,)?) => {
-        $(impl ShmMessage for $ty {
-            const TYPE_ID: u32 = $id;
-            const TYPE_NAME: &'static str = stringify!($ty);
-        })*
-    };
-}
-
-shm_message!(
-    Measurement = 1,
-    VisionWindow = 2,
-    PredictionMsg = 3,
-    ReferenceMsg = 4,
-    FeedforwardMsg = 5,
-    ObservationMsg = 6,
-    CommandMsg = 7,
-);
 
 /// Why a shared region cannot be created, opened or viewed.
 #[derive(Debug, thiserror::Error)]
@@ -566,20 +539,6 @@ impl ShmLayout {
     pub fn with<T: ShmMessage>(mut self, name: impl Into<String>) -> Self {
         self.slots.push(SlotSpec::of::<T>(name));
         self
-    }
-
-    /// The slots of [`crate::messages::Bus`] under the names of [`names`]: `vision`
-    /// ([`VisionWindow`]), `prediction` ([`PredictionMsg`]), `reference`
-    /// ([`ReferenceMsg`]), `feedforward` ([`FeedforwardMsg`]), `observation`
-    /// ([`ObservationMsg`]), `command` ([`CommandMsg`]).
-    pub fn loop_layout() -> Self {
-        Self::new()
-            .with::<VisionWindow>(names::VISION)
-            .with::<PredictionMsg>(names::PREDICTION)
-            .with::<ReferenceMsg>(names::REFERENCE)
-            .with::<FeedforwardMsg>(names::FEEDFORWARD)
-            .with::<ObservationMsg>(names::OBSERVATION)
-            .with::<CommandMsg>(names::COMMAND)
     }
 
     /// The slots in order.
@@ -1141,41 +1100,47 @@ impl<'a> ShmBus<'a> {
         SlotView::<T>::attach(words, layout_tag::<T>(T::TYPE_ID)).map_err(slot_err)?;
         Ok(range)
     }
+}
 
-    /// The typed views of [`ShmLayout::loop_layout`]'s slots (the region must have been
-    /// opened with that layout).
-    pub fn loop_slots(&self) -> Result<LoopSlots<'a>, ShmError> {
-        Ok(LoopSlots {
-            vision: self.slot(names::VISION)?,
-            prediction: self.slot(names::PREDICTION)?,
-            reference: self.slot(names::REFERENCE)?,
-            feedforward: self.slot(names::FEEDFORWARD)?,
-            observation: self.slot(names::OBSERVATION)?,
-            command: self.slot(names::COMMAND)?,
-        })
+// The words of a mapped region, for the owned slots that live in it. The owner is the
+// `Arc<ShmRegion>` itself (boxed as the trait object), so that `Slot::shm_region` can hand
+// the same `Arc` back.
+impl SharedWords for Arc<ShmRegion> {
+    #[inline]
+    fn words(&self) -> &[AtomicU64] {
+        ShmRegion::words(self)
+    }
+
+    fn as_any(&self) -> &dyn Any {
+        self
     }
 }
 
-/// The loop's slots in a shared region (the shared-memory counterpart of
-/// [`crate::messages::Bus`]).
-pub struct LoopSlots<'a> {
-    /// Vision -> predictor.
-    pub vision: SlotView<'a, VisionWindow>,
-    /// Predictor -> planner.
-    pub prediction: SlotView<'a, PredictionMsg>,
-    /// Planner -> feedforward, controller.
-    pub reference: SlotView<'a, ReferenceMsg>,
-    /// Feedforward -> controller.
-    pub feedforward: SlotView<'a, FeedforwardMsg>,
-    /// Plant -> controller.
-    pub observation: SlotView<'a, ObservationMsg>,
-    /// Controller -> actuation / plant.
-    pub command: SlotView<'a, CommandMsg>,
+impl<T: ShmMessage> Slot<T> {
+    /// The slot `name` of a mapped shared region (created or opened by this process),
+    /// holding `T`: reads and writes go straight to the mapped file, so every process
+    /// mapping it sees them. The slot keeps the region mapped while it (or a clone)
+    /// lives. Errors as [`ShmBus::slot`]: unknown name, another type, or a slot whose tag
+    /// does not match.
+    pub fn from_shm(region: &Arc<ShmRegion>, name: &str) -> Result<Self, ShmError> {
+        let range = region.bus()?.slot_range::<T>(name)?;
+        Ok(Self::over_shared(Arc::new(Arc::clone(region)), range))
+    }
+}
+
+impl<T> Slot<T> {
+    /// The shared region the slot lives in (`None`: heap storage).
+    pub fn shm_region(&self) -> Option<&Arc<ShmRegion>> {
+        self.shared_owner()?
+            .as_any()
+            .downcast_ref::<Arc<ShmRegion>>()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::messages::{CommandMsg, Measurement, ObservationMsg};
 
     #[test]
     fn layout_offsets_are_aligned_and_disjoint() {

@@ -22,8 +22,9 @@
 //! most [`MAX_READ_ATTEMPTS`] times, then report [`ReadError::Contended`].
 //!
 //! Storage: a [`Slot`] owns its words, either on the heap ([`Slot::new`], one process)
-//! or as a window of a mapped shared region ([`Slot::from_shm`], kept mapped by an
-//! `Arc<ShmRegion>`); a [`SlotView`] borrows words from anywhere. Every access of a
+//! or as a window of words that live elsewhere and that the slot keeps alive (a mapped
+//! shared region: [`Slot::from_shm`], defined with the region in [`crate::shm`], so that
+//! this module knows nothing of files); a [`SlotView`] borrows words from anywhere. Every access of a
 //! `Slot` builds a `SlotView` over its words (one branch on the storage kind and a
 //! bounds-checked sub-slice, no allocation, no lock), so both storages run the same
 //! seqlock code and the loop's tasks cannot tell them apart.
@@ -37,6 +38,7 @@
 //! Staleness: a value carries the time it is valid for; [`Latest::age_ns`] and
 //! [`Slot::read_fresh`] let the consumer decide if it is too old.
 
+use std::any::Any;
 use std::marker::PhantomData;
 use std::ops::Range;
 use std::sync::Arc;
@@ -44,7 +46,6 @@ use std::sync::atomic::{AtomicU64, Ordering, fence};
 
 use lbic_core::TimeNs;
 
-use crate::shm::{ShmError, ShmMessage, ShmRegion};
 use crate::words::{WordReader, WordWriter, Words};
 
 /// Header words before the data: `seq`, `valid_for_t_ns`, `tag`.
@@ -288,14 +289,24 @@ pub struct Slot<T> {
     _t: PhantomData<fn() -> T>,
 }
 
+/// Words that live outside a [`Slot`] and that the slot keeps alive while it (or a
+/// clone) lives: a mapped shared region (`crate::shm` implements it for
+/// `Arc<ShmRegion>`). The trait keeps the slot independent of where the words come from.
+pub(crate) trait SharedWords: Send + Sync + 'static {
+    /// All the words of the storage (a slot uses its range of them).
+    fn words(&self) -> &[AtomicU64];
+    /// The storage itself, for a downcast to its concrete type.
+    fn as_any(&self) -> &dyn Any;
+}
+
 /// Where a [`Slot`]'s words live.
 #[derive(Clone)]
 enum Storage {
     /// The slot's own words.
     Heap(Arc<[AtomicU64]>),
-    /// `range` of the words of a mapped region (checked when the slot was made).
-    Shm {
-        region: Arc<ShmRegion>,
+    /// `range` of the words of a shared storage (checked when the slot was made).
+    Shared {
+        owner: Arc<dyn SharedWords>,
         range: Range<usize>,
     },
 }
@@ -305,7 +316,7 @@ impl Storage {
     fn words(&self) -> &[AtomicU64] {
         match self {
             Storage::Heap(w) => w,
-            Storage::Shm { region, range } => &region.words()[range.clone()],
+            Storage::Shared { owner, range } => &owner.words()[range.clone()],
         }
     }
 }
@@ -325,30 +336,21 @@ impl<T: Words> Default for Slot<T> {
     }
 }
 
-impl<T: ShmMessage> Slot<T> {
-    /// The slot `name` of a mapped shared region (created or opened by this process),
-    /// holding `T`: reads and writes go straight to the mapped file, so every process
-    /// mapping it sees them. The slot keeps the region mapped while it (or a clone)
-    /// lives. Errors as [`crate::shm::ShmBus::slot`]: unknown name, another type, or a
-    /// slot whose tag does not match.
-    pub fn from_shm(region: &Arc<ShmRegion>, name: &str) -> Result<Self, ShmError> {
-        let range = region.bus()?.slot_range::<T>(name)?;
-        Ok(Self {
-            storage: Storage::Shm {
-                region: Arc::clone(region),
-                range,
-            },
-            _t: PhantomData,
-        })
-    }
-}
-
 impl<T> Slot<T> {
-    /// The shared region the slot lives in (`None`: heap storage).
-    pub fn shm_region(&self) -> Option<&Arc<ShmRegion>> {
+    /// A slot over `range` of `owner`'s words (the caller checked that the range holds an
+    /// initialised slot of `T`; see `Slot::from_shm` in `crate::shm`).
+    pub(crate) fn over_shared(owner: Arc<dyn SharedWords>, range: Range<usize>) -> Self {
+        Self {
+            storage: Storage::Shared { owner, range },
+            _t: PhantomData,
+        }
+    }
+
+    /// The shared storage the slot lives in (`None`: heap storage).
+    pub(crate) fn shared_owner(&self) -> Option<&dyn SharedWords> {
         match &self.storage {
             Storage::Heap(_) => None,
-            Storage::Shm { region, .. } => Some(region),
+            Storage::Shared { owner, .. } => Some(&**owner),
         }
     }
 }

@@ -1,21 +1,183 @@
 //! The tasks of the loop as small units over the [`Bus`]: each owns its component,
 //! the component's state and its slice of the log, and runs one tick at a time. Both
-//! runners (simulated time and real time) call exactly these ticks.
+//! runners (simulated time and real time) call exactly these ticks, build them the same
+//! way ([`LoopTasks::new`]), end the round by the same rule ([`RoundEnd`]) and gather the
+//! same log ([`LoopTasks::into_log`]).
 
 use lbic_arm::racket::BladePose;
 use lbic_arm::{ArmGeometry, Racket};
-use lbic_core::{NUM_DOFS, Plant, TimeNs};
+use lbic_core::time::{CONTROL_PERIOD_NS, ns_to_s};
+use lbic_core::{Feedforward, NUM_DOFS, Plant, TimeNs};
 
+use crate::components::LoopComponents;
 use crate::controller::{Controller, ControllerState};
 use crate::error::RoundError;
 use crate::feedforward::{FeedforwardComponent, FeedforwardOutput, FeedforwardState};
-use crate::log::{FeedforwardRecord, PhysicsRecord, PlanRecord, PredictionRecord, VisionRecord};
+use crate::log::{
+    FeedforwardRecord, PhysicsRecord, PlanRecord, PredictionRecord, RoundLog, RoundOutcome,
+    VisionRecord,
+};
 use crate::messages::{
     Bus, CommandMsg, FeedforwardMsg, Measurement, ObservationMsg, ReferenceMsg, VisionWindow,
 };
 use crate::planning::{PlanEvent, PlanningComponent, PlanningState};
 use crate::predictor::{BallPredictor, PredictorState};
+use crate::scene::LoopScene;
+use crate::slot::Slot;
 use crate::world::{BallSensor, BallWorld, RacketSweep};
+
+/// The tasks of one round, built from the components for either runner (the
+/// deterministic one ticks them in turn, the real-time one gives each its thread).
+pub struct LoopTasks<'a> {
+    /// Plant step and ball world.
+    pub physics: PhysicsTask<'a>,
+    /// Vision.
+    pub vision: VisionTask,
+    /// Ball prediction.
+    pub predict: PredictTask,
+    /// Planning.
+    pub plan: PlanTask,
+    /// Feedforward.
+    pub feedforward: FeedforwardTask,
+    /// Control and actuation.
+    pub control: ControlTask,
+    ff_name: String,
+}
+
+impl<'a> LoopTasks<'a> {
+    /// Fresh tasks over `plant` and the feedforward `ff`, each with a copy of its
+    /// component from `parts` and an empty state and log.
+    pub fn new(
+        parts: &LoopComponents,
+        plant: &'a mut (dyn Plant + Send),
+        ff: Box<dyn Feedforward + Send>,
+    ) -> Self {
+        Self {
+            ff_name: ff.name(),
+            physics: PhysicsTask::new(plant, parts.scene.arm.geometry, parts.scene.arm.racket),
+            vision: VisionTask::default(),
+            predict: PredictTask::new(parts.predictor),
+            plan: PlanTask::new(parts.planning.clone()),
+            feedforward: FeedforwardTask::new(FeedforwardState::new(ff)),
+            control: ControlTask::new(parts.controller),
+        }
+    }
+
+    /// Gathers the tasks' records into the round's log and computes its outcome from the
+    /// log and `world`'s contacts (the net of `scene` decides "returned").
+    pub fn into_log(self, world: &dyn BallWorld, scene: &LoopScene) -> RoundLog {
+        let mut log = RoundLog {
+            feedforward_name: self.ff_name,
+            physics: self.physics.log,
+            vision: self.vision.log,
+            predictions: self.predict.log,
+            plans: self.plan.log,
+            feedforward: self.feedforward.log,
+            commands: self.control.log,
+            outcome: RoundOutcome::default(),
+        };
+        log.outcome = outcome(
+            &log,
+            world,
+            self.plan.st.version,
+            self.plan.st.rejected,
+            self.feedforward.st.failures,
+            scene.net_y_m(),
+        );
+        log
+    }
+}
+
+/// End of the reference `r`: its last sample `t0 + (len - 1) 10 ms` (back at rest after
+/// the hold), ns; `None` before the first plan (version 0).
+pub fn reference_end_ns(r: &ReferenceMsg) -> Option<TimeNs> {
+    (r.version > 0).then(|| r.t0_ns + (r.len as TimeNs - 1).max(0) * CONTROL_PERIOD_NS)
+}
+
+/// The round-end rule of both runners: the round's last instant is the end of the latest
+/// reference on the bus ([`reference_end_ns`]), or `max_ns` while no reference was
+/// published; a forced end (`until_ns`, e.g. a replay) overrides both. The round runs
+/// every tick up to and including that instant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RoundEnd {
+    forced: bool,
+    end_ns: TimeNs,
+    seen_seq: u64,
+}
+
+impl RoundEnd {
+    /// The rule for a round of at most `max_ns` without a plan, or forced to end at
+    /// `until_ns`.
+    pub fn new(max_ns: TimeNs, until_ns: Option<TimeNs>) -> Self {
+        Self {
+            forced: until_ns.is_some(),
+            end_ns: until_ns.unwrap_or(max_ns),
+            seen_seq: 0,
+        }
+    }
+
+    /// The round's last instant so far, ns.
+    pub fn end_ns(&self) -> TimeNs {
+        self.end_ns
+    }
+
+    /// Reads the reference slot if it changed since the last call and returns the round's
+    /// last instant now in force, ns (a reference that cannot be read leaves it as it was).
+    pub fn follow(&mut self, reference: &Slot<ReferenceMsg>) -> TimeNs {
+        if !self.forced
+            && reference.sequence() != self.seen_seq
+            && let Ok(r) = reference.read()
+        {
+            self.seen_seq = r.sequence;
+            if let Some(end) = reference_end_ns(&r.value) {
+                self.end_ns = end;
+            }
+        }
+        self.end_ns
+    }
+}
+
+/// The outcome of a finished round from its log and the world's contacts.
+fn outcome(
+    log: &RoundLog,
+    world: &dyn BallWorld,
+    plans: u64,
+    rejected: u64,
+    ff_failures: u64,
+    net_y_m: f64,
+) -> RoundOutcome {
+    let last_plan = log.plans.iter().rev().find(|p| p.from_index.is_some());
+    let planned_point = last_plan.map(|p| p.target_point_m);
+    let planned_t = last_plan.map(|p| p.target_t_hit_ns);
+    let hit = world.racket_hit();
+    let landing = world.landing();
+    let d = |a: &[f64; 3], b: &[f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    let at_planned: Option<&PhysicsRecord> = planned_t.and_then(|th| {
+        log.physics
+            .iter()
+            .min_by_key(|r| (r.t_ns - th).unsigned_abs())
+    });
+    RoundOutcome {
+        planned: planned_point.is_some(),
+        intercepted: hit.is_some(),
+        returned: landing.is_some_and(|l| l.ball_m[1] > net_y_m),
+        plans,
+        rejected_plans: rejected,
+        planned_point_m: planned_point,
+        planned_t_hit_s: planned_t.map(ns_to_s),
+        hit,
+        distance_m: hit.zip(planned_point).map(|(h, p)| d(&h.ball_m, &p)),
+        ball_to_target_at_planned_hit_m: at_planned
+            .zip(planned_point)
+            .and_then(|(r, p)| r.ball.map(|b| d(&b.p_m, &p))),
+        ee_to_target_at_planned_hit_m: at_planned.zip(planned_point).map(|(r, p)| d(&r.ee_m, &p)),
+        landing,
+        duration_s: log.physics.last().map_or(0.0, |r| ns_to_s(r.t_ns)),
+        feedforward_failures: ff_failures,
+    }
+}
 
 /// Physics: the plant's step with the latest command and the ball world up to `t`.
 pub struct PhysicsTask<'a> {
@@ -334,5 +496,46 @@ impl ControlTask {
         if let Some(c) = self.pending.take() {
             bus.command.write(&c, t_ns);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: TimeNs = 1_000_000;
+
+    #[test]
+    fn round_end_follows_the_latest_reference_unless_forced() {
+        let slot = Slot::<ReferenceMsg>::new();
+        let mut end = RoundEnd::new(3_000 * MS, None);
+        assert_eq!(end.follow(&slot), 3_000 * MS, "nothing published");
+        let mut r = ReferenceMsg {
+            version: 0,
+            t0_ns: 10 * MS,
+            len: 5,
+            ..ReferenceMsg::default()
+        };
+        slot.write(&r, 0);
+        assert_eq!(end.follow(&slot), 3_000 * MS, "version 0: no plan yet");
+        r.version = 1;
+        r.t0_ns = 110 * MS;
+        r.len = 31;
+        slot.write(&r, 0);
+        assert_eq!(end.follow(&slot), 110 * MS + 300 * MS);
+        assert_eq!(end.end_ns(), 410 * MS);
+        // A re-plan that shortens the reference moves the end back.
+        r.version = 2;
+        r.len = 1;
+        slot.write(&r, 0);
+        assert_eq!(end.follow(&slot), 110 * MS);
+        r.len = 0;
+        assert_eq!(reference_end_ns(&r), Some(110 * MS));
+        let mut forced = RoundEnd::new(3_000 * MS, Some(5 * MS));
+        assert_eq!(
+            forced.follow(&slot),
+            5 * MS,
+            "a forced end ignores the reference"
+        );
     }
 }
