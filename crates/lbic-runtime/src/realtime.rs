@@ -16,6 +16,7 @@
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::ScopedJoinHandle;
 use std::time::{Duration, Instant};
 
 use lbic_core::time::s_to_ns;
@@ -26,7 +27,7 @@ use crate::components::LoopComponents;
 use crate::error::RoundError;
 use crate::log::RoundLog;
 use crate::messages::Bus;
-use crate::schedule::{Task, instant_ns};
+use crate::schedule::{Rates, Task, instant_ns};
 use crate::tasks::{LoopTasks, RoundEnd};
 use crate::world::BallWorld;
 
@@ -197,6 +198,38 @@ fn periodic(
     Ok(())
 }
 
+/// The deadlines shared by the task threads of one round.
+struct Ticker<'a> {
+    /// Wall-clock time of t = 0.
+    start: Instant,
+    /// Wake-up offset per task of [`Task::ALL`], ns.
+    phase_ns: [TimeNs; 7],
+    /// Rates.
+    rates: Rates,
+    /// Set by the thread that ends the round (or fails); every thread then stops.
+    stop: &'a AtomicBool,
+}
+
+impl<'a> Ticker<'a> {
+    /// Spawns the thread of `task`: `tick` at the task's deadlines ([`periodic`]) until the
+    /// round stops, its timing into `rec`. Returns the task with the join handle.
+    fn spawn<'scope>(
+        &self,
+        sc: &'scope std::thread::Scope<'scope, '_>,
+        task: Task,
+        rec: &'scope mut TimingRecorder,
+        tick: impl FnMut(TimeNs) -> Result<bool, RoundError> + Send + 'scope,
+    ) -> (Task, ScopedJoinHandle<'scope, Result<(), RoundError>>)
+    where
+        'a: 'scope,
+    {
+        let (start, stop) = (self.start, self.stop);
+        let (phase_ns, rate_hz) = (self.phase_ns[task.index()], self.rates.hz(task));
+        let handle = sc.spawn(move || periodic(start, phase_ns, rate_hz, stop, rec, tick));
+        (task, handle)
+    }
+}
+
 /// Runs one round in real time (module doc) over a fresh heap [`Bus`]
 /// (`run_round_realtime_on(&Bus::new(), ..)`). The round ends by the deterministic
 /// runner's rule ([`RoundEnd`]: when the reference is over, after `max_duration_s`
@@ -235,20 +268,18 @@ pub fn run_round_realtime_on(
     let cap = |hz: u32| (max_ns / 1_000_000_000 + 2) as usize * hz as usize;
 
     let mut tasks = LoopTasks::new(parts, plant, ff);
-    let mut recs: Vec<TimingRecorder> = Task::ALL[..6]
-        .iter()
-        .map(|&t| TimingRecorder::with_capacity(cap(rates.hz(t))))
-        .collect();
+    // One recorder per thread: the tasks of Task::ALL but actuation (run with control).
+    let mut recs: [TimingRecorder; 6] =
+        std::array::from_fn(|i| TimingRecorder::with_capacity(cap(rates.hz(Task::ALL[i]))));
 
-    let start = Instant::now() + Duration::from_millis(5);
+    let ticker = Ticker {
+        start: Instant::now() + Duration::from_millis(5),
+        phase_ns: rt.phase_ns,
+        rates,
+        stop: &stop,
+    };
     let results: Vec<Result<(), RoundError>> = std::thread::scope(|sc| {
-        let (r_phys, rest) = recs.split_at_mut(1);
-        let (r_vis, rest) = rest.split_at_mut(1);
-        let (r_pred, rest) = rest.split_at_mut(1);
-        let (r_plan, rest) = rest.split_at_mut(1);
-        let (r_ff, r_ctl) = rest.split_at_mut(1);
-        let (stop, world) = (&stop, &world);
-        let ph = &rt.phase_ns;
+        let world = &world;
         let lock_err = |task| RoundError::Thread {
             task,
             reason: "ball world mutex poisoned".into(),
@@ -263,67 +294,43 @@ pub fn run_round_realtime_on(
             ..
         } = &mut tasks;
         let end = &mut end;
-        let h_phys = sc.spawn(move || {
-            periodic(start, ph[0], rates.physics_hz, stop, &mut r_phys[0], |t| {
+        let [r_phys, r_vis, r_pred, r_plan, r_ff, r_ctl] = &mut recs;
+        [
+            ticker.spawn(sc, Task::Physics, r_phys, move |t| {
                 {
                     let mut w = world.lock().map_err(|_| lock_err("physics"))?;
                     physics.tick(&mut **w, bus, t)?;
                 }
                 Ok(t < end.follow(&bus.reference))
-            })
-        });
-        let h_vis = sc.spawn(move || {
-            periodic(start, ph[1], rates.vision_hz, stop, &mut r_vis[0], |t| {
+            }),
+            ticker.spawn(sc, Task::Vision, r_vis, move |t| {
                 let mut w = world.lock().map_err(|_| lock_err("vision"))?;
                 vision.tick(&mut **w, bus, t);
                 Ok(true)
-            })
-        });
-        let h_pred = sc.spawn(move || {
-            periodic(start, ph[2], rates.predict_hz, stop, &mut r_pred[0], |t| {
+            }),
+            ticker.spawn(sc, Task::Predict, r_pred, move |t| {
                 predict.tick(bus, t);
                 Ok(true)
-            })
-        });
-        let h_plan = sc.spawn(move || {
-            periodic(start, ph[3], rates.plan_hz, stop, &mut r_plan[0], |t| {
+            }),
+            ticker.spawn(sc, Task::Plan, r_plan, move |t| {
                 plan.tick(bus, t);
                 Ok(true)
-            })
-        });
-        let h_ff = sc.spawn(move || {
-            periodic(
-                start,
-                ph[4],
-                rates.feedforward_hz,
-                stop,
-                &mut r_ff[0],
-                |t| {
-                    feedforward.tick(bus, t);
-                    Ok(true)
-                },
-            )
-        });
-        let h_ctl = sc.spawn(move || {
-            periodic(start, ph[5], rates.control_hz, stop, &mut r_ctl[0], |t| {
+            }),
+            ticker.spawn(sc, Task::Feedforward, r_ff, move |t| {
+                feedforward.tick(bus, t);
+                Ok(true)
+            }),
+            ticker.spawn(sc, Task::Control, r_ctl, move |t| {
                 control.control(bus, t);
                 control.actuate(bus, t);
                 Ok(true)
-            })
-        });
-        [
-            ("physics", h_phys),
-            ("vision", h_vis),
-            ("predict", h_pred),
-            ("plan", h_plan),
-            ("feedforward", h_ff),
-            ("control", h_ctl),
+            }),
         ]
         .into_iter()
         .map(|(task, h)| {
             h.join().unwrap_or_else(|_| {
                 Err(RoundError::Thread {
-                    task,
+                    task: task.name(),
                     reason: "thread panicked".into(),
                 })
             })
