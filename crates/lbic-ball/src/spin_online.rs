@@ -44,7 +44,12 @@ const FULL_ITERS: usize = 12;
 pub struct OnlineSpinParams {
     /// Flight and bounce model (drag, Magnus, restitution, friction).
     pub model: SpinModel,
-    /// Bounce plane (ball centre on the table), m.
+    /// Bounce plane (ball centre on the table: the table's top plus the ball's radius), m
+    /// (0.795). A property of the world, not a setting: given in code (the interception
+    /// loop takes it from its scene's table, `lbic-runtime`'s `BallPredictor::new`), never
+    /// read from or written to a parameter file (a file naming it is refused as an unknown
+    /// field).
+    #[serde(skip)]
     pub plane_z_m: f64,
     /// Longest stretch of the flight the arc is fitted on, s (0.6).
     pub window_s: f64,
@@ -187,6 +192,11 @@ pub struct OnlinePrediction {
     pub apex: (f64, [f64; 3]),
     /// Velocity at the apex, m/s.
     pub apex_v_mps: [f64; 3],
+    /// Spin after the bounce, rad/s: before the bounce the spin the physical bounce leaves
+    /// to the fitted spin ([`crate::spin::bounce`]), after it the spin held by the fit. The
+    /// model's flight keeps the spin constant, so this is also the spin at the apex and at
+    /// a hit near it.
+    pub spin_after_radps: [f64; 3],
     /// The fit was warm-started.
     pub warm: bool,
     /// RMS residual of the fit, m.
@@ -405,10 +415,11 @@ impl OnlineSpinState {
         self.last_fit = Some(arc);
         let model = &params.model;
         let state = arc.state(model.km);
-        let (bounce, apex) = if self.bounced {
+        let (bounce, apex, spin_after) = if self.bounced {
             (
                 None,
                 apex_of_flight(model, &state, params.dt_s, params.horizon_s)?,
+                state.w,
             )
         } else {
             let f = rollout(
@@ -422,10 +433,10 @@ impl OnlineSpinState {
             if let Some(w) = f.spin_after {
                 self.a_after_bounce = Some(w.map(|x| x * model.km));
             }
-            match (f.bounce, f.apex) {
-                (Some(b), Some(a)) => {
+            match (f.bounce, f.apex, f.spin_after) {
+                (Some(b), Some(a), Some(w)) => {
                     let v = velocity_at_apex(model, &f, &state, params);
-                    (Some(b), (a.0, a.1, v))
+                    (Some(b), (a.0, a.1, v), w)
                 }
                 _ => return Err(OnlineError::NoApex),
             }
@@ -435,6 +446,7 @@ impl OnlineSpinState {
             bounce,
             apex: (apex.0, apex.1),
             apex_v_mps: apex.2,
+            spin_after_radps: spin_after,
             warm,
             rms_m: arc.rms_m,
             samples: m,
@@ -607,7 +619,7 @@ mod tests {
             let e_apex = d(b.apex.1, ta.1);
             assert!(e_apex < 0.015, "seed {seed}: apex error {e_apex} m");
             assert!((b.apex.0 - ta.0).abs() < 0.01, "seed {seed}: apex time");
-            let pb = rollout(
+            let fr = rollout(
                 &model,
                 &SpinState {
                     t_s: 0.0,
@@ -619,19 +631,34 @@ mod tests {
                 &[],
                 0.0005,
                 2.0,
-            )
-            .bounce
-            .unwrap();
+            );
+            let pb = fr.bounce.unwrap();
             assert!(d(b.bounce.unwrap().1, pb.1) < 0.01, "seed {seed}: bounce");
+            // The spin the bounce leaves (about y, across this flight along +x), as the
+            // truth's bounce leaves it: within 15 % of the true spin before the bounce.
+            let w_after = fr.spin_after.unwrap();
             if w[1].abs() > 100.0 {
                 assert!(
                     (b.state.w[1] - w[1]).abs() < 0.15 * w[1].abs(),
                     "seed {seed}: spin {:?} vs {w:?}",
                     b.state.w
                 );
+                assert!(
+                    (b.spin_after_radps[1] - w_after[1]).abs() < 0.15 * w[1].abs(),
+                    "seed {seed}: spin after the bounce {:?} vs {w_after:?}",
+                    b.spin_after_radps
+                );
             }
             let a = after.expect("a prediction after the bounce");
             assert!(a.bounce.is_none());
+            // After the bounce the held spin is published: the last roll-out's.
+            let held = st.a_after_bounce.unwrap().map(|x| x / model.km);
+            for (x, y) in a.spin_after_radps.iter().zip(held) {
+                assert!(
+                    (x - y).abs() < 1e-9 * y.abs().max(1.0),
+                    "seed {seed}: held spin"
+                );
+            }
             let e_after = d(a.apex.1, ta.1);
             assert!(
                 e_after < 0.015,

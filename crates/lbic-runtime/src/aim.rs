@@ -9,9 +9,14 @@
 //! 2. the racket law of the simulated world, [`lbic_ball::contact::racket_response`]
 //!    (`u = v_b - v_r`, `u_n+ = -e u_n`, `u_t+ = (1 - mu) u_t`, `v+ = v_r + u+`) with this
 //!    module's restitution and friction;
-//! 3. the flight from `p` with `v+` (gravity, drag and the Magnus force of an assumed spin,
-//!    `spin_radps`; RK4 at 5 ms) to the first crossing of the table plane
-//!    `z = top + radius`, checking the net plane on the way.
+//! 3. the flight from `p` with `v+` and the ball's spin `w` (the racket leaves it as it is;
+//!    gravity, drag and the Magnus force `km (w x v)`; RK4 at 5 ms) to the first crossing
+//!    of the table plane `z = top + radius`, checking the net plane on the way.
+//!
+//! The spin `w` is the predictor's estimate at the hit when it has one (the spin model,
+//! `PredictionMsg::spin_known`: the spin the physical bounce leaves, in the scene's flight
+//! model), else the fixed assumption `spin_radps` (the linear-Gamma EKF estimates no spin);
+//! the `*_spinning` functions take it, the others use `spin_radps`.
 //!
 //! The roll is the centre of the longest run of a grid over `roll_range_rad` (0.01 rad
 //! steps) whose forecast returns clear the net and land on the opponent's half: the roll
@@ -39,12 +44,13 @@ pub struct ReturnAim {
     /// Racket tangential friction of the forecast (fraction of the tangential relative
     /// velocity removed; 0.3).
     pub racket_friction: f64,
-    /// Spin of the returned ball assumed by the forecast, world, rad/s ([-64, 0, 0]: the
-    /// launcher's nominal backspin, -80 rad/s about x, times the table bounce's
-    /// `spin_keep` 0.8; the racket leaves the spin as it is). The filter does not
-    /// estimate spin (the paper neglects it in the prediction); after the racket reverses
-    /// the flight, this backspin pushes the return down by `km |w x v|`, about 3 m/s^2 at
-    /// 8 m/s, which sends forecasts without it into the net.
+    /// Spin of the returned ball assumed by the forecast when the predictor gives none,
+    /// world, rad/s ([-64, 0, 0]: the default launcher's nominal backspin, -80 rad/s about
+    /// x, times the table bounce's `spin_keep` 0.8; the racket leaves the spin as it is).
+    /// The linear-Gamma filter does not estimate spin (the paper neglects it in the
+    /// prediction); after the racket reverses the flight, this backspin pushes the return
+    /// down by `km |w x v|`, about 3 m/s^2 at 8 m/s, which sends forecasts without it into
+    /// the net. With the spin predictor the estimated spin replaces it.
     pub spin_radps: [f64; 3],
 }
 
@@ -122,6 +128,17 @@ impl ReturnAim {
     /// in the scene's flight model, over its table and net. `None` when it does not come
     /// down within 2 s.
     pub fn landing(&self, scene: &LoopScene, p: &[f64; 3], v: &[f64; 3]) -> Option<Landing> {
+        self.landing_spinning(scene, p, v, &self.spin_radps)
+    }
+
+    /// [`Self::landing`] with the spin `w` (world, rad/s) instead of `spin_radps`.
+    pub fn landing_spinning(
+        &self,
+        scene: &LoopScene,
+        p: &[f64; 3],
+        v: &[f64; 3],
+        w: &[f64; 3],
+    ) -> Option<Landing> {
         let (t, flight) = (&scene.table, &scene.flight);
         let z_land = t.top_z_m + flight.radius_m;
         let net_y = t.center_xy_m[1];
@@ -129,7 +146,7 @@ impl ReturnAim {
         let mut s = BallState {
             p: Vector3::new(p[0], p[1], p[2]),
             v: Vector3::new(v[0], v[1], v[2]),
-            w: Vector3::new(self.spin_radps[0], self.spin_radps[1], self.spin_radps[2]),
+            w: Vector3::new(w[0], w[1], w[2]),
         };
         let mut clears_net = true;
         let mut time = 0.0;
@@ -176,6 +193,19 @@ impl ReturnAim {
         v_r: &[f64; 3],
         roll: f64,
     ) -> Option<Landing> {
+        self.forecast_spinning(scene, p, v_b, v_r, &self.spin_radps, roll)
+    }
+
+    /// [`Self::forecast`] for a ball with the spin `w` at the hit (world, rad/s).
+    pub fn forecast_spinning(
+        &self,
+        scene: &LoopScene,
+        p: &[f64; 3],
+        v_b: &[f64; 3],
+        v_r: &[f64; 3],
+        w: &[f64; 3],
+        roll: f64,
+    ) -> Option<Landing> {
         let arm = &scene.arm;
         let q = arm.geometry.ik_world(p).ok()?;
         let n = arm
@@ -183,7 +213,7 @@ impl ReturnAim {
             .pose(&arm.geometry, &[q[0], q[1], q[2], arm.rest_q_rad[3] + roll])
             .normal;
         let v = self.after_racket(&n, v_b, v_r);
-        self.landing(scene, p, &v)
+        self.landing_spinning(scene, p, &v, w)
     }
 
     /// The total roll for a hit (see the module doc) and its forecast landing; `None` when
@@ -195,12 +225,24 @@ impl ReturnAim {
         v_b: &[f64; 3],
         v_r: &[f64; 3],
     ) -> Option<(f64, Landing)> {
+        self.best_roll_spinning(scene, p, v_b, v_r, &self.spin_radps)
+    }
+
+    /// [`Self::best_roll`] for a ball with the spin `w` at the hit (world, rad/s).
+    pub fn best_roll_spinning(
+        &self,
+        scene: &LoopScene,
+        p: &[f64; 3],
+        v_b: &[f64; 3],
+        v_r: &[f64; 3],
+        w: &[f64; 3],
+    ) -> Option<(f64, Landing)> {
         let [lo, hi] = self.roll_range_rad;
         let n = ((hi - lo) / ROLL_STEP_RAD).round() as usize;
         let roll = |k: usize| lo + k as f64 * ROLL_STEP_RAD;
         let good: Vec<bool> = (0..=n)
             .map(|k| {
-                self.forecast(scene, p, v_b, v_r, roll(k))
+                self.forecast_spinning(scene, p, v_b, v_r, w, roll(k))
                     .is_some_and(|l| l.on_far_half)
             })
             .collect();
@@ -222,7 +264,7 @@ impl ReturnAim {
             return None;
         }
         let r = lo + (best.0 as f64 + 0.5 * (best.1 - 1) as f64) * ROLL_STEP_RAD;
-        let l = self.forecast(scene, p, v_b, v_r, r)?;
+        let l = self.forecast_spinning(scene, p, v_b, v_r, w, r)?;
         Some((r, l))
     }
 }
@@ -312,5 +354,136 @@ mod tests {
         // A ball nothing can return (the racket moving away from the net): none.
         let back = [-v_r[0], -v_r[1], 0.0];
         assert!(aim.best_roll(&scene, &p, &[0.0, 3.0, 0.0], &back).is_none());
+    }
+
+    /// The landing of the forecast's hit simulated directly: the ball at `p` meets a
+    /// blade moving at `v_r` with the normal of the forecast's roll in the contact world
+    /// of `lbic_ball::contact` (racket law, flight with the spin `w`, event location),
+    /// over a table as the scene's but 20 m long, so that long returns still come down on
+    /// its plane. The first table contact's (x, y) and whether the net was touched.
+    fn direct_landing(
+        scene: &LoopScene,
+        aim: &ReturnAim,
+        p: &[f64; 3],
+        v_b: &[f64; 3],
+        v_r: &[f64; 3],
+        w: &[f64; 3],
+        roll: f64,
+    ) -> ([f64; 2], bool) {
+        use lbic_ball::contact::{ContactKind, ContactParams, LinearRacket, RacketPose, World};
+        let arm = &scene.arm;
+        let q = arm.geometry.ik_world(p).unwrap();
+        let blade = arm
+            .racket
+            .pose(&arm.geometry, &[q[0], q[1], q[2], arm.rest_q_rad[3] + roll]);
+        let n = Vector3::from(blade.normal);
+        let (vb, vr) = (Vector3::from(*v_b), Vector3::from(*v_r));
+        // The blade on the side the ball moves to, 1 um beyond touching.
+        let side = (vb - vr).dot(&n).signum();
+        let r = scene.flight.radius_m;
+        let racket = LinearRacket {
+            pose0: RacketPose {
+                center: Vector3::from(*p) + n * (side * (r + 1e-6)),
+                normal: n,
+                long_axis: Vector3::from(blade.axis),
+                half_long_m: 0.5,
+                half_short_m: 0.5,
+                velocity: vr,
+            },
+            t0_s: 0.0,
+        };
+        let mut table = scene.table;
+        table.length_m = 20.0;
+        let world = World {
+            flight: scene.flight,
+            table,
+            contacts: ContactParams {
+                racket_restitution: aim.racket_restitution,
+                racket_friction: aim.racket_friction,
+                ..ContactParams::default()
+            },
+            racket: Some(&racket),
+        };
+        let s0 = BallState {
+            p: Vector3::from(*p),
+            v: vb,
+            w: Vector3::from(*w),
+        };
+        let (_, events) = world.propagate(&s0, 0.0, 2.0, 0.001, true);
+        assert_eq!(events[0].kind, ContactKind::Racket, "{events:?}");
+        let net = events.iter().any(|e| e.kind == ContactKind::Net);
+        let land = events
+            .iter()
+            .find(|e| e.kind == ContactKind::Table)
+            .expect("a table contact");
+        ([land.before.p.x, land.before.p.y], net)
+    }
+
+    /// The forecast with the ball's spin lands where the direct simulation of the racket
+    /// law and the flight lands it (within 2 mm, for the true spin and its opposite over
+    /// the rolls that return it); a topspin ball forecast with the opposite spin (the
+    /// linear predictor's fixed backspin assumption, mirrored) lands short of the truth by
+    /// the amount the two direct simulations differ, over 0.2 m; the roll aimed with the
+    /// true spin returns the ball in the direct simulation, the roll aimed with the wrong
+    /// sign sends it beyond the end.
+    #[test]
+    fn the_forecast_with_the_balls_spin_matches_a_direct_simulation() {
+        let scene = LoopScene::default();
+        let geom = scene.arm.geometry;
+        let p = [0.6, 0.1, 1.05];
+        let q0 = (p[1] - geom.shoulder_in_world_m[1]).atan2(p[0] - geom.shoulder_in_world_m[0]);
+        let v_r = [-5.0 * q0.sin(), 5.0 * q0.cos(), 0.0];
+        let v_b = [0.0, -3.5, -0.5];
+        // Topspin of a ball flying along -y: +x (the default assumption is -64 about x).
+        let top = [64.0, 0.0, 0.0];
+        let back = [-64.0, 0.0, 0.0];
+        let aim = ReturnAim {
+            spin_radps: back,
+            ..ReturnAim::default()
+        };
+        let far_end = scene.table.center_xy_m[1] + 0.5 * scene.table.length_m;
+        let (roll_top, l_top) = aim
+            .best_roll_spinning(&scene, &p, &v_b, &v_r, &top)
+            .unwrap();
+        let (roll_back, _) = aim.best_roll(&scene, &p, &v_b, &v_r).unwrap();
+        assert_eq!(
+            aim.best_roll(&scene, &p, &v_b, &v_r),
+            aim.best_roll_spinning(&scene, &p, &v_b, &v_r, &back)
+        );
+        assert!(l_top.on_far_half);
+        let mut compared = 0;
+        let rolls = (-3..=8).map(|k| roll_top + 0.01 * k as f64);
+        for roll in rolls.chain([roll_back]) {
+            let mut landed = Vec::new();
+            for w in [top, back] {
+                let f = aim
+                    .forecast_spinning(&scene, &p, &v_b, &v_r, &w, roll)
+                    .unwrap();
+                let (d, net) = direct_landing(&scene, &aim, &p, &v_b, &v_r, &w, roll);
+                // The aim is conservative at the net: its ball clears only with its whole
+                // radius above the net's top (the contact world's net stops the ball's
+                // centre only), so a ball the world stops is never forecast clear.
+                assert!(!net || !f.clears_net, "roll {roll}, spin {w:?}");
+                if !f.clears_net {
+                    continue;
+                }
+                let e = ((f.xy_m[0] - d[0]).powi(2) + (f.xy_m[1] - d[1]).powi(2)).sqrt();
+                assert!(e < 0.002, "roll {roll}, spin {w:?}: {f:?} vs {d:?}");
+                compared += 1;
+                landed.push((f.xy_m[1], d[1]));
+            }
+            // The miss of the wrong sign, forecast and simulated.
+            if let [(f_top, d_top), (f_back, d_back)] = landed[..] {
+                let miss = f_top - f_back;
+                assert!(miss > 0.2, "roll {roll}: miss {miss} m");
+                assert!(((d_top - d_back) - miss).abs() < 0.003, "roll {roll}");
+            }
+        }
+        assert!(compared >= 12, "{compared} landings compared");
+        // Aimed with the true spin: returned; aimed with the wrong sign: beyond the end.
+        let (d, net) = direct_landing(&scene, &aim, &p, &v_b, &v_r, &top, roll_top);
+        assert!(!net && d[1] > scene.net_y_m() && d[1] <= far_end, "{d:?}");
+        let (d, _) = direct_landing(&scene, &aim, &p, &v_b, &v_r, &top, roll_back);
+        assert!(d[1] > far_end, "the wrong sign's roll: {d:?}");
     }
 }

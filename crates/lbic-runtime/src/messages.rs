@@ -102,6 +102,15 @@ pub struct PredictionMsg {
     pub accepted: u64,
     /// Time of the EKF estimate the prediction started from, ns.
     pub t_estimate_ns: TimeNs,
+    /// Whether the predictor estimated the ball's spin (`apex_w_radps` holds); false for
+    /// the linear-Gamma EKF, which does not.
+    #[serde(default)]
+    pub spin_known: bool,
+    /// The ball's spin at the apex after the bounce (and at a hit near it), world, rad/s,
+    /// in the scene's flight model: the spin whose Magnus acceleration `km (w x v)` with
+    /// the scene's `km` is the predictor's (see `crate::predictor`).
+    #[serde(default)]
+    pub apex_w_radps: [f64; 3],
 }
 impl_words!(PredictionMsg {
     valid: bool,
@@ -111,7 +120,9 @@ impl_words!(PredictionMsg {
     apex_sd_m: f64,
     t_apex_sd_s: f64,
     accepted: u64,
-    t_estimate_ns: i64
+    t_estimate_ns: i64,
+    spin_known: bool,
+    apex_w_radps: [f64; 3]
 });
 
 /// The current joint reference, from its origin `t0_ns` (at rest) on the 10 ms grid.

@@ -551,7 +551,9 @@ impl PlanningComponent {
     /// `t_hit_ns` on the flight of `pred`: with `aim.enabled`, the forecast's best roll
     /// ([`ReturnAim::best_roll`]) minus the scene's held roll (`arm.racket_roll_rad`), for the ball's velocity
     /// `(v_x, v_y, -g (t_hit - t_apex))` and the plan's racket velocity
-    /// `sign v_hit (-sin q0, cos q0, 0)`; else (or when the forecast finds no landing)
+    /// `sign v_hit (-sin q0, cos q0, 0)`, and the ball's spin at the hit: the prediction's
+    /// (`apex_w_radps`) when it has one (`spin_known`), else the aim's assumption
+    /// `aim.spin_radps`; else (or when the forecast finds no landing)
     /// [`Self::roll_extra`]. Rad.
     pub fn roll_for(&self, pred: &PredictionMsg, point: &[f64; 3], t_hit_ns: TimeNs) -> f64 {
         let aim = &self.params.aim;
@@ -566,7 +568,12 @@ impl PlanningComponent {
         let v_r = [-speed * q0.sin(), speed * q0.cos(), 0.0];
         let d = ns_to_s(t_hit_ns - pred.t_apex_ns);
         let v_b = [pred.apex_v_mps[0], pred.apex_v_mps[1], -g * d];
-        match aim.best_roll(&self.scene, point, &v_b, &v_r) {
+        let w = if pred.spin_known {
+            pred.apex_w_radps
+        } else {
+            aim.spin_radps
+        };
+        match aim.best_roll_spinning(&self.scene, point, &v_b, &v_r, &w) {
             Some((roll, _)) => roll - self.scene.arm.racket_roll_rad,
             None => self.roll_extra(pred, t_hit_ns),
         }
@@ -621,6 +628,8 @@ mod tests {
                 t_apex_sd_s: 0.01,
                 accepted: 20,
                 t_estimate_ns: t_ns,
+                spin_known: false,
+                apex_w_radps: [0.0; 3],
             },
             valid_for_t_ns: t_ns,
             sequence: 1,
@@ -862,6 +871,25 @@ mod tests {
         )
         .unwrap();
         assert_eq!(off.roll_for(&p, &point, t_hit), off.roll_extra(&p, t_hit));
+        // A prediction with the ball's spin: the forecast of that spin, not the assumption.
+        let top = [64.0, 0.0, 0.0];
+        let spun = PredictionMsg {
+            spin_known: true,
+            apex_w_radps: top,
+            ..p
+        };
+        let (roll_top, _) = aim
+            .best_roll_spinning(c.scene(), &point, &v_b, &v_r, &top)
+            .unwrap();
+        let extra_top = c.roll_for(&spun, &point, t_hit);
+        assert!((extra_top - (roll_top - c.scene().arm.racket_roll_rad)).abs() < 1e-12);
+        assert!((roll_top - roll).abs() > 0.02, "{roll_top} vs {roll}");
+        // The spin is ignored unless marked known.
+        let unmarked = PredictionMsg {
+            apex_w_radps: top,
+            ..p
+        };
+        assert_eq!(c.roll_for(&unmarked, &point, t_hit), extra);
     }
 
     #[test]

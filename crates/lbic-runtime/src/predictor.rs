@@ -9,7 +9,14 @@
 //! ([`lbic_ball::spin_online`]: the samples of the current flight, the spin arc refitted
 //! warm-started every tick, the physical bounce); the EKF still runs (track, bounce and
 //! past-apex state), and its linear-Gamma apex is published while the spin predictor has
-//! too few samples or fails.
+//! too few samples or fails. The spin predictor's bounce plane is the scene's table
+//! (`top_z_m + radius_m`, as the EKF's), and its predictions carry the spin the bounce
+//! leaves (`PredictionMsg::spin_known`, `apex_w_radps`) for the return aim: the spin
+//! model's `w` scaled to the scene's flight model, `w_scene = w km_spin / km_scene`, so
+//! that the aim's Magnus acceleration `km_scene (w_scene x v)` is the fitted
+//! `km_spin (w x v)` (the two `km` differ: the spin model's is fitted with its bounce,
+//! the scene's is the loop's flight model; equal `km` give the spin itself; with
+//! `km_scene = 0` the aim has no Magnus term and `w` is published as it is).
 
 use lbic_ball::predict::PredictError;
 use lbic_ball::spin_online::{OnlineSpinParams, OnlineSpinState};
@@ -37,7 +44,8 @@ pub struct PredictorParams {
     pub predict: PredictParams,
     /// The model of the apex prediction (default: the EKF with the linear Gamma).
     pub model: PredictorModel,
-    /// The online spin predictor (used with `model = Spin`).
+    /// The online spin predictor (used with `model = Spin`; its bounce plane is the
+    /// scene's table, [`BallPredictor::new`]).
     pub spin: OnlineSpinParams,
 }
 
@@ -67,6 +75,10 @@ impl PredictorParams {
 pub struct BallPredictor {
     params: PredictorParams,
     ekf: Ekf,
+    /// `params.spin` on the scene's bounce plane.
+    spin: OnlineSpinParams,
+    /// `km_spin / km_scene` of the published spin (module doc).
+    spin_to_scene: f64,
 }
 
 /// The filter's motion model in `scene`: its flight model and table, with the impact of
@@ -112,17 +124,37 @@ pub struct PredictorOutput {
 impl BallPredictor {
     /// Validates the parameters and builds the filter over the scene's flight model and
     /// table ([`loop_ball_model`]).
+    /// The online spin predictor's bounce plane is the model's (`scene.table.top_z_m +
+    /// scene.flight.radius_m`).
     pub fn new(params: PredictorParams, scene: &LoopScene) -> Result<Self, ParamError> {
         params.validate()?;
+        let model = loop_ball_model(&params, scene);
+        let spin = OnlineSpinParams {
+            plane_z_m: model.bounce_plane_z_m(),
+            ..params.spin
+        };
+        spin.validate()?;
+        let km_scene = scene.flight.km;
         Ok(Self {
             params,
-            ekf: Ekf::new(params.ekf, loop_ball_model(&params, scene))?,
+            ekf: Ekf::new(params.ekf, model)?,
+            spin,
+            spin_to_scene: if km_scene > 0.0 {
+                spin.model.km / km_scene
+            } else {
+                1.0
+            },
         })
     }
 
     /// The parameters.
     pub fn params(&self) -> &PredictorParams {
         &self.params
+    }
+
+    /// The online spin predictor's parameters in this scene (its bounce plane the table's).
+    pub fn spin_params(&self) -> &OnlineSpinParams {
+        &self.spin
     }
 
     /// One tick at `t_ns`: fuses the window's new measurements, then predicts the apex
@@ -144,8 +176,7 @@ impl BallPredictor {
             if let Some(m) = window.get(i) {
                 updates.push(self.ekf.update(&mut st.ekf, ns_to_s(m.t_capture_ns), m.p_m));
                 if self.params.model == PredictorModel::Spin {
-                    st.spin
-                        .push(&self.params.spin, ns_to_s(m.t_capture_ns), m.p_m);
+                    st.spin.push(&self.spin, ns_to_s(m.t_capture_ns), m.p_m);
                 }
             }
         }
@@ -175,7 +206,7 @@ impl BallPredictor {
             };
         }
         if self.params.model == PredictorModel::Spin
-            && let Ok(a) = st.spin.predict(&self.params.spin)
+            && let Ok(a) = st.spin.predict(&self.spin)
         {
             return PredictorOutput {
                 prediction: PredictionMsg {
@@ -188,6 +219,8 @@ impl BallPredictor {
                     t_apex_sd_s: 0.0,
                     accepted,
                     t_estimate_ns: s_to_ns(a.state.t_s),
+                    spin_known: true,
+                    apex_w_radps: a.spin_after_radps.map(|w| w * self.spin_to_scene),
                 },
                 updates,
                 error: None,
@@ -214,6 +247,9 @@ impl BallPredictor {
                         t_apex_sd_s: a.t_apex_sd_s,
                         accepted,
                         t_estimate_ns: s_to_ns(e.t_s),
+                        // The linear Gamma estimates no spin: the aim assumes one.
+                        spin_known: false,
+                        apex_w_radps: [0.0; 3],
                     },
                     updates,
                     error: None,
@@ -241,68 +277,166 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::messages::Measurement;
-    use lbic_ball::spin::{SpinModel, SpinState, rollout};
+    use lbic_ball::TableGeometry;
+    use lbic_ball::spin::{Forecast, SpinModel, SpinState, rollout};
 
-    /// A backspin ball (world frame, flight along -y, table plane 0.795 m), sampled at
-    /// 180 Hz with the spin model: with `model = Spin` the predictor's apex at the last
-    /// tick before the bounce is within 2 cm of the true apex, and closer than the default
-    /// linear-Gamma EKF's (which does not know the spin); the default stays `Linear`.
-    #[test]
-    fn spin_model_predicts_a_spinning_ball() {
-        assert_eq!(PredictorParams::default().model, PredictorModel::Linear);
-        let model = SpinModel {
+    /// The calibrated spin model of the AIMY settings (docs/ball-spin.md).
+    fn aimy_model() -> SpinModel {
+        SpinModel {
             km: 0.00181,
             restitution: 0.962,
             friction: 0.272,
             kd_per_m: 0.1475,
             ..SpinModel::default()
-        };
-        let s0 = SpinState {
-            t_s: 0.0,
-            p: [0.6, 3.0, 1.11],
-            v: [0.0, -5.0, 2.0],
-            w: [-262.0, 0.0, 0.0],
-        };
-        let plane = 0.795;
-        let truth = rollout(&model, &s0, plane, &[], 0.0005, 2.0);
-        let (tb, apex) = (truth.bounce.unwrap().0, truth.apex.unwrap());
+        }
+    }
+
+    fn spin_params(model: SpinModel) -> PredictorParams {
+        PredictorParams {
+            model: PredictorModel::Spin,
+            spin: OnlineSpinParams {
+                model,
+                ..OnlineSpinParams::default()
+            },
+            ..PredictorParams::default()
+        }
+    }
+
+    /// A ball from `s0` (world frame, flight along -y) over the bounce plane of `scene`,
+    /// sampled at 180 Hz with the spin model up to the bounce and predicted every third
+    /// sample: the last valid prediction and the truth's roll-out.
+    fn last_prediction(
+        params: PredictorParams,
+        scene: &LoopScene,
+        model: &SpinModel,
+        s0: &SpinState,
+    ) -> (PredictionMsg, Forecast) {
+        let plane = scene.table.top_z_m + scene.flight.radius_m;
+        let truth = rollout(model, s0, plane, &[], 0.0005, 2.0);
+        let tb = truth.bounce.unwrap().0;
         let ts: Vec<f64> = (0..)
             .map(|k| k as f64 / 180.0)
             .take_while(|&t| t < tb)
             .collect();
-        let ps = rollout(&model, &s0, plane, &ts, 0.0005, 2.0).at;
-        let run = |params: PredictorParams| {
-            let pred = BallPredictor::new(params, &crate::scene::LoopScene::default()).unwrap();
-            let mut st = PredictorState::default();
-            let mut w = VisionWindow::default();
-            let mut last = None;
-            for (k, (&t, &p)) in ts.iter().zip(&ps).enumerate() {
-                w.push(Measurement {
-                    t_capture_ns: s_to_ns(t),
-                    p_m: p,
-                });
-                if k % 3 == 2 {
-                    let out = pred.step(&mut st, &w, s_to_ns(t));
-                    if out.prediction.valid {
-                        last = Some(out.prediction.apex_m);
-                    }
+        let ps = rollout(model, s0, plane, &ts, 0.0005, 2.0).at;
+        let pred = BallPredictor::new(params, scene).unwrap();
+        let mut st = PredictorState::default();
+        let mut w = VisionWindow::default();
+        let mut last = None;
+        for (k, (&t, &p)) in ts.iter().zip(&ps).enumerate() {
+            w.push(Measurement {
+                t_capture_ns: s_to_ns(t),
+                p_m: p,
+            });
+            if k % 3 == 2 {
+                let out = pred.step(&mut st, &w, s_to_ns(t));
+                if out.prediction.valid {
+                    last = Some(out.prediction);
                 }
             }
-            let a = last.unwrap();
-            ((a[0] - apex.1[0]).powi(2) + (a[1] - apex.1[1]).powi(2) + (a[2] - apex.1[2]).powi(2))
-                .sqrt()
-        };
-        let linear = run(PredictorParams::default());
-        let spin = run(PredictorParams {
-            model: PredictorModel::Spin,
-            spin: OnlineSpinParams {
-                model,
-                plane_z_m: plane,
-                ..OnlineSpinParams::default()
+        }
+        (last.unwrap(), truth)
+    }
+
+    fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    }
+
+    fn backspin_ball(z0: f64) -> SpinState {
+        SpinState {
+            t_s: 0.0,
+            p: [0.6, 3.0, z0],
+            v: [0.0, -5.0, 2.0],
+            w: [-262.0, 0.0, 0.0],
+        }
+    }
+
+    /// A backspin ball: with `model = Spin` the predictor's apex at the last tick before
+    /// the bounce is within 2 cm of the true apex, and closer than the default
+    /// linear-Gamma EKF's (which does not know the spin); the default stays `Linear`. The
+    /// spin prediction carries the spin the bounce leaves (within 10 % of the truth's),
+    /// scaled to the scene's Magnus coefficient; the linear one carries none.
+    #[test]
+    fn spin_model_predicts_a_spinning_ball() {
+        assert_eq!(PredictorParams::default().model, PredictorModel::Linear);
+        let model = aimy_model();
+        let scene = LoopScene::default();
+        let s0 = backspin_ball(1.11);
+        let (linear, truth) = last_prediction(PredictorParams::default(), &scene, &model, &s0);
+        let (spin, _) = last_prediction(spin_params(model), &scene, &model, &s0);
+        let apex = truth.apex.unwrap().1;
+        let (e_lin, e_spin) = (dist(linear.apex_m, apex), dist(spin.apex_m, apex));
+        assert!(e_spin < 0.02, "spin model apex error {e_spin} m");
+        assert!(e_spin < e_lin, "spin {e_spin} m vs linear {e_lin} m");
+        assert!(!linear.spin_known && linear.apex_w_radps == [0.0; 3]);
+        assert!(spin.spin_known);
+        let scale = model.km / scene.flight.km;
+        let w_true = truth.spin_after.unwrap().map(|w| w * scale);
+        assert!(
+            w_true[0] < -100.0 * scale,
+            "backspin after the bounce: {w_true:?}"
+        );
+        assert!(
+            dist(spin.apex_w_radps, w_true) < 0.1 * w_true[0].abs(),
+            "{:?} vs {w_true:?}",
+            spin.apex_w_radps
+        );
+    }
+
+    /// On a table 12 cm higher than the default, the spin predictor bounces the ball on
+    /// the scene's plane (its parameters' plane is the scene's) and predicts the apex
+    /// within 2 cm; the same predictor with the default table's plane (0.795 m, the
+    /// parameters' default) is decimetres off.
+    #[test]
+    fn the_spin_predictor_bounces_on_the_scenes_table() {
+        let model = aimy_model();
+        let raised = LoopScene {
+            table: TableGeometry {
+                top_z_m: 0.895,
+                ..TableGeometry::default()
             },
-            ..PredictorParams::default()
-        });
-        assert!(spin < 0.02, "spin model apex error {spin} m");
-        assert!(spin < linear, "spin {spin} m vs linear {linear} m");
+            ..LoopScene::default()
+        };
+        let plane = 0.895 + raised.flight.radius_m;
+        let pred = BallPredictor::new(spin_params(model), &raised).unwrap();
+        assert!((pred.spin_params().plane_z_m - plane).abs() < 1e-12);
+        assert!((OnlineSpinParams::default().plane_z_m - 0.795).abs() < 1e-12);
+        let s0 = backspin_ball(1.23);
+        let (spin, truth) = last_prediction(spin_params(model), &raised, &model, &s0);
+        let apex = truth.apex.unwrap().1;
+        let e = dist(spin.apex_m, apex);
+        assert!(
+            spin.spin_known && e < 0.02,
+            "apex error {e} m on the raised table"
+        );
+        // The apex the online predictor finds with the default plane, from the same samples.
+        let ts: Vec<f64> = (0..)
+            .map(|k| k as f64 / 180.0)
+            .take_while(|&t| t < truth.bounce.unwrap().0)
+            .collect();
+        let ps = rollout(&model, &s0, plane, &ts, 0.0005, 2.0).at;
+        let default_plane = OnlineSpinParams {
+            model,
+            ..OnlineSpinParams::default()
+        };
+        let mut st = OnlineSpinState::default();
+        for (&t, &p) in ts.iter().zip(&ps) {
+            st.push(&default_plane, t, p);
+        }
+        let wrong = st.predict(&default_plane).unwrap();
+        assert!(dist(wrong.apex.1, apex) > 0.1, "{:?}", wrong.apex);
+    }
+
+    /// A parameter file may not set the bounce plane: it is the scene's.
+    #[test]
+    fn a_config_naming_the_spin_plane_is_refused() {
+        let e = serde_json::from_str::<PredictorParams>(r#"{"spin": {"plane_z_m": 0.9}}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("plane_z_m"), "{e}");
+        let p: PredictorParams =
+            serde_json::from_str(r#"{"model": "spin", "spin": {"window_s": 0.5}}"#).unwrap();
+        assert_eq!(p.spin.window_s, 0.5);
+        assert_eq!(p.spin.plane_z_m, OnlineSpinParams::default().plane_z_m);
     }
 }
