@@ -4,8 +4,9 @@
 //! every DoF; then prints the table of docs/hardware.md ("Jitter"): the 100 Hz steps'
 //! lateness against their absolute deadlines (p50, p99, max, misses = later than one
 //! period) and the 500 Hz exchange ticks' (p99, max, late ticks), with what the system
-//! granted of the real-time request. `--out FILE` also writes the driver's `RunReport`
-//! as JSON.
+//! granted of the real-time request and the hypervisor's steal time per CPU during the
+//! run (`rt::StealSample`: a stall while the virtual CPU was not running is the machine's).
+//! `--out FILE` also writes the driver's `RunReport` as JSON.
 //!
 //! ```text
 //! cargo run --release -p lbic-hw --example jitter -- --seconds 60 [--rt-priority 80] [--out FILE]
@@ -13,10 +14,11 @@
 //!
 //! Run it on an otherwise idle machine: the figure is the machine's as much as the code's.
 //! `--rt-priority N` asks for SCHED_FIFO N for the control thread and N + 1 for the
-//! exchange thread, locks the memory and pins both threads to CPU 0, leaving the other CPUs
-//! to the emulator in the same process (on a 2-core machine, the exchange thread pinned
-//! to CPU 1 at SCHED_FIFO starves the emulator, and the run stops at the 20 ms reply
-//! deadline); refusals are printed and the run goes on.
+//! exchange thread, locks the memory and pins both threads to CPU 0; the emulator's thread
+//! (in the same process: the robot) gets SCHED_FIFO N + 2 on CPU 0 too, so that builds
+//! running on the machine cannot starve it past the 20 ms reply deadline (without it, a
+//! loaded machine stopped a run at 33 s: "no reply from the robot for 32.8 ms"); refusals
+//! are printed and the run goes on.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -90,7 +92,20 @@ fn main() {
             pin_cpu: Some(0),
         };
     }
-    let emu = Emulator::spawn(Box::new(Still), EmulatorOptions::new("127.0.0.1:0")).unwrap();
+    let mut eo = EmulatorOptions::new("127.0.0.1:0");
+    if let Some(p) = a.rt_priority {
+        // The robot is its own machine: the emulator gets SCHED_FIFO too (above the
+        // driver's threads), so that other work on this machine cannot starve it past the
+        // reply deadline. It shares CPU 0 with the driver: on this project's virtual
+        // machine, with the emulator on the other CPU, every run stopped in the start-up
+        // ramp with no reply for about 100 ms (docs/hardware.md, "The 60 s jitter table").
+        eo.realtime = rt::RtRequest {
+            fifo_priority: Some((p + 2).min(99)),
+            lock_memory: false,
+            pin_cpu: Some(0),
+        };
+    }
+    let emu = Emulator::spawn(Box::new(Still), eo).unwrap();
     cfg.address = emu.local_addr().to_string();
     let mut d = Pamy2Driver::connect(cfg, Arc::new(AtomicBool::new(false))).unwrap();
     eprintln!(
@@ -99,6 +114,7 @@ fn main() {
     );
     d.reset().unwrap();
     let steps = (a.seconds * 100.0).round() as u64;
+    let steal0 = rt::StealSample::read();
     let t0 = Instant::now();
     let mut done = 0u64;
     for k in 0..steps {
@@ -114,14 +130,16 @@ fn main() {
         }
     }
     let wall = t0.elapsed().as_secs_f64();
+    let steal = steal0.and_then(|s0| rt::StealSample::read().map(|s1| s1.ms_since(&s0)));
     let r = d.finish();
-    let _ = emu.stop();
+    let emu_report = emu.stop();
     let (s, x) = (r.step_jitter, r.exchange_jitter);
     println!(
         "{done} steps of 10 ms in {wall:.1} s of wall clock; stop: {}; exchange thread {}",
         r.stop,
         r.exchange_rt.summary()
     );
+    println!("emulator thread {}", emu_report.realtime.summary());
     println!();
     println!(
         "| run | step p50 | step p99 | step max | step misses | exchange p99 | exchange max | exchange late |"
@@ -140,6 +158,20 @@ fn main() {
             "not met"
         }
     );
+    match &steal {
+        Ok(ms) => println!(
+            "hypervisor steal during the run (/proc/stat), per CPU: {}",
+            ms.iter()
+                .enumerate()
+                .map(|(i, m)| format!(
+                    "CPU {i} {m:.0} ms ({:.2} % of the wall clock)",
+                    m / (wall * 10.0)
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        Err(e) => println!("hypervisor steal: not read ({e})"),
+    }
     if let Some(p) = &a.out {
         std::fs::write(p, serde_json::to_string_pretty(&r).unwrap()).unwrap();
         eprintln!("RunReport written to {}", p.display());

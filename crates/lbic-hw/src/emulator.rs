@@ -118,6 +118,10 @@ pub struct EmulatorOptions {
     pub faults: Faults,
     /// Exchange ticks per plant step (5: the plant at 100 Hz with a 2 ms exchange).
     pub exchange_ticks_per_step: u32,
+    /// Real-time settings of the emulator's thread (default: none). A robot is its own
+    /// machine; an emulator sharing a loaded machine with the driver can be given
+    /// `SCHED_FIFO` and a CPU of its own so that the driver's figures are the driver's.
+    pub realtime: crate::rt::RtRequest,
 }
 
 impl EmulatorOptions {
@@ -128,6 +132,7 @@ impl EmulatorOptions {
             config: RobotConfig::pamy2(),
             faults: Faults::default(),
             exchange_ticks_per_step: 5,
+            realtime: crate::rt::RtRequest::default(),
         }
     }
 }
@@ -204,6 +209,8 @@ pub struct EmulatorReport {
     pub last_plant_error: Option<String>,
     /// Commands whose pressures were not finite (the plant kept the last valid one).
     pub non_finite_commands: u64,
+    /// What the system granted of [`EmulatorOptions::realtime`].
+    pub realtime: crate::rt::RtStatus,
 }
 
 /// A received command and its arrival.
@@ -365,7 +372,10 @@ struct Server {
 
 impl Server {
     fn run(self, mut plant: Box<dyn Plant + Send>) -> EmulatorReport {
-        let mut rep = EmulatorReport::default();
+        let mut rep = EmulatorReport {
+            realtime: crate::rt::apply(&self.opts.realtime),
+            ..EmulatorReport::default()
+        };
         let cfg = &self.opts.config;
         let f = &self.opts.faults;
         let period = Duration::from_micros(cfg.timing.exchange_period_us);

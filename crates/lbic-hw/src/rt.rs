@@ -198,6 +198,82 @@ pub fn apply(req: &RtRequest) -> RtStatus {
     st
 }
 
+/// Time the hypervisor ran something else while this machine's virtual CPUs were ready to
+/// run ("steal"), per CPU, from Linux's `/proc/stat`: the eighth number of each `cpuN`
+/// line, in clock ticks of `sysconf(_SC_CLK_TCK)` (see `man 5 proc`, "steal"). A virtual
+/// CPU that is not running cannot meet a deadline whatever its priority, so a stall that
+/// coincides with steal is the machine's, not the program's.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct StealSample {
+    /// Steal ticks of CPU i at index i (CPUs missing from the file are absent).
+    pub ticks: Vec<u64>,
+    /// Clock ticks per second.
+    pub ticks_per_s: u64,
+}
+
+impl StealSample {
+    /// Reads `/proc/stat` now. Errors name the file and what was wrong in it.
+    pub fn read() -> Result<Self, String> {
+        let text = std::fs::read_to_string("/proc/stat").map_err(|e| format!("/proc/stat: {e}"))?;
+        let ticks = parse_steal(&text).map_err(|e| format!("/proc/stat: {e}"))?;
+        Ok(Self {
+            ticks,
+            ticks_per_s: clock_ticks_per_s(),
+        })
+    }
+
+    /// Steal per CPU between `earlier` and `self`, ms (CPUs present in both).
+    pub fn ms_since(&self, earlier: &Self) -> Vec<f64> {
+        self.ticks
+            .iter()
+            .zip(&earlier.ticks)
+            .map(|(now, then)| {
+                now.saturating_sub(*then) as f64 * 1000.0 / self.ticks_per_s.max(1) as f64
+            })
+            .collect()
+    }
+}
+
+fn clock_ticks_per_s() -> u64 {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: sysconf has no preconditions; it returns -1 on error.
+        let n = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+        if n >= 1 {
+            return n as u64;
+        }
+    }
+    100
+}
+
+/// The steal ticks of each CPU in the text of `/proc/stat`: from the lines `cpuN user nice
+/// system idle iowait irq softirq steal ...`, the value after the seventh, at index N.
+/// Errors on a `cpuN` line with fewer than eight numbers or a number that does not parse,
+/// naming the line; the aggregate `cpu` line and every other line are skipped.
+pub fn parse_steal(stat: &str) -> Result<Vec<u64>, String> {
+    let mut out: Vec<u64> = Vec::new();
+    for (i, line) in stat.lines().enumerate() {
+        let mut f = line.split_ascii_whitespace();
+        let Some(name) = f.next() else { continue };
+        let Some(cpu) = name
+            .strip_prefix("cpu")
+            .and_then(|n| n.parse::<usize>().ok())
+        else {
+            continue;
+        };
+        let steal = f
+            .nth(7)
+            .ok_or_else(|| format!("line {}: {name} has fewer than 8 values", i + 1))?
+            .parse::<u64>()
+            .map_err(|e| format!("line {}: {name}'s steal: {e}", i + 1))?;
+        if out.len() <= cpu {
+            out.resize(cpu + 1, 0);
+        }
+        out[cpu] = steal;
+    }
+    Ok(out)
+}
+
 /// Lateness of periodic wake-ups against their deadlines: p50, p99, max and misses, in a
 /// histogram of 10 us bins up to 100 ms (constant memory over hours of 500 Hz ticks;
 /// later wake-ups fall into the last bin, the maximum is kept exactly).
@@ -295,7 +371,38 @@ impl JitterRecorder {
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
+
     use super::*;
+
+    #[test]
+    fn steal_is_the_eighth_value_of_each_cpu_line() {
+        let stat = "cpu  10 20 30 40 50 60 70 999 0 0\n\
+                    cpu0 1 2 3 4 5 6 7 17 0 0\n\
+                    cpu1 1 2 3 4 5 6 7 23 0 0\n\
+                    intr 5 6\nctxt 7\n";
+        assert_eq!(parse_steal(stat).unwrap(), vec![17, 23]);
+        let a = StealSample {
+            ticks: vec![17, 23],
+            ticks_per_s: 100,
+        };
+        let b = StealSample {
+            ticks: vec![20, 23],
+            ticks_per_s: 100,
+        };
+        assert_eq!(b.ms_since(&a), vec![30.0, 0.0]);
+        let short = "cpu0 1 2 3 4 5 6 7\n";
+        assert!(parse_steal(short).unwrap_err().contains("line 1: cpu0"));
+        let bad = "cpu0 1 2 3 4 5 6 7 x\n";
+        assert!(parse_steal(bad).unwrap_err().contains("steal"));
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn this_machine_reports_steal_for_each_online_cpu() {
+        let s = StealSample::read().unwrap();
+        assert!(s.ticks.len() >= cpu_count(), "{s:?}");
+        assert!(s.ticks_per_s >= 1);
+    }
 
     #[test]
     fn the_cpu_count_does_not_shrink_when_a_thread_pins_itself() {
