@@ -6,8 +6,10 @@
 //! [`OnlineSpinParams`], state in [`OnlineSpinState`] (fixed size, `Copy`).
 //!
 //! - `push(t, p)` (every vision sample, 180 Hz): appends to a ring of the last
-//!   [`RING`] samples; a time gap over `max_gap_s` or a jump over `max_jump_m` starts a new
-//!   flight (buffer cleared); a local minimum of `z` within `bounce_band_m` of the bounce
+//!   [`RING`] samples; a time gap over `max_gap_s` starts a new flight (buffer cleared); a
+//!   jump over `max_jump_m` is held until the next sample: an outlier (dropped) when that
+//!   one continues the flight, the start of a new flight when it lies near the held one
+//!   (the EKF's gate does the same for its track); a local minimum of `z` within `bounce_band_m` of the bounce
 //!   plane that falls and rises by at least `min_vz_mps` is the bounce: the buffer keeps
 //!   only the samples after it and the state remembers that the ball has bounced.
 //! - `predict()` (60 Hz): fits `(p, v, a = km w)` at the last sample on the samples of the
@@ -179,6 +181,10 @@ pub enum PushOutcome {
     Bounced,
     /// Not used: a time not after the last sample, or a non-finite value.
     Rejected,
+    /// Held: a jump over `max_jump_m` from the flight, an outlier or the first sample of a
+    /// new ball. Dropped when the next sample continues the flight; the first sample of a
+    /// new flight when the next one lies within `max_jump_m` of it (within `max_gap_s`).
+    Held,
 }
 
 /// One online prediction.
@@ -237,8 +243,10 @@ pub struct OnlineSpinState {
     /// `km w` after the bounce predicted by the last fit before it, 1/s (held by the
     /// fits after the bounce: the spin carried through the bounce).
     pub a_after_bounce: Option<[f64; 3]>,
-    /// Samples pushed / rejected, fits from scratch / warm.
+    /// Samples pushed / rejected (outliers included), fits from scratch / warm.
     pub counts: [u64; 4],
+    /// A sample held after a jump ([`PushOutcome::Held`]): `[t, x, y, z]`.
+    pub pending: Option<[f64; 4]>,
 }
 
 impl Default for OnlineSpinState {
@@ -252,6 +260,7 @@ impl Default for OnlineSpinState {
             since_full: 0,
             a_after_bounce: None,
             counts: [0; 4],
+            pending: None,
         }
     }
 }
@@ -302,15 +311,37 @@ impl OnlineSpinState {
                 self.counts[1] += 1;
                 return PushOutcome::Rejected;
             }
-            let d = ((p_m[0] - last[1]).powi(2)
-                + (p_m[1] - last[2]).powi(2)
-                + (p_m[2] - last[3]).powi(2))
-            .sqrt();
-            if t_s - last[0] > params.max_gap_s || d > params.max_jump_m {
+            let s = [t_s, p_m[0], p_m[1], p_m[2]];
+            if t_s - last[0] > params.max_gap_s {
                 self.reset();
-                self.push_raw([t_s, p_m[0], p_m[1], p_m[2]]);
+                self.push_raw(s);
                 self.counts[0] += 1;
                 return PushOutcome::NewFlight;
+            }
+            let near = |a: [f64; 4]| {
+                ((s[1] - a[1]).powi(2) + (s[2] - a[2]).powi(2) + (s[3] - a[3]).powi(2)).sqrt()
+                    <= params.max_jump_m
+            };
+            if !near(last) {
+                // A jump: an outlier, or the first sample of a new ball; the next decides.
+                if let Some(c) = self.pending
+                    && t_s - c[0] <= params.max_gap_s
+                    && near(c)
+                {
+                    self.reset();
+                    self.push_raw(c);
+                    self.push_raw(s);
+                    self.counts[0] += 2;
+                    return PushOutcome::NewFlight;
+                }
+                if self.pending.replace(s).is_some() {
+                    self.counts[1] += 1;
+                }
+                return PushOutcome::Held;
+            }
+            if self.pending.take().is_some() {
+                // The held sample was an outlier: the flight goes on.
+                self.counts[1] += 1;
             }
         }
         self.push_raw([t_s, p_m[0], p_m[1], p_m[2]]);
@@ -718,6 +749,49 @@ mod tests {
         }
     }
 
+    /// Outliers of the vision (0.45 m off), one in mid-flight and one at the bounce's
+    /// minimum (as the simulated vision makes them): dropped, the bounce found, and the
+    /// apex predicted after the bounce within 1.5 cm (without the held sample the flight
+    /// would restart after the bounce and predict a second one).
+    #[test]
+    fn outliers_at_the_bounce_are_dropped() {
+        let model = SpinModel {
+            km: 0.003,
+            ..SpinModel::default()
+        };
+        let plane = 0.795;
+        let p = params(model, plane);
+        let (ts, mut ps, tb, ta) = synthetic(&model, plane, [0.0, -150.0, 0.0], 7, 0.001);
+        let at_bounce = ts.iter().position(|&t| t >= tb).unwrap();
+        for k in [at_bounce / 2, at_bounce] {
+            ps[k] = [ps[k][0] - 0.2, ps[k][1] + 0.1, ps[k][2] - 0.4];
+        }
+        let mut st = OnlineSpinState::default();
+        let mut after = None;
+        for (k, (&t, &x)) in ts.iter().zip(&ps).enumerate() {
+            let out = st.push(&p, t, x);
+            assert!(
+                out != PushOutcome::NewFlight,
+                "sample {k} started a new flight"
+            );
+            if k % 3 == 2
+                && st.bounced
+                && t < ta.0 - 0.08
+                && let Ok(pr) = st.predict(&p)
+            {
+                after = Some(pr);
+            }
+        }
+        assert!(st.bounced);
+        assert_eq!(st.counts[1], 2, "the two outliers dropped");
+        let a = after.expect("a prediction after the bounce");
+        let e = ((a.apex.1[0] - ta.1[0]).powi(2)
+            + (a.apex.1[1] - ta.1[1]).powi(2)
+            + (a.apex.1[2] - ta.1[2]).powi(2))
+        .sqrt();
+        assert!(e < 0.015, "apex after the bounce {e} m");
+    }
+
     #[test]
     fn gaps_jumps_and_bad_samples() {
         let p = OnlineSpinParams::default();
@@ -729,7 +803,19 @@ mod tests {
             PushOutcome::Rejected
         );
         assert_eq!(st.push(&p, 0.3, [0.0, 0.0, 1.0]), PushOutcome::NewFlight);
-        assert_eq!(st.push(&p, 0.31, [1.0, 0.0, 1.0]), PushOutcome::NewFlight);
+        // A jump is held; the next sample near the flight drops it (an outlier) ...
+        assert_eq!(st.push(&p, 0.31, [1.0, 0.0, 1.0]), PushOutcome::Held);
+        assert_eq!(st.push(&p, 0.32, [0.0, 0.01, 1.0]), PushOutcome::Appended);
+        assert_eq!((st.len(), st.pending), (2, None));
+        // ... a jump followed by a jump elsewhere: the first dropped, the second held ...
+        assert_eq!(st.push(&p, 0.33, [1.0, 0.0, 1.0]), PushOutcome::Held);
+        assert_eq!(st.push(&p, 0.34, [0.0, 1.0, 1.0]), PushOutcome::Held);
+        assert_eq!(st.pending, Some([0.34, 0.0, 1.0, 1.0]));
+        // ... and the next near the held one starts a new flight with both.
+        assert_eq!(st.push(&p, 0.35, [0.0, 1.01, 1.0]), PushOutcome::NewFlight);
+        assert_eq!((st.len(), st.pending), (2, None));
+        assert_eq!(st.counts[1], 4, "rejected: 2 bad, 2 outliers");
+        assert_eq!(st.push(&p, 0.5, [1.0, 0.0, 1.0]), PushOutcome::NewFlight);
         assert_eq!(st.len(), 1);
         assert_eq!(st.predict(&p), Err(OnlineError::TooFewSamples(1)));
         assert!(OnlineSpinParams { window_s: 2.0, ..p }.validate().is_err());

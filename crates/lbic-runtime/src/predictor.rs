@@ -9,7 +9,8 @@
 //! ([`lbic_ball::spin_online`]: the samples of the current flight, the spin arc refitted
 //! warm-started every tick, the physical bounce); the EKF still runs (track, bounce and
 //! past-apex state), and its linear-Gamma apex is published while the spin predictor has
-//! too few samples or fails. The spin predictor's bounce plane is the scene's table
+//! too few samples or fails, or when its flight has not bounced while the EKF's track
+//! has (a flight restarted after the bounce would predict a second one). The spin predictor's bounce plane is the scene's table
 //! (`top_z_m + radius_m`, as the EKF's), and its predictions carry the spin the bounce
 //! leaves (`PredictionMsg::spin_known`, `apex_w_radps`) for the return aim: the spin
 //! model's `w` scaled to the scene's flight model, `w_scene = w km_spin / km_scene`, so
@@ -205,7 +206,11 @@ impl BallPredictor {
                 error: Some("the ball is past the apex after its first bounce".into()),
             };
         }
+        // A spin flight that has not bounced while the EKF's track has (its flight
+        // restarted after the bounce, e.g. after a gap) would predict a second bounce:
+        // the EKF's apex then.
         if self.params.model == PredictorModel::Spin
+            && (st.spin.bounced || !st.seen_bounce)
             && let Ok(a) = st.spin.predict(&self.spin)
         {
             return PredictorOutput {
@@ -425,6 +430,64 @@ mod tests {
         }
         let wrong = st.predict(&default_plane).unwrap();
         assert!(dist(wrong.apex.1, apex) > 0.1, "{:?}", wrong.apex);
+    }
+
+    /// The backspin ball seen through the bounce, with a vision outlier at the bounce
+    /// and, in a second run, a 0.11 s gap just after it (the spin predictor's flight then
+    /// restarts without the bounce): no prediction after the bounce is of a second bounce
+    /// (every apex time within 0.05 s of the truth's); with the outlier the spin model
+    /// keeps predicting (spin known) within 3 cm, after the gap the EKF's apex is used.
+    #[test]
+    fn after_the_bounce_the_spin_predictor_predicts_that_bounces_apex() {
+        let model = aimy_model();
+        let scene = LoopScene::default();
+        let s0 = backspin_ball(1.11);
+        let plane = scene.table.top_z_m + scene.flight.radius_m;
+        let truth = rollout(&model, &s0, plane, &[], 0.0005, 2.0);
+        let (tb, apex) = (truth.bounce.unwrap().0, truth.apex.unwrap());
+        let all: Vec<f64> = (0..)
+            .map(|k| k as f64 / 180.0)
+            .take_while(|&t| t < apex.0 - 0.02)
+            .collect();
+        let ps = rollout(&model, &s0, plane, &all, 0.0005, 2.0).at;
+        let k_bounce = all.iter().position(|&t| t >= tb).unwrap();
+        for gap in [false, true] {
+            let pred = BallPredictor::new(spin_params(model), &scene).unwrap();
+            let mut st = PredictorState::default();
+            let mut w = VisionWindow::default();
+            let mut after = Vec::new();
+            for (k, (&t, &p)) in all.iter().zip(&ps).enumerate() {
+                if gap && t > all[k_bounce + 1] && t < all[k_bounce + 1] + 0.11 {
+                    continue;
+                }
+                let p = if k == k_bounce {
+                    [p[0] + 0.2, p[1] - 0.1, p[2] - 0.4]
+                } else {
+                    p
+                };
+                w.push(Measurement {
+                    t_capture_ns: s_to_ns(t),
+                    p_m: p,
+                });
+                if k % 3 == 2 {
+                    let out = pred.step(&mut st, &w, s_to_ns(t));
+                    if out.prediction.valid && t > tb + 0.02 {
+                        after.push(out.prediction);
+                    }
+                }
+            }
+            assert!(after.len() > 5, "gap {gap}: {} predictions", after.len());
+            for m in &after {
+                let dt = ns_to_s(m.t_apex_ns) - apex.0;
+                assert!(dt.abs() < 0.05, "gap {gap}: apex time off by {dt} s");
+            }
+            let last = after.last().unwrap();
+            if gap {
+                assert!(!last.spin_known, "after the gap: the EKF's apex");
+            } else {
+                assert!(last.spin_known && dist(last.apex_m, apex.1) < 0.03);
+            }
+        }
     }
 
     /// A parameter file may not set the bounce plane: it is the scene's.
