@@ -8,9 +8,11 @@
 //! With `model = Spin` ([`PredictorModel`]) the apex comes from the online spin predictor
 //! ([`lbic_ball::spin_online`]: the samples of the current flight, the spin arc refitted
 //! warm-started every tick, the physical bounce); the EKF still runs (track, bounce and
-//! past-apex state), and its linear-Gamma apex is published while the spin predictor has
-//! too few samples or fails, or when its flight has not bounced while the EKF's track
-//! has (a flight restarted after the bounce would predict a second one). The spin predictor's bounce plane is the scene's table
+//! past-apex state). Its linear-Gamma apex is published while the spin predictor has too
+//! few samples before the bounce or fails; after the bounce, until the fit after it has
+//! its samples, or when the spin predictor's flight has not bounced while the EKF's track
+//! has (a flight restarted after the bounce would predict a second one), the last spin
+//! prediction of the round is held. The spin predictor's bounce plane is the scene's table
 //! (`top_z_m + radius_m`, as the EKF's), and its predictions carry the spin the bounce
 //! leaves (`PredictionMsg::spin_known`, `apex_w_radps`) for the return aim: the spin
 //! model's `w` scaled to the scene's flight model, `w_scene = w km_spin / km_scene`, so
@@ -109,6 +111,9 @@ pub struct PredictorState {
     pub past_apex: bool,
     /// The online spin predictor's buffer and warm start (`model = Spin`).
     pub spin: OnlineSpinState,
+    /// The last prediction of the spin predictor this round (`model = Spin`), held from
+    /// the bounce until the fit after it has enough samples.
+    pub last_spin: Option<PredictionMsg>,
 }
 
 /// What one predictor tick produced.
@@ -206,15 +211,14 @@ impl BallPredictor {
                 error: Some("the ball is past the apex after its first bounce".into()),
             };
         }
-        // A spin flight that has not bounced while the EKF's track has (its flight
-        // restarted after the bounce, e.g. after a gap) would predict a second bounce:
-        // the EKF's apex then.
-        if self.params.model == PredictorModel::Spin
-            && (st.spin.bounced || !st.seen_bounce)
-            && let Ok(a) = st.spin.predict(&self.spin)
-        {
-            return PredictorOutput {
-                prediction: PredictionMsg {
+        if self.params.model == PredictorModel::Spin {
+            // A spin flight that has not bounced while the EKF's track has (its flight
+            // restarted after the bounce, e.g. after a gap) would predict a second bounce.
+            let fresh = (st.spin.bounced || !st.seen_bounce)
+                .then(|| st.spin.predict(&self.spin).ok())
+                .flatten();
+            if let Some(a) = fresh {
+                let prediction = PredictionMsg {
                     valid: true,
                     apex_m: a.apex.1,
                     t_apex_ns: s_to_ns(a.apex.0),
@@ -226,10 +230,26 @@ impl BallPredictor {
                     t_estimate_ns: s_to_ns(a.state.t_s),
                     spin_known: true,
                     apex_w_radps: a.spin_after_radps.map(|w| w * self.spin_to_scene),
-                },
-                updates,
-                error: None,
-            };
+                };
+                st.last_spin = Some(prediction);
+                return PredictorOutput {
+                    prediction,
+                    updates,
+                    error: None,
+                };
+            }
+            // After the bounce, until the fit after it has its samples (or when the flight
+            // restarted): the last spin prediction, rolled through the bounce, rather than
+            // the EKF's apex of the linear Gamma (a jump of the target 0.2 s before the hit).
+            if (st.seen_bounce || st.spin.bounced)
+                && let Some(held) = st.last_spin
+            {
+                return PredictorOutput {
+                    prediction: PredictionMsg { accepted, ..held },
+                    updates,
+                    error: None,
+                };
+            }
         }
         let e = &st.ekf;
         match predict_apex(
@@ -435,8 +455,9 @@ mod tests {
     /// The backspin ball seen through the bounce, with a vision outlier at the bounce
     /// and, in a second run, a 0.11 s gap just after it (the spin predictor's flight then
     /// restarts without the bounce): no prediction after the bounce is of a second bounce
-    /// (every apex time within 0.05 s of the truth's); with the outlier the spin model
-    /// keeps predicting (spin known) within 3 cm, after the gap the EKF's apex is used.
+    /// or the EKF's (every one has the spin, its apex time within 0.05 s of the truth's),
+    /// the last within 3 cm of the true apex; after the gap the last spin prediction
+    /// before it is held.
     #[test]
     fn after_the_bounce_the_spin_predictor_predicts_that_bounces_apex() {
         let model = aimy_model();
@@ -480,12 +501,13 @@ mod tests {
             for m in &after {
                 let dt = ns_to_s(m.t_apex_ns) - apex.0;
                 assert!(dt.abs() < 0.05, "gap {gap}: apex time off by {dt} s");
+                assert!(m.spin_known, "gap {gap}: the EKF's apex published");
             }
             let last = after.last().unwrap();
+            assert!(dist(last.apex_m, apex.1) < 0.03, "gap {gap}");
             if gap {
-                assert!(!last.spin_known, "after the gap: the EKF's apex");
-            } else {
-                assert!(last.spin_known && dist(last.apex_m, apex.1) < 0.03);
+                // The held prediction: estimated before the gap.
+                assert!(ns_to_s(last.t_estimate_ns) < all[k_bounce + 1] + 1e-6);
             }
         }
     }
