@@ -211,13 +211,16 @@ pub fn run(args: &IlcArgs) -> Result<()> {
     let figs = super::under_lock(out, || figures(out, &r))?;
     let m = &r.metrics.metrics;
     let text = format!(
-        "ILC on {} references x {} iterations ({} plant, nominal {}): eq. (8) mean error first {:.1} mm, \
+        "ILC on {} references x {} iterations (plant {}, nominal {}): eq. (8) mean error first {:.1} mm, \
          final {:.2} mm (max {:.2} mm); within 10 % of final after {} iterations\n  \
          robot time {:.0} s ({:.2} h) for ILC{}; outcomes converged/limit/diverged {:?}\n\
          wrote {}/{{refs/,metrics.json,manifest.json,model.json,config.json,*.png}}",
         m.references,
         r.iterations,
-        args.plant.cli_name(),
+        args.robot
+            .robot
+            .as_deref()
+            .map_or_else(|| args.plant.cli_name().to_string(), |a| format!("robot {a}")),
         args.nominal,
         1000.0 * m.ilc_error_first_m,
         1000.0 * m.ilc_error_final_m,
