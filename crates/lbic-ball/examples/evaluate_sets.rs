@@ -1,7 +1,8 @@
 //! Runs [`lbic_ball::evaluate::evaluate`] on folders of recorded sets and prints the table
 //! (the library part of `lbic ball evaluate`, without the figure).
 //!
-//! `cargo run --release -p lbic-ball --example evaluate_sets -- DIR... [--models linear,spin]`
+//! `cargo run --release -p lbic-ball --example evaluate_sets -- DIR... [--models linear,spin]
+//! [--horizons 0,0.1,0.2] [--prior-weights 0.001,0.01,0.1|none] [--no-prior-in-table-fit]`
 
 use lbic_ball::evaluate::{EvalOptions, ModelKind, evaluate};
 
@@ -20,6 +21,12 @@ fn main() {
                     _ => None,
                 })
                 .collect();
+        } else if a == "--prior-weights" {
+            // Comma-separated weights of the spin prior; "" or "none": no prior.
+            let list = args.next().unwrap_or_default();
+            opts.spin_prior_weights = list.split(',').filter_map(|w| w.parse().ok()).collect();
+        } else if a == "--no-prior-in-table-fit" {
+            opts.spin_prior_in_table_fit = false;
         } else if a == "--horizons" {
             let list = args.next().unwrap_or_default();
             opts.horizons_s = list.split(',').filter_map(|h| h.parse().ok()).collect();
@@ -66,6 +73,19 @@ fn main() {
                 m.km,
                 f.arcs
             );
+        }
+    }
+    for s in &ev.sets {
+        for h in &opts.horizons_s {
+            let w: Vec<String> = ev
+                .priors
+                .iter()
+                .filter(|p| p.set == s.set && (p.horizon_s - h).abs() < 1e-9)
+                .map(|p| format!("{}", p.weight))
+                .collect();
+            if !w.is_empty() {
+                println!("{:30} spin prior weights, h {h} s: {}", s.set, w.join(" "));
+            }
         }
     }
     for r in &ev.table {

@@ -128,6 +128,16 @@ pub struct EvalOptions {
     pub table_fit_evals: usize,
     /// Arcs whose predicted paths are kept for figures (first arcs of the first sets).
     pub examples: usize,
+    /// Weights of the spin prior tried in the leave-one-out protocol of the spin model
+    /// (`SpinFitOptions::prior_weight`; empty: no prior). The prior's mean is the
+    /// component-wise median of the training arcs' `a = km w` (plain fits at the same
+    /// horizon); the weight is the one of these with the smallest mean error over the
+    /// training arcs, each predicted with the prior of the others (0 is always tried).
+    pub spin_prior_weights: Vec<f64>,
+    /// With a prior chosen (weight > 0), refit the table (restitution, friction, `km`)
+    /// on the training arcs' spin arcs fitted with that prior, so that the bounce model
+    /// sees spins estimated as the prediction estimates them.
+    pub spin_prior_in_table_fit: bool,
 }
 
 impl Default for EvalOptions {
@@ -139,6 +149,8 @@ impl Default for EvalOptions {
             spin_window_s: 0.6,
             table_fit_evals: 300,
             examples: 4,
+            spin_prior_weights: vec![1e-3, 1e-2, 1e-1],
+            spin_prior_in_table_fit: true,
         }
     }
 }
@@ -259,6 +271,24 @@ pub struct Evaluation {
     pub fitted: Vec<FittedParams>,
     /// Example paths.
     pub examples: Vec<ExamplePath>,
+    /// The spin priors chosen (spin model, leave-one-out), per arc and horizon.
+    #[serde(default)]
+    pub priors: Vec<PriorChoice>,
+}
+
+/// The spin prior chosen for one arc and horizon (spin model, leave-one-out).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PriorChoice {
+    /// Set.
+    pub set: String,
+    /// Source file of the evaluated arc.
+    pub source: String,
+    /// Horizon, s.
+    pub horizon_s: f64,
+    /// Prior mean of `a = km w`, 1/s (median of the training arcs).
+    pub a: [f64; 3],
+    /// Weight chosen on the training arcs (0: no prior).
+    pub weight: f64,
 }
 
 /// An arc prepared for scoring.
@@ -492,14 +522,135 @@ fn spin_fit_opts(kd: f64, fit_kd: bool) -> SpinFitOptions {
     }
 }
 
-fn spin_arc_at(p: &Prep, idx: usize, kd: f64, window_s: f64) -> Option<SpinArc> {
+/// A spin prior: mean of `a = km w` (1/s) and weight ([`SpinFitOptions::prior_weight`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SpinPrior {
+    a: [f64; 3],
+    weight: f64,
+}
+
+fn spin_arc_at(
+    p: &Prep,
+    idx: usize,
+    kd: f64,
+    window_s: f64,
+    prior: Option<SpinPrior>,
+) -> Option<SpinArc> {
     let t_end = p.tr.t_s[idx];
     let s = (0..=idx).find(|&j| p.tr.t_s[j] >= t_end - window_s)?;
-    fit_spin_arc(
-        &p.tr.t_s[s..=idx],
-        &p.tr.p_m[s..=idx],
-        &spin_fit_opts(kd, false),
-    )
+    let mut o = spin_fit_opts(kd, false);
+    if let Some(pr) = prior {
+        o.prior_a = pr.a;
+        o.prior_weight = pr.weight;
+    }
+    fit_spin_arc(&p.tr.t_s[s..=idx], &p.tr.p_m[s..=idx], &o)
+}
+
+/// Component-wise median of vectors (`None` when empty).
+fn median3(v: &[[f64; 3]]) -> Option<[f64; 3]> {
+    let mut out = [0.0; 3];
+    for (c, o) in out.iter_mut().enumerate() {
+        let mut col: Vec<f64> = v.iter().map(|a| a[c]).collect();
+        *o = median(&mut col)?;
+    }
+    Some(out)
+}
+
+/// Error of a spin prediction of a training arc: the apex error where the data shows
+/// the apex, else the RMS over the samples after the bounce, m.
+fn training_error(
+    p: &Prep,
+    cut: usize,
+    model: &SpinModel,
+    window_s: f64,
+    prior: SpinPrior,
+) -> Option<f64> {
+    let query: Vec<f64> = if p.apex.is_none() {
+        p.after.iter().map(|&j| p.tr.t_s[j]).collect()
+    } else {
+        Vec::new()
+    };
+    let pred = predict_spin(p, cut, model, window_s, Some(prior), &query, false).ok()?;
+    match p.apex {
+        Some(a) => pred.apex.map(|x| (x - a).norm()),
+        None => {
+            let n = pred.at.len().min(p.after.len());
+            (n >= 3).then(|| {
+                let ss: f64 = (0..n)
+                    .map(|k| (pred.at[k] - v3(p.tr.p_m[p.after[k]])).norm_squared())
+                    .sum();
+                (ss / n as f64).sqrt()
+            })
+        }
+    }
+}
+
+fn v3(a: [f64; 3]) -> Vector3<f64> {
+    Vector3::new(a[0], a[1], a[2])
+}
+
+/// The spin prior for predicting at horizon `h` with `model` fitted on the training arcs
+/// `rest` (the evaluated arc is not among them): mean = component-wise median of the
+/// training arcs' plain `a` at the same horizon; weight = the one of `0` and `weights`
+/// with the smallest mean [`training_error`] over the training arcs, each predicted with
+/// the prior mean of the other training arcs (leave one out within the training set).
+/// `None` (no prior) when fewer than 3 training arcs can be scored.
+fn choose_prior(
+    preps: &[Prep],
+    rest: &[usize],
+    model: &SpinModel,
+    h: f64,
+    window_s: f64,
+    weights: &[f64],
+) -> Option<SpinPrior> {
+    if weights.is_empty() {
+        return None;
+    }
+    let plain: Vec<(usize, usize, [f64; 3])> = rest
+        .iter()
+        .filter_map(|&j| {
+            let (cut, _) = used_until(&preps[j], h)?;
+            let arc = spin_arc_at(&preps[j], cut, model.kd_per_m, window_s, None)?;
+            Some((j, cut, arc.a))
+        })
+        .collect();
+    if plain.len() < 4 {
+        return None;
+    }
+    let all: Vec<[f64; 3]> = plain.iter().map(|x| x.2).collect();
+    let centre = median3(&all)?;
+    let mut best: Option<(f64, f64)> = None;
+    for &w in std::iter::once(&0.0).chain(weights.iter()) {
+        let mut sum = 0.0;
+        let mut n = 0usize;
+        for (k, &(j, cut, _)) in plain.iter().enumerate() {
+            let others: Vec<[f64; 3]> = plain
+                .iter()
+                .enumerate()
+                .filter(|(m, _)| *m != k)
+                .map(|(_, x)| x.2)
+                .collect();
+            let Some(c) = median3(&others) else { continue };
+            if let Some(e) = training_error(
+                &preps[j],
+                cut,
+                model,
+                window_s,
+                SpinPrior { a: c, weight: w },
+            ) {
+                sum += e;
+                n += 1;
+            }
+        }
+        if n < 3 {
+            continue;
+        }
+        let mean = sum / n as f64;
+        if best.is_none_or(|b| mean < b.1) {
+            best = Some((w, mean));
+        }
+    }
+    best.map(|(weight, _)| SpinPrior { a: centre, weight })
 }
 
 fn predict_spin(
@@ -507,10 +658,11 @@ fn predict_spin(
     idx: usize,
     model: &SpinModel,
     window_s: f64,
+    prior: Option<SpinPrior>,
     query: &[f64],
     want_path: bool,
 ) -> Result<Pred, String> {
-    let arc = spin_arc_at(p, idx, model.kd_per_m, window_s)
+    let arc = spin_arc_at(p, idx, model.kd_per_m, window_s, prior)
         .ok_or_else(|| "spin arc fit failed".to_string())?;
     let st = arc.state(model.km);
     let f = rollout(model, &st, p.plane, query, 0.002, 2.0);
@@ -556,16 +708,43 @@ fn fit_gamma(preps: &[Prep], arcs: &[usize]) -> Option<Matrix3<f64>> {
         .map(|r| r.0)
 }
 
-/// Training arcs of the table fit: spin arc at the last sample before the bounce.
-fn bounce_arcs(preps: &[Prep], arcs: &[usize], kd: f64, window_s: f64) -> Vec<BounceArc> {
-    arcs.iter()
+/// Training arcs of the table fit: spin arc at the last sample before the bounce
+/// (with `prior_weight > 0`: refitted with the spin prior of that weight centred on the
+/// component-wise median of the arcs' plain fits).
+fn bounce_arcs(
+    preps: &[Prep],
+    arcs: &[usize],
+    kd: f64,
+    window_s: f64,
+    prior_weight: f64,
+) -> Vec<BounceArc> {
+    let plain: Vec<(usize, SpinArc)> = arcs
+        .iter()
         .filter_map(|&i| {
             let p = &preps[i];
             let b = p.bounce?;
             if p.after.len() < 5 || b.mismatch_m > 0.02 {
                 return None;
             }
-            let before = spin_arc_at(p, b.last_before, kd, window_s)?;
+            Some((i, spin_arc_at(p, b.last_before, kd, window_s, None)?))
+        })
+        .collect();
+    let centre = median3(&plain.iter().map(|x| x.1.a).collect::<Vec<_>>());
+    plain
+        .into_iter()
+        .filter_map(|(i, arc)| {
+            let p = &preps[i];
+            let before = match centre {
+                Some(a) if prior_weight > 0.0 => {
+                    let b = p.bounce?;
+                    let prior = SpinPrior {
+                        a,
+                        weight: prior_weight,
+                    };
+                    spin_arc_at(p, b.last_before, kd, window_s, Some(prior))?
+                }
+                _ => arc,
+            };
             Some(BounceArc {
                 before,
                 plane_z_m: p.plane,
@@ -581,6 +760,7 @@ fn fit_spin(
     arcs: &[usize],
     start: &SpinModel,
     opts: &EvalOptions,
+    prior_weight: f64,
 ) -> Option<(SpinModel, usize)> {
     let mut kds: Vec<f64> = arcs.iter().filter_map(|&i| preps[i].kd).collect();
     let kd = median(&mut kds)?;
@@ -588,7 +768,7 @@ fn fit_spin(
         kd_per_m: kd,
         ..*start
     };
-    let training = bounce_arcs(preps, arcs, kd, opts.spin_window_s);
+    let training = bounce_arcs(preps, arcs, kd, opts.spin_window_s, prior_weight);
     if training.len() < 3 {
         return None;
     }
@@ -677,6 +857,7 @@ pub fn evaluate(
     let mut results = Vec::new();
     let mut fitted = Vec::new();
     let mut examples = Vec::new();
+    let mut priors = Vec::new();
     for (s, name) in set_names.iter().enumerate() {
         let idx = &by_set[s];
         let others: Vec<usize> = (0..preps.len()).filter(|&i| preps[i].set != s).collect();
@@ -707,8 +888,8 @@ pub fn evaluate(
                 }
                 ModelKind::Spin => {
                     let d = SpinModel::default();
-                    let c = fit_spin(&preps, &others, &d, opts);
-                    let w = fit_spin(&preps, idx, &d, opts);
+                    let c = fit_spin(&preps, &others, &d, opts, 0.0);
+                    let w = fit_spin(&preps, idx, &d, opts, 0.0);
                     for (pr, f) in [(Protocol::OtherSets, c), (Protocol::LeaveOneOut, w)] {
                         fitted.push(FittedParams {
                             set: name.clone(),
@@ -739,8 +920,10 @@ pub fn evaluate(
                 let loo = match (model, whole) {
                     (ModelKind::Linear, _) => fit_gamma(&preps, &rest)
                         .map_or(Params::Missing, |g| Params::Linear(Some(g))),
-                    (ModelKind::Spin, Params::Spin(start)) => fit_spin(&preps, &rest, &start, opts)
-                        .map_or(Params::Missing, |f| Params::Spin(f.0)),
+                    (ModelKind::Spin, Params::Spin(start)) => {
+                        fit_spin(&preps, &rest, &start, opts, 0.0)
+                            .map_or(Params::Missing, |f| Params::Spin(f.0))
+                    }
                     _ => Params::Missing,
                 };
                 for protocol in Protocol::ALL {
@@ -806,7 +989,47 @@ pub fn evaluate(
                                 predict_linear(p, cut, g.as_ref(), &query, want_path)
                             }
                             Params::Spin(m) => {
-                                predict_spin(p, cut, &m, opts.spin_window_s, &query, want_path)
+                                // The spin prior: leave-one-out only (the set's own
+                                // training arcs; never the evaluated one).
+                                let prior = if protocol == Protocol::LeaveOneOut {
+                                    choose_prior(
+                                        &preps,
+                                        &rest,
+                                        &m,
+                                        h,
+                                        opts.spin_window_s,
+                                        &opts.spin_prior_weights,
+                                    )
+                                } else {
+                                    None
+                                };
+                                // With a prior, the table is refitted on the training
+                                // arcs' spins under the same prior (consistent model).
+                                let m = match prior {
+                                    Some(pr) if pr.weight > 0.0 && opts.spin_prior_in_table_fit => {
+                                        fit_spin(&preps, &rest, &m, opts, pr.weight)
+                                            .map_or(m, |f| f.0)
+                                    }
+                                    _ => m,
+                                };
+                                if let Some(pr) = prior {
+                                    priors.push(PriorChoice {
+                                        set: name.clone(),
+                                        source: p.tr.source.clone(),
+                                        horizon_s: h,
+                                        a: pr.a,
+                                        weight: pr.weight,
+                                    });
+                                }
+                                predict_spin(
+                                    p,
+                                    cut,
+                                    &m,
+                                    opts.spin_window_s,
+                                    prior,
+                                    &query,
+                                    want_path,
+                                )
                             }
                             Params::Missing => Err("no parameters (too few training arcs)".into()),
                         };
@@ -899,6 +1122,7 @@ pub fn evaluate(
         arcs: results,
         fitted,
         examples,
+        priors,
     }
 }
 

@@ -17,7 +17,9 @@
 //! Spin estimate ([`fit_spin_arc`]): least squares over the samples of one flight of
 //! `(p, v, a)` at the last sample, `a = km w` (1/s), by Gauss-Newton; the flight fixes
 //! only `km w` and only its part across `v`, so the spin is `w = a / km` and the part
-//! along `v` is held near zero by a small ridge.
+//! along `v` is held near zero by a small ridge. An optional prior
+//! (`SpinFitOptions::prior_weight`, `prior_a`) pulls `a` toward a setting's typical
+//! value (the MAP estimate with a Gaussian prior on `a`).
 
 use nalgebra::{SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
@@ -364,6 +366,14 @@ pub struct SpinFitOptions {
     /// across its exit direction, and the part about the heading is seen only through the
     /// lateral curvature times `v_z`, too weakly to trust (default true).
     pub across_heading_only: bool,
+    /// Prior mean of `a = km w`, 1/s (world frame): the spin the setting usually has.
+    pub prior_a: [f64; 3],
+    /// Weight of the prior `prior_weight n |a - prior_a|^2` added to the squared position
+    /// residuals (per sample, m^2 per (1/s)^2; `n` samples): the MAP estimate of `a` with
+    /// a Gaussian prior of variance `sigma_p^2 = sigma_pos^2 / (prior_weight n)` per axis
+    /// (`sigma_pos` the position noise per axis). 0 or less (default 0): no prior, the
+    /// plain fit bit for bit.
+    pub prior_weight: f64,
 }
 
 impl Default for SpinFitOptions {
@@ -375,6 +385,8 @@ impl Default for SpinFitOptions {
             ridge: 1e-6,
             with_spin: true,
             across_heading_only: true,
+            prior_a: [0.0; 3],
+            prior_weight: 0.0,
         }
     }
 }
@@ -428,6 +440,10 @@ fn gauss_newton(
     let mut base = Vec::new();
     let mut pert = Vec::new();
     let lam = opts.ridge * n as f64;
+    // The prior on `a` in the coordinates of `basis` (orthonormal columns).
+    let with_prior = opts.prior_weight > 0.0;
+    let lam_p = opts.prior_weight * n as f64;
+    let prior_b = basis.transpose() * v3(opts.prior_a);
     let cost = |x: &Params, buf: &mut Vec<Vector3<f64>>| -> f64 {
         positions_back(x, basis, ts, opts.g_mps2, buf);
         let r: f64 = buf
@@ -435,7 +451,13 @@ fn gauss_newton(
             .zip(zs)
             .map(|(a, b)| (a - b).norm_squared())
             .sum();
-        r + lam * (x[6] * x[6] + x[7] * x[7] + x[8] * x[8])
+        let c = r + lam * (x[6] * x[6] + x[7] * x[7] + x[8] * x[8]);
+        if with_prior {
+            let d = Vector3::new(x[6], x[7], x[8]) - prior_b;
+            c + lam_p * d.norm_squared()
+        } else {
+            c
+        }
     };
     let mut c = cost(&x, &mut base);
     let mut mu = 1e-6;
@@ -487,6 +509,10 @@ fn gauss_newton(
             if free[k] {
                 jtj[(k, k)] += lam;
                 jtr[k] -= lam * x[k];
+                if with_prior {
+                    jtj[(k, k)] += lam_p;
+                    jtr[k] -= lam_p * (x[k] - prior_b[k - 6]);
+                }
             }
         }
         // Levenberg-Marquardt damping on the diagonal, raised until the cost drops.
@@ -1002,6 +1028,79 @@ mod tests {
             arc.a,
             a_true
         );
+    }
+
+    /// Deterministic Gaussian noise (Box-Muller on a 64-bit LCG), m.
+    fn noisy(ps: &[[f64; 3]], sigma: f64, seed: u64) -> Vec<[f64; 3]> {
+        let mut st = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let mut uni = || {
+            st = st
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((st >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        ps.iter()
+            .map(|p| {
+                let mut q = *p;
+                for c in q.iter_mut() {
+                    let (u1, u2) = (uni(), uni());
+                    *c += sigma * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                }
+                q
+            })
+            .collect()
+    }
+
+    #[test]
+    fn spin_prior_pulls_a_noisy_no_spin_arc_toward_the_truth() {
+        // A no-spin ball (w = 0) seen for 0.25 s at 180 Hz with 3 mm noise per axis: the
+        // plain fit reads curvature out of the noise; the prior toward zero (the truth)
+        // with weight 1e-2 (prior sd of `a` = 3 mm / sqrt(1e-2 n), about 0.004 1/s for 45
+        // samples) must cut the mean error of `a` over 20 seeds by at least half.
+        let model = SpinModel::default();
+        let s = SpinState {
+            t_s: 0.0,
+            p: [0.0, 0.0, 1.0],
+            v: [4.5, 0.05, 1.2],
+            w: [0.0; 3],
+        };
+        let (ts, ps) = synth(&model, &s, -10.0, 1.0 / 180.0, 0.25);
+        let plain = SpinFitOptions::default();
+        let prior = SpinFitOptions {
+            prior_weight: 1e-2,
+            ..plain
+        };
+        let (mut e_plain, mut e_prior) = (0.0, 0.0);
+        for seed in 0..20 {
+            let zs = noisy(&ps, 0.003, seed);
+            let a0 = fit_spin_arc(&ts, &zs, &plain).unwrap();
+            let a1 = fit_spin_arc(&ts, &zs, &prior).unwrap();
+            e_plain += v3(a0.a).norm() / 20.0;
+            e_prior += v3(a1.a).norm() / 20.0;
+            // Weight 0 (and a prior mean with weight 0) is the plain fit, bit for bit.
+            let zero = SpinFitOptions {
+                prior_weight: 0.0,
+                prior_a: [0.3, -0.2, 0.1],
+                ..plain
+            };
+            assert_eq!(fit_spin_arc(&ts, &zs, &zero).unwrap(), a0);
+        }
+        assert!(
+            e_prior < 0.5 * e_plain,
+            "mean |a| with prior {e_prior}, plain {e_plain}"
+        );
+        // With a prior centred on a wrong spin, the estimate moves toward that centre by
+        // less than the centre's distance: the data still pull (MAP, not the prior alone).
+        let wrong = SpinFitOptions {
+            prior_weight: 1e-2,
+            prior_a: [0.0, 0.1, 0.0],
+            ..plain
+        };
+        let zs = noisy(&ps, 0.003, 99);
+        let a = fit_spin_arc(&ts, &zs, &wrong).unwrap();
+        assert!(a.a[1] > 0.0 && a.a[1] < 0.1, "{:?}", a.a);
     }
 
     #[test]

@@ -79,3 +79,53 @@ fn spin_model_on_the_aimy_launcher_sets() {
         }
     }
 }
+
+/// The spin prior (leave-one-out, weight chosen on the training arcs) on the no-spin set
+/// `no_spin_robot_simple`: the spin model's apex after the bounce, predicted at the
+/// bounce, is nearer the recorded one with the prior than without (median and p90), and
+/// the prior was chosen (weight > 0) for most arcs. 24 of the 48 arcs, to keep it quick.
+#[test]
+fn spin_prior_cuts_the_no_spin_apex_error() {
+    let Some(dir) = lbic_core::data::shared_data_dir() else {
+        println!("skipped: real data not found");
+        return;
+    };
+    let (all, _) = lbic_ball::load_dir(&dir.join("aimy_2023"), None).unwrap();
+    let trs: Vec<_> = all
+        .into_iter()
+        .filter(|t| t.source.contains("no_spin_robot_simple"))
+        .take(24)
+        .collect();
+    assert_eq!(trs.len(), 24);
+    let base = EvalOptions {
+        horizons_s: vec![0.0],
+        models: vec![ModelKind::Spin],
+        table_fit_evals: 200,
+        examples: 0,
+        ..EvalOptions::default()
+    };
+    let plain = EvalOptions {
+        spin_prior_weights: vec![],
+        ..base.clone()
+    };
+    let set = "aimy_2023/no_spin_robot_simple";
+    let with = evaluate(trs.clone(), &base, &|_: &str| {});
+    let without = evaluate(trs, &plain, &|_: &str| {});
+    let a = row(&with.table, set, ModelKind::Spin, Target::Apex, 0.0);
+    let b = row(&without.table, set, ModelKind::Spin, Target::Apex, 0.0);
+    println!(
+        "apex at the bounce, spin LOO: prior median {:.2} p90 {:.2} cm; plain median {:.2} p90 {:.2} cm",
+        a.median_m * 100.0,
+        a.p90_m * 100.0,
+        b.median_m * 100.0,
+        b.p90_m * 100.0
+    );
+    assert!(a.n == 24 && b.n == 24, "{a:?} {b:?}");
+    assert!(
+        a.median_m < b.median_m && a.p90_m < b.p90_m,
+        "{a:?} vs {b:?}"
+    );
+    assert!(without.priors.is_empty());
+    let chosen = with.priors.iter().filter(|p| p.weight > 0.0).count();
+    assert!(chosen * 2 > with.priors.len(), "{:?}", with.priors);
+}
