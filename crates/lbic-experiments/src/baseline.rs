@@ -19,7 +19,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Episodes in PPO's rolling rates by default (`fig10.py --window`).
 pub const DEFAULT_WINDOW: usize = 500;
@@ -145,7 +145,7 @@ pub fn rolling_rate(success: &[bool], window: usize) -> Vec<f64> {
 }
 
 /// LBIC's point of Fig. 10.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LbicPoint {
     /// System identification plus ILC, h.
     pub robot_hours: f64,
@@ -156,7 +156,7 @@ pub struct LbicPoint {
 }
 
 /// One success measure of the comparison.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RateComparison {
     /// LBIC's rate.
     pub lbic_rate: f64,
@@ -169,7 +169,7 @@ pub struct RateComparison {
 }
 
 /// The numbers behind Fig. 10.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fig10 {
     /// LBIC's step.
     pub lbic: LbicPoint,
@@ -189,21 +189,16 @@ pub struct Fig10 {
 
 /// LBIC's point from a reproduction's metrics (`robot_time.total_h`, the intercept stage's
 /// `intercepted`, `returned` and `trials`).
-pub fn lbic_point(metrics: &serde_json::Value) -> Result<LbicPoint> {
-    let num = |p: &str| -> Result<f64> {
-        metrics
-            .pointer(p)
-            .and_then(|v| v.as_f64())
-            .with_context(|| format!("the reproduction's metrics have no number at {p}"))
-    };
-    let trials = num("/intercept/trials")?;
-    if trials < 1.0 {
+pub fn lbic_point(metrics: &crate::reproduce::ReproduceMetrics) -> Result<LbicPoint> {
+    let i = &metrics.intercept;
+    if i.trials < 1 {
         bail!("the reproduction's intercept stage played no trial");
     }
+    let trials = i.trials as f64;
     Ok(LbicPoint {
-        robot_hours: num("/robot_time/total_h")?,
-        hit_rate: num("/intercept/intercepted")? / trials,
-        return_rate: num("/intercept/returned")? / trials,
+        robot_hours: metrics.robot_time.total_h,
+        hit_rate: i.intercepted as f64 / trials,
+        return_rate: i.returned as f64 / trials,
     })
 }
 

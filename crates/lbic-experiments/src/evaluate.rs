@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use lbic_control::tracking::{TrackingConfig, TrackingMode, TrackingRun, replay, run_tracking};
 use lbic_core::fsio::write_atomic;
 use lbic_policy::Policy;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::labels::store::{DataRef, DataSet, load_data};
 use crate::plant::PlantKind;
@@ -52,7 +52,7 @@ pub struct RefErrors {
 }
 
 /// The policy evaluated.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyInfo {
     /// Its folder.
     pub dir: String,

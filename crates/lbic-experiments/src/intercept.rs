@@ -210,7 +210,7 @@ fn playable_default() -> bool {
 }
 
 /// The summary of a run (metrics.json without the per-trial rows).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InterceptMetrics {
     /// Trials played.
     pub trials: u64,

@@ -18,7 +18,7 @@ use lbic_policy::{
     EpochReport, LabelledReference, Loss, NetConfig, PolicyError, SequenceSet, StopReason,
     TrainConfig, evaluate_loss, train,
 };
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::labels::store::{DataRef, load_data, write_synthetic};
 use crate::progress::Progress;
@@ -80,7 +80,7 @@ pub fn parse_loss(s: &str) -> Result<Loss> {
 }
 
 /// One trained candidate of the selection.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Candidate {
     /// Kernel height F.
     pub kernel_height: usize,
@@ -106,6 +106,40 @@ pub struct Candidate {
     pub train_l1_normalised: [f64; 3],
     /// Wall time of the training, s.
     pub train_time_s: f64,
+}
+
+/// DIR/selection.json: every candidate and the chosen one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Selection {
+    /// Index of the chosen candidate in `candidates`.
+    pub chosen: usize,
+    /// Every trained candidate.
+    pub candidates: Vec<Candidate>,
+    /// The data, the chosen configuration and the criterion.
+    pub summary: SelectionSummary,
+}
+
+/// The summary of a selection (also the `training` entry of DIR/policy.json).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SelectionSummary {
+    /// The data-set folder.
+    pub data: String,
+    /// The labels were synthetic.
+    pub synthetic_labels: bool,
+    /// Training references.
+    pub train_references: usize,
+    /// Validation references.
+    pub validation_references: usize,
+    /// Training windows.
+    pub train_windows: usize,
+    /// Validation windows.
+    pub validation_windows: usize,
+    /// The chosen candidate's training configuration.
+    pub config: TrainConfig,
+    /// The chosen candidate.
+    pub chosen: Candidate,
+    /// What the selection minimised.
+    pub selection_metric: String,
 }
 
 /// A candidate that was not kept in the selection, and why.
@@ -349,20 +383,26 @@ pub fn run_train(opts: &TrainOptions, progress: &dyn Progress) -> Result<TrainOu
         bail!("no candidate trained");
     };
     let chosen = &candidates[bi];
-    let summary = serde_json::json!({
-        "data": data.dir.display().to_string(),
-        "synthetic_labels": data.synthetic,
-        "train_references": train_refs.len(),
-        "validation_references": val_refs.len(),
-        "train_windows": train_windows,
-        "validation_windows": val_windows,
-        "config": grid[histories[bi].0],
-        "chosen": chosen,
-        "selection_metric": "validation mean absolute error of the normalised output, mean over DoF0-2",
-    });
-    outcome.policy.save(&opts.out, Some(summary.clone()))?;
-    let selection =
-        serde_json::json!({ "chosen": bi, "candidates": candidates, "summary": summary });
+    let summary = SelectionSummary {
+        data: data.dir.display().to_string(),
+        synthetic_labels: data.synthetic,
+        train_references: train_refs.len(),
+        validation_references: val_refs.len(),
+        train_windows,
+        validation_windows: val_windows,
+        config: grid[histories[bi].0].clone(),
+        chosen: chosen.clone(),
+        selection_metric:
+            "validation mean absolute error of the normalised output, mean over DoF0-2".into(),
+    };
+    outcome
+        .policy
+        .save(&opts.out, Some(serde_json::to_value(&summary)?))?;
+    let selection = Selection {
+        chosen: bi,
+        candidates: candidates.clone(),
+        summary,
+    };
     crate::files::write_json(&opts.out.join("selection.json"), &selection)?;
     write_atomic(
         &opts.out.join("history.csv"),

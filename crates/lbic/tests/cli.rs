@@ -367,6 +367,10 @@ fn reproduce_quick_runs_every_stage_and_resumes() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m3 = json(&out.join("metrics.json"));
     assert_eq!(m["intercept"], m3["intercept"]);
+    // metrics.json is the typed metrics: read back and written again, it is unchanged
+    let typed: lbic_experiments::reproduce::ReproduceMetrics =
+        serde_json::from_value(m3.clone()).unwrap();
+    assert_eq!(serde_json::to_value(&typed).unwrap(), m3);
     let f = &m3["rl_baseline"]["fig10"];
     assert_eq!(f["ppo_episodes"], 600);
     let n = m["intercept"]["intercepted"].as_u64().unwrap();

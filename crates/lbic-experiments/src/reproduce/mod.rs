@@ -1,7 +1,8 @@
 //! The whole paper on one plant, as one function: identify the plant, generate the ILC
 //! labels, train the networks, evaluate FF / ILC / LBIC, play the interception trials
 //! (deterministic runner) and a few rounds on the real-time runner, then write
-//! DIR/metrics.json and DIR/report.html ([`report`]).
+//! DIR/metrics.json ([`metrics`], typed as [`ReproduceMetrics`]) and DIR/report.html
+//! ([`report`]).
 //!
 //! Every stage writes its own folder (`DIR/sysid`, `DIR/ilc`, `DIR/policy`, `DIR/evaluate`,
 //! `DIR/intercept`, `DIR/realtime`) with the files of its library call; finished stages are
@@ -10,13 +11,15 @@
 //! own calls ([`crate::sysid::run_sysid`], [`crate::ilc::run_ilc`], ...); a front end draws
 //! its figures from the outcomes handed to [`Reporter::stage_output`].
 
+pub mod metrics;
 pub mod report;
+
+pub use metrics::ReproduceMetrics;
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
-use serde_json::{Value, json};
 
 use crate::evaluate::{EvaluateOptions, EvaluateOutcome, run_evaluate};
 use crate::ilc::{IlcOptions, IlcOutcome, NominalSpec, run_ilc};
@@ -242,7 +245,7 @@ impl Reporter for crate::progress::Silent {}
 #[derive(Debug, Clone)]
 pub struct ReproduceOutcome {
     /// DIR/metrics.json.
-    pub metrics: Value,
+    pub metrics: ReproduceMetrics,
     /// The resolved settings.
     pub settings: ReproduceSettings,
 }
@@ -404,19 +407,22 @@ fn policy_stage(out: &Path, o: &ReproduceSettings, reporter: &dyn Reporter) -> R
             lbic_core::fsio::write_atomic(&dir.join(f), &bytes)?;
         }
     }
-    let summary = json!({
-        "chosen_kernel_height": best.0,
-        "criterion": "most interceptions + returns over the validation rounds; ties: lowest mean eq. (8) tracking error",
-        "trials_per_candidate": SELECTION_TRIALS,
-        "seed": seed,
-        "candidates": rows.iter().map(|(k, _, m)| json!({
-            "kernel_height": k,
-            "mean_tracking_error_m": m.mean_tracking_error_m,
-            "intercepted": m.intercepted,
-            "returned": m.returned,
-            "trials": m.trials,
-        })).collect::<Vec<_>>(),
-    });
+    let summary = metrics::OnlineSelection {
+        chosen_kernel_height: best.0,
+        criterion: "most interceptions + returns over the validation rounds; ties: lowest mean eq. (8) tracking error".into(),
+        trials_per_candidate: SELECTION_TRIALS,
+        seed,
+        candidates: rows
+            .iter()
+            .map(|(k, _, m)| metrics::OnlineCandidate {
+                kernel_height: *k,
+                mean_tracking_error_m: m.mean_tracking_error_m,
+                intercepted: m.intercepted,
+                returned: m.returned,
+                trials: m.trials,
+            })
+            .collect(),
+    };
     crate::files::write_json(&dir.join("online_selection.json"), &summary)?;
     reporter.note(&format!("chose F = {} by online validation", best.0));
     Ok(())
@@ -507,19 +513,17 @@ pub fn run_reproduce(opts: &ReproduceOptions, reporter: &dyn Reporter) -> Result
         crate::files::write_json(&stages_path, &log)?;
         reporter.stage(k, stage, StageEvent::Finished { wall_s });
     }
-    let mut metrics = report::collect_metrics(out, &o, &log)?;
+    let mut metrics = metrics::collect_metrics(out, &o, &log)?;
     if let Some(path) = &opts.rl_baseline {
         let ppo = crate::baseline::read_ppo_log(path)?;
         let fig =
             crate::baseline::fig10(crate::baseline::lbic_point(&metrics)?, &ppo, opts.rl_window);
         crate::files::write_json(&out.join("fig10.json"), &fig)?;
         reporter.stage_output(out, StageOutput::Fig10(&fig, &ppo))?;
-        if let Some(m) = metrics.as_object_mut() {
-            m.insert(
-                "rl_baseline".into(),
-                json!({ "log": path.display().to_string(), "fig10": fig }),
-            );
-        }
+        metrics.rl_baseline = Some(metrics::RlBaseline {
+            log: path.display().to_string(),
+            fig10: fig,
+        });
     }
     crate::files::write_json(&out.join("metrics.json"), &metrics)?;
     let html = report::report_html(out, &metrics)?;

@@ -1,89 +1,19 @@
-//! The reproduction's report: DIR/metrics.json (every stage's figures, robot time as the
-//! paper's Fig. 10, stage times) and the self-contained DIR/report.html (figures embedded,
-//! our numbers beside the paper's, the resolved configuration).
+//! The reproduction's report: the self-contained DIR/report.html drawn from the typed
+//! metrics ([`ReproduceMetrics`], DIR/metrics.json): figures embedded, our numbers beside
+//! the paper's, the resolved configuration.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use serde_json::{Value, json};
 
-use super::{ReproduceSettings, StageLog};
-use crate::files::read_json;
+use super::metrics::ReproduceMetrics;
+use crate::labels::ReferenceSource;
 use crate::paper;
 
-/// A JSON number with `digits` decimals, `-` when it is not a number.
-pub fn fmt_num(v: &Value, digits: usize) -> String {
-    v.as_f64()
+/// A number with `digits` decimals, `-` when there is none (or it is not finite).
+pub fn fmt_num(v: Option<f64>, digits: usize) -> String {
+    v.filter(|x| x.is_finite())
         .map_or_else(|| "-".to_string(), |x| format!("{x:.digits$}"))
-}
-
-/// Gathers every stage's metrics, the robot time and the stage times.
-pub fn collect_metrics(out: &Path, o: &ReproduceSettings, log: &StageLog) -> Result<Value> {
-    let sysid = read_json::<Value>(&out.join("sysid/report.json"))?;
-    let ilc = read_json::<Value>(&out.join("ilc/metrics.json"))?;
-    let mut selection =
-        read_json::<Value>(&out.join("policy/selection.json")).unwrap_or(Value::Null);
-    if let (Some(obj), Ok(online)) = (
-        selection.as_object_mut(),
-        read_json::<Value>(&out.join("policy/online_selection.json")),
-    ) {
-        obj.insert("online_selection".into(), online);
-    }
-    let evaluate = read_json::<Value>(&out.join("evaluate/metrics.json"))?;
-    let intercept = read_json::<Value>(&out.join("intercept/metrics.json"))?;
-    let realtime = read_json::<Value>(&out.join("realtime/metrics.json")).ok();
-    let sysid_s = sysid["robot_time_s"].as_f64().unwrap_or(0.0);
-    let ilc_s = ilc["robot_time_s"].as_f64().unwrap_or(0.0);
-    let mut evaluate_summary = evaluate.clone();
-    if let Some(obj) = evaluate_summary.as_object_mut() {
-        obj.remove("per_reference");
-    }
-    let mut intercept_summary = intercept.clone();
-    if let Some(obj) = intercept_summary.as_object_mut() {
-        obj.remove("config");
-    }
-    let stage_times: serde_json::Map<String, Value> = log
-        .done
-        .iter()
-        .map(|(s, t)| (s.clone(), json!(t)))
-        .collect();
-    Ok(json!({
-        "options": o,
-        "sysid": {
-            "deviation_from_set_a": sysid["deviation_from_set_a"],
-            "robot_time_s": sysid_s,
-        },
-        "ilc": {
-            "ilc_error_first_m": ilc["ilc_error_first_m"],
-            "ilc_error_final_m": ilc["ilc_error_final_m"],
-            "ilc_error_final_train_m": ilc["ilc_error_final_train_m"],
-            "ilc_error_final_validation_m": ilc["ilc_error_final_validation_m"],
-            "ilc_error_final_max_m": ilc["ilc_error_final_max_m"],
-            "ilc_error_per_iteration_m": ilc["ilc_error_per_iteration_m"],
-            "references": ilc["references"],
-            "iterations": ilc["iterations"],
-            "outcomes_converged_limit_diverged": ilc["outcomes"],
-            "robot_time_s": ilc_s,
-        },
-        "policy": selection,
-        "evaluate": evaluate_summary,
-        "intercept": intercept_summary,
-        "realtime": realtime.as_ref().map(|r| json!({
-            "trials": r["trials"],
-            "intercepted": r["intercepted"],
-            "returned": r["returned"],
-            "per_component": r["summary"]["realtime"],
-        })),
-        "robot_time": {
-            "sysid_h": sysid_s / 3600.0,
-            "ilc_h": ilc_s / 3600.0,
-            "total_h": (sysid_s + ilc_s) / 3600.0,
-            "paper_total_h": paper::ROBOT_TIME_H,
-            "feedback_rl_baseline_h": paper::RL_BASELINE_ROBOT_TIME_H,
-            "definition": "as the paper's Fig. 10: system identification plus the ILC trials, in hours of robot (simulated) time",
-        },
-        "stage_wall_s": stage_times,
-    }))
 }
 
 /// Standard base64 (RFC 4648, with padding) for embedding PNGs in the report.
@@ -118,7 +48,7 @@ fn escape(text: &str) -> String {
 
 /// The figures of the report: (caption, path under DIR); Fig. 10 only when the metrics
 /// hold the RL baseline's comparison (a figure left by an earlier run is not shown).
-fn figures(out: &Path, m: &Value) -> Vec<(String, PathBuf)> {
+fn figures(out: &Path, m: &ReproduceMetrics) -> Vec<(String, PathBuf)> {
     let mut v = vec![
         (
             "Identified FRF of the simulated arm vs set A (sysid)".to_string(),
@@ -158,7 +88,7 @@ fn figures(out: &Path, m: &Value) -> Vec<(String, PathBuf)> {
             out.join("fig10.png"),
         ),
     ];
-    let with_baseline = m.get("rl_baseline").is_some_and(|b| !b.is_null());
+    let with_baseline = m.rl_baseline.is_some();
     v.retain(|(_, p)| p.is_file() && (with_baseline || !p.ends_with("fig10.png")));
     v
 }
@@ -180,20 +110,16 @@ fn first_match(dir: &Path, prefix: &str) -> PathBuf {
 }
 
 /// The rows of the report's table: (quantity, this run, the paper).
-fn comparison_rows(m: &Value) -> Vec<(String, String, String)> {
-    let g = |p: &str| m.pointer(p).cloned().unwrap_or(Value::Null);
-    let n = |p: &str, d: usize| fmt_num(&g(p), d);
+fn comparison_rows(m: &ReproduceMetrics) -> Vec<(String, String, String)> {
     let mut dev = String::new();
-    if let Some(arr) = g("/sysid/deviation_from_set_a").as_array() {
-        for d in arr {
-            dev.push_str(&format!(
-                "DoF{} {:.2} dB / {:.1}&deg;; ",
-                d["dof"],
-                d["max_gain_dev_db"].as_f64().unwrap_or(f64::NAN),
-                d["max_phase_dev_deg"].as_f64().unwrap_or(f64::NAN)
-            ));
-        }
+    for d in &m.sysid.deviation_from_set_a {
+        dev.push_str(&format!(
+            "DoF{} {:.2} dB / {:.1}&deg;; ",
+            d.dof, d.max_gain_dev_db, d.max_phase_dev_deg
+        ));
     }
+    let (ilc, ev, ic) = (&m.ilc, &m.evaluate, &m.intercept);
+    let pair = |a: Option<f64>, b: Option<f64>| format!("{} / {} m", fmt_num(a, 4), fmt_num(b, 4));
     let mut rows = vec![
         (
             "Identified model vs set A, 0.2-4 Hz (max gain / phase deviation)".into(),
@@ -204,16 +130,17 @@ fn comparison_rows(m: &Value) -> Vec<(String, String, String)> {
             "ILC: mean eq. (8) error, first &rarr; last trial".into(),
             format!(
                 "{} &rarr; {} m (train {} / validation {}; {} references x {} trials; {})",
-                n("/ilc/ilc_error_first_m", 4),
-                n("/ilc/ilc_error_final_m", 4),
-                n("/ilc/ilc_error_final_train_m", 4),
-                n("/ilc/ilc_error_final_validation_m", 4),
-                g("/ilc/references"),
-                g("/ilc/iterations"),
-                match g("/options/source").as_str() {
-                    Some("recorded") => "references to the recorded interceptions (the paper's)",
-                    Some("launcher") => "one plan each to balls of the simulated launcher",
-                    _ =>
+                fmt_num(Some(ilc.ilc_error_first_m), 4),
+                fmt_num(Some(ilc.ilc_error_final_m), 4),
+                fmt_num(ilc.ilc_error_final_train_m, 4),
+                fmt_num(ilc.ilc_error_final_validation_m, 4),
+                ilc.references,
+                ilc.iterations,
+                match m.options.source {
+                    ReferenceSource::Recorded =>
+                        "references to the recorded interceptions (the paper's)",
+                    ReferenceSource::Launcher => "one plan each to balls of the simulated launcher",
+                    ReferenceSource::Online =>
                         "the online loop's re-planned references for balls of the simulated launcher",
                 }
             ),
@@ -221,29 +148,17 @@ fn comparison_rows(m: &Value) -> Vec<(String, String, String)> {
         ),
         (
             "ILC u* replayed (train / validation)".into(),
-            format!(
-                "{} / {} m",
-                n("/evaluate/ilc_train_m", 4),
-                n("/evaluate/ilc_validation_m", 4)
-            ),
+            pair(ev.ilc_train_m, ev.ilc_validation_m),
             "&mdash;".into(),
         ),
         (
             "CNN feedforward only (train / validation)".into(),
-            format!(
-                "{} / {} m",
-                n("/evaluate/ff_train_m", 4),
-                n("/evaluate/ff_validation_m", 4)
-            ),
+            pair(ev.ff_train_m, ev.ff_validation_m),
             "much worse than ILC; no train / validation gap".into(),
         ),
         (
             "LBIC: CNN feedforward + PID (train / validation)".into(),
-            format!(
-                "{} / {} m",
-                n("/evaluate/lbic_train_m", 4),
-                n("/evaluate/lbic_validation_m", 4)
-            ),
+            pair(ev.lbic_train_m, ev.lbic_validation_m),
             format!(
                 "under {} m, train and validation alike",
                 paper::LBIC_ERROR_BOUND_M
@@ -251,37 +166,14 @@ fn comparison_rows(m: &Value) -> Vec<(String, String, String)> {
         ),
         (
             "CNN kernel height F".into(),
-            {
-                let mut t = format!("F = {}", g("/policy/summary/chosen/kernel_height"));
-                if let Some(c) = g("/policy/online_selection/candidates").as_array() {
-                    t = format!(
-                        "F = {} by online validation (interceptions + returns and eq. (8) error in {} rounds of validation balls: {})",
-                        g("/policy/online_selection/chosen_kernel_height"),
-                        g("/policy/online_selection/trials_per_candidate"),
-                        c.iter()
-                            .map(|r| format!(
-                                "F = {}: {} + {}, {} m",
-                                r["kernel_height"],
-                                r["intercepted"],
-                                r["returned"],
-                                fmt_num(&r["mean_tracking_error_m"], 4)
-                            ))
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    );
-                }
-                t
-            },
+            kernel_height_row(m),
             "chosen by the validation loss".into(),
         ),
         (
             "Interceptions".into(),
             format!(
                 "{} / {} ({} / {} of the balls that bounce on the robot's half)",
-                g("/intercept/intercepted"),
-                g("/intercept/trials"),
-                g("/intercept/intercepted_playable"),
-                g("/intercept/playable")
+                ic.intercepted, ic.trials, ic.intercepted_playable, ic.playable
             ),
             paper::INTERCEPTED.into(),
         ),
@@ -289,10 +181,7 @@ fn comparison_rows(m: &Value) -> Vec<(String, String, String)> {
             "Returns onto the opponent's half".into(),
             format!(
                 "{} / {} ({} / {} of the balls that bounce on the robot's half)",
-                g("/intercept/returned"),
-                g("/intercept/trials"),
-                g("/intercept/returned_playable"),
-                g("/intercept/playable")
+                ic.returned, ic.trials, ic.returned_playable, ic.playable
             ),
             format!(
                 "{} (feedback-policy RL: {})",
@@ -302,21 +191,21 @@ fn comparison_rows(m: &Value) -> Vec<(String, String, String)> {
         ),
         (
             "Mean eq. (8) tracking error in the interception rounds (Fig. 9)".into(),
-            format!("{} m", n("/intercept/mean_tracking_error_m", 4)),
+            format!("{} m", fmt_num(ic.mean_tracking_error_m, 4)),
             format!("about {} m", paper::ROUND_TRACKING_ERROR_M),
         ),
         (
             "Planned interception point vs ball at the hit".into(),
-            format!("{} m", n("/intercept/mean_distance_m", 4)),
+            format!("{} m", fmt_num(ic.mean_distance_m, 4)),
             "&mdash;".into(),
         ),
         (
             "Robot time: system identification + ILC (Fig. 10)".into(),
             format!(
                 "{} h + {} h = {} h",
-                n("/robot_time/sysid_h", 2),
-                n("/robot_time/ilc_h", 2),
-                n("/robot_time/total_h", 2)
+                fmt_num(Some(m.robot_time.sysid_h), 2),
+                fmt_num(Some(m.robot_time.ilc_h), 2),
+                fmt_num(Some(m.robot_time.total_h), 2)
             ),
             format!(
                 "{} h (feedback-policy RL: about {} h)",
@@ -325,26 +214,23 @@ fn comparison_rows(m: &Value) -> Vec<(String, String, String)> {
             ),
         ),
     ];
-    if let Some(f) = m.pointer("/rl_baseline/fig10").filter(|f| !f.is_null()) {
-        let hours = |v: &Value| {
-            v.as_f64()
-                .map_or("not reached".to_string(), |h| format!("{h:.2} h"))
-        };
-        let rate = |v: &Value| fmt_num(v, 3);
+    if let Some(b) = &m.rl_baseline {
+        let f = &b.fig10;
+        let hours = |v: Option<f64>| v.map_or("not reached".to_string(), |h| format!("{h:.2} h"));
         rows.push((
             "Feedback-policy RL baseline on this simulator (PPO, the lab's task and hyperparameters)".into(),
             format!(
                 "{} episodes, {} steps, {:.2} robot h; rolling {} episodes: hit rate best {} (LBIC {}, reached at {}), return rate best {} (LBIC {}, reached at {})",
-                f["ppo_episodes"],
-                f["ppo_env_steps"],
-                f["ppo_robot_hours"].as_f64().unwrap_or(f64::NAN),
-                f["window"],
-                rate(&f["hit"]["ppo_best_rate"]),
-                rate(&f["hit"]["lbic_rate"]),
-                hours(&f["hit"]["ppo_hours_to_lbic_rate"]),
-                rate(&f["returned"]["ppo_best_rate"]),
-                rate(&f["returned"]["lbic_rate"]),
-                hours(&f["returned"]["ppo_hours_to_lbic_rate"]),
+                f.ppo_episodes,
+                f.ppo_env_steps,
+                f.ppo_robot_hours,
+                f.window,
+                fmt_num(f.hit.ppo_best_rate, 3),
+                fmt_num(Some(f.hit.lbic_rate), 3),
+                hours(f.hit.ppo_hours_to_lbic_rate),
+                fmt_num(f.returned.ppo_best_rate, 3),
+                fmt_num(Some(f.returned.lbic_rate), 3),
+                hours(f.returned.ppo_hours_to_lbic_rate),
             ),
             format!(
                 "about {} h of robot time (return rate {})",
@@ -356,15 +242,41 @@ fn comparison_rows(m: &Value) -> Vec<(String, String, String)> {
     rows
 }
 
+/// The kernel height's cell: the training's choice, or the online validation's with every
+/// candidate's rounds.
+fn kernel_height_row(m: &ReproduceMetrics) -> String {
+    let Some(p) = &m.policy else {
+        return "F = -".into();
+    };
+    match &p.online_selection {
+        None => format!("F = {}", p.selection.summary.chosen.kernel_height),
+        Some(o) => format!(
+            "F = {} by online validation (interceptions + returns and eq. (8) error in {} rounds of validation balls: {})",
+            o.chosen_kernel_height,
+            o.trials_per_candidate,
+            o.candidates
+                .iter()
+                .map(|r| format!(
+                    "F = {}: {} + {}, {} m",
+                    r.kernel_height,
+                    r.intercepted,
+                    r.returned,
+                    fmt_num(r.mean_tracking_error_m, 4)
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
 /// The self-contained HTML report.
-pub fn report_html(out: &Path, m: &Value) -> Result<String> {
-    let g = |p: &str| m.pointer(p).cloned().unwrap_or(Value::Null);
+pub fn report_html(out: &Path, m: &ReproduceMetrics) -> Result<String> {
     let rows = comparison_rows(m);
     let mut html = String::from(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>lbic reproduce</title>\n<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}table{border-collapse:collapse;width:100%}td,th{border:1px solid #ccc;padding:.4em;text-align:left;vertical-align:top}th{background:#f3f3f3}img{max-width:100%;border:1px solid #ddd}pre{background:#f7f7f7;padding:1em;overflow-x:auto;font-size:85%}figure{margin:1.5em 0}</style></head><body>\n",
     );
     html.push_str("<h1>lbic reproduce</h1>\n<p>Ma, B&uuml;chler, Sch&ouml;lkopf and Muehlebach (2023), <i>Reinforcement learning with model-based feedforward inputs for robotic table tennis</i>, reproduced on the simulated PAM arm.");
-    if g("/options/quick").as_bool() == Some(true) {
+    if m.options.quick {
         html.push_str(" <b>Quick run: small counts, not the paper's experiment.</b>");
     }
     html.push_str("</p>\n<h2>Our numbers beside the paper's</h2>\n<table><tr><th>quantity</th><th>this run</th><th>paper</th></tr>\n");
@@ -372,28 +284,22 @@ pub fn report_html(out: &Path, m: &Value) -> Result<String> {
         html.push_str(&format!("<tr><td>{a}</td><td>{b}</td><td>{c}</td></tr>\n"));
     }
     html.push_str("</table>\n<h2>Stage times (wall clock)</h2>\n<table><tr><th>stage</th><th>seconds</th></tr>\n");
-    if let Some(obj) = g("/stage_wall_s").as_object() {
-        for (k, v) in obj {
-            html.push_str(&format!(
-                "<tr><td>{}</td><td>{:.1}</td></tr>\n",
-                escape(k),
-                v.as_f64().unwrap_or(f64::NAN)
-            ));
-        }
+    for (k, v) in &m.stage_wall_s {
+        html.push_str(&format!("<tr><td>{}</td><td>{v:.1}</td></tr>\n", escape(k)));
     }
     html.push_str("</table>\n");
-    if let Some(rt) = g("/realtime/per_component").as_array() {
+    if let Some(rt) = m.realtime.as_ref().and_then(|r| r.per_component.as_ref()) {
         html.push_str("<h2>Real-time runner</h2>\n<table><tr><th>component</th><th>rate</th><th>mean jitter</th><th>p99 jitter</th><th>max jitter</th><th>deadline misses / ticks</th></tr>\n");
         for t in rt {
             html.push_str(&format!(
                 "<tr><td>{}</td><td>{} Hz</td><td>{:.0} &micro;s</td><td>{:.0} &micro;s</td><td>{:.0} &micro;s</td><td>{} / {}</td></tr>\n",
-                escape(t["task"].as_str().unwrap_or("")),
-                t["rate_hz"],
-                t["mean_jitter_us"].as_f64().unwrap_or(f64::NAN),
-                t["p99_jitter_us"].as_f64().unwrap_or(f64::NAN),
-                t["max_jitter_us"].as_f64().unwrap_or(f64::NAN),
-                t["deadline_misses"],
-                t["ticks"]
+                escape(&t.task),
+                t.rate_hz,
+                t.mean_jitter_us,
+                t.p99_jitter_us,
+                t.max_jitter_us,
+                t.deadline_misses,
+                t.ticks
             ));
         }
         html.push_str("</table>\n");
@@ -408,7 +314,9 @@ pub fn report_html(out: &Path, m: &Value) -> Result<String> {
         ));
     }
     html.push_str("<h2>Resolved configuration and seed</h2>\n<pre>");
-    html.push_str(&escape(&serde_json::to_string_pretty(&g("/options"))?));
+    html.push_str(&escape(&serde_json::to_string_pretty(
+        &serde_json::to_value(&m.options)?,
+    )?));
     for stage in ["sysid", "ilc", "intercept"] {
         if let Ok(text) = std::fs::read_to_string(out.join(stage).join("config.json")) {
             html.push_str(&format!("\n\n{stage}/config.json:\n{}", escape(&text)));

@@ -8,7 +8,6 @@ use clap::Args;
 use lbic_experiments::labels::ReferenceSource;
 use lbic_experiments::reproduce::report::fmt_num;
 use lbic_experiments::reproduce::{ReproduceOptions, run_reproduce};
-use serde_json::Value;
 
 use crate::progress::Bars;
 
@@ -100,25 +99,25 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         scene: super::scene_arg(args.scene.as_deref())?,
     };
     let r = run_reproduce(&opts, &Bars::new())?;
-    let metrics = &r.metrics;
-    let g = |p: &str| metrics.pointer(p).cloned().unwrap_or(Value::Null);
-    if let Some(f) = metrics.pointer("/rl_baseline/fig10") {
-        crate::emit(&format!("fig10: {f}"))?;
+    let m = &r.metrics;
+    if let Some(b) = &m.rl_baseline {
+        crate::emit(&format!("fig10: {}", serde_json::to_value(&b.fig10)?))?;
     }
+    let ic = &m.intercept;
     crate::emit(&format!(
         "reproduce: intercepted {} / {}, returned {} / {} ({} playable balls: intercepted {}, returned {}), mean distance {} m, mean tracking error {} m; LBIC {} / {} m (train / validation); robot time {:.2} h; wrote {}/{{report.html,metrics.json}}",
-        g("/intercept/intercepted"),
-        g("/intercept/trials"),
-        g("/intercept/returned"),
-        g("/intercept/trials"),
-        g("/intercept/playable"),
-        g("/intercept/intercepted_playable"),
-        g("/intercept/returned_playable"),
-        fmt_num(&g("/intercept/mean_distance_m"), 4),
-        fmt_num(&g("/intercept/mean_tracking_error_m"), 4),
-        fmt_num(&g("/evaluate/lbic_train_m"), 4),
-        fmt_num(&g("/evaluate/lbic_validation_m"), 4),
-        g("/robot_time/total_h").as_f64().unwrap_or(f64::NAN),
+        ic.intercepted,
+        ic.trials,
+        ic.returned,
+        ic.trials,
+        ic.playable,
+        ic.intercepted_playable,
+        ic.returned_playable,
+        fmt_num(ic.mean_distance_m, 4),
+        fmt_num(ic.mean_tracking_error_m, 4),
+        fmt_num(m.evaluate.lbic_train_m, 4),
+        fmt_num(m.evaluate.lbic_validation_m, 4),
+        m.robot_time.total_h,
         args.out.display()
     ))
 }
