@@ -217,10 +217,10 @@ pub fn run(args: &IlcArgs) -> Result<()> {
          wrote {}/{{refs/,metrics.json,manifest.json,model.json,config.json,*.png}}",
         m.references,
         r.iterations,
-        args.robot
-            .robot
-            .as_deref()
-            .map_or_else(|| args.plant.cli_name().to_string(), |a| format!("robot {a}")),
+        args.robot.robot.as_deref().map_or_else(
+            || args.plant.cli_name().to_string(),
+            |a| format!("robot {a}")
+        ),
         args.nominal,
         1000.0 * m.ilc_error_first_m,
         1000.0 * m.ilc_error_final_m,
