@@ -26,18 +26,28 @@ fn row<'a>(
         .unwrap_or_else(|| panic!("no row {set} {model:?} {target:?} {h}"))
 }
 
-#[test]
-fn spin_model_on_the_aimy_launcher_sets() {
+/// The first `at_most` recorded AIMY arcs whose source names `part`; `None` (and a note)
+/// when the shared data folder is absent.
+fn aimy_arcs(part: &str, at_most: usize) -> Option<Vec<lbic_ball::Trajectory>> {
     let Some(dir) = lbic_core::data::shared_data_dir() else {
         println!("skipped: real data not found");
-        return;
+        return None;
     };
     let (all, _) = lbic_ball::load_dir(&dir.join("aimy_2023"), None).unwrap();
+    Some(
+        all.into_iter()
+            .filter(|t| t.source.contains(part))
+            .take(at_most)
+            .collect(),
+    )
+}
+
+#[test]
+fn spin_model_on_the_aimy_launcher_sets() {
     // The three launcher settings of one launcher (40 arcs), to keep the test quick.
-    let trs: Vec<_> = all
-        .into_iter()
-        .filter(|t| t.source.contains("mn5008_"))
-        .collect();
+    let Some(trs) = aimy_arcs("mn5008_", usize::MAX) else {
+        return;
+    };
     assert_eq!(trs.len(), 40);
     let opts = EvalOptions {
         horizons_s: vec![0.0, 0.1],
@@ -86,16 +96,9 @@ fn spin_model_on_the_aimy_launcher_sets() {
 /// the prior was chosen (weight > 0) for most arcs. 24 of the 48 arcs, to keep it quick.
 #[test]
 fn spin_prior_cuts_the_no_spin_apex_error() {
-    let Some(dir) = lbic_core::data::shared_data_dir() else {
-        println!("skipped: real data not found");
+    let Some(trs) = aimy_arcs("no_spin_robot_simple", 24) else {
         return;
     };
-    let (all, _) = lbic_ball::load_dir(&dir.join("aimy_2023"), None).unwrap();
-    let trs: Vec<_> = all
-        .into_iter()
-        .filter(|t| t.source.contains("no_spin_robot_simple"))
-        .take(24)
-        .collect();
     assert_eq!(trs.len(), 24);
     let base = EvalOptions {
         horizons_s: vec![0.0],
