@@ -9,6 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use lbic_core::{NUM_DOFS, Plant};
 use lbic_experiments::hardware::lab::{LabOptions, start_lab};
 use lbic_experiments::intercept::LauncherKind;
+use lbic_hw::rt::RtRequest;
 use lbic_hw::{Faults, Pamy2Driver, RobotConfig};
 
 #[test]
@@ -24,6 +25,12 @@ fn the_lab_report_counts_the_frames_published_while_the_robot_ran() {
             launcher: LauncherKind::Fixed,
             shot_rest_s: 2.5,
             duration_s: None,
+            // Carried to the robot's thread: granted, or refused with a note.
+            realtime: RtRequest {
+                fifo_priority: Some(1),
+                lock_memory: false,
+                pin_cpu: None,
+            },
         },
         Arc::clone(&stop),
     )
@@ -43,8 +50,14 @@ fn the_lab_report_counts_the_frames_published_while_the_robot_ran() {
     let _ = d.finish();
     stop.store(true, Ordering::SeqCst);
     let rep = lab.wait(&stop, Some(0.0));
-    let plant_steps = rep.robot.as_ref().unwrap().plant_steps;
+    let robot = rep.robot.as_ref().unwrap();
+    let plant_steps = robot.plant_steps;
     assert!(plant_steps > 0);
+    let rt = &robot.realtime;
+    assert!(
+        rt.fifo_priority == Some(1) || rt.notes.iter().any(|n| n.contains("SCHED_FIFO")),
+        "the real-time request did not reach the robot's thread: {rt:?}"
+    );
     // 180 Hz frames against 100 Hz plant steps, each step publishing the frames of its
     // 10 ms (one or two).
     assert!(

@@ -33,6 +33,7 @@ fn lab(
         launcher: LauncherKind::Fixed,
         shot_rest_s: 2.5,
         duration_s: None,
+        realtime: Default::default(),
     };
     (start_lab(&opts, stop.clone()).unwrap(), stop)
 }

@@ -313,6 +313,8 @@ pub struct LabOptions {
     pub shot_rest_s: f64,
     /// Stop after this long, s (None: until the stop flag).
     pub duration_s: Option<f64>,
+    /// Real-time settings of the emulated robot's thread (default: none).
+    pub realtime: lbic_hw::rt::RtRequest,
 }
 
 /// What a finished emulator run reports.
@@ -359,6 +361,7 @@ pub fn start_lab(opts: &LabOptions, stop: Arc<AtomicBool>) -> Result<RunningLab>
             eo.config = opts.config.clone();
             eo.faults = opts.faults.clone();
             eo.faults.seed = derive_seed(opts.seed, "faults");
+            eo.realtime = opts.realtime;
             let emu = Emulator::spawn(Box::new(world), eo)
                 .with_context(|| format!("emulated robot on {bind}"))?;
             let ctl = emu.control();

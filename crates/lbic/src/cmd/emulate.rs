@@ -8,6 +8,7 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use lbic_experiments::hardware::lab::{LabOptions, LabReport, start_lab};
 use lbic_experiments::intercept::LauncherKind;
+use lbic_hw::rt::{RtRequest, RtStatus};
 use lbic_hw::{Faults, RobotConfig};
 
 /// Emulate the Pamy2 robot, the tennicam vision, or both from one simulated world.
@@ -85,6 +86,14 @@ struct FaultArgs {
     /// Supply pressure after the drop, bar.
     #[arg(long, default_value_t = 3.0)]
     low_supply_bar: f64,
+    /// Ask for SCHED_FIFO at this priority (1-99) for the emulated robot's thread and lock
+    /// the memory, so that other work on this machine cannot delay its replies past the
+    /// driver's deadline (a real robot is a machine of its own); what the system grants
+    /// is printed at the end and written to --log. Not pinned: on this project's virtual
+    /// machine an in-process emulator pinned to another CPU than the driver stalled
+    /// (docs/hardware.md, "The 60 s jitter table").
+    #[arg(long, value_name = "N")]
+    rt_priority: Option<i32>,
 }
 
 #[derive(Debug, Args)]
@@ -134,6 +143,13 @@ impl FaultArgs {
             ..Faults::default()
         }
     }
+    fn realtime(&self) -> RtRequest {
+        RtRequest {
+            fifo_priority: self.rt_priority,
+            lock_memory: self.rt_priority.is_some(),
+            pin_cpu: None,
+        }
+    }
     fn config(&self) -> Result<RobotConfig> {
         Ok(match &self.robot_config {
             Some(p) => RobotConfig::load(p)?,
@@ -160,6 +176,7 @@ fn options(
         launcher: c.launcher,
         shot_rest_s: c.shot_rest_s,
         duration_s: c.duration_s,
+        realtime: faults.map(|f| f.realtime()).unwrap_or_default(),
     })
 }
 
@@ -214,6 +231,9 @@ fn print_report(r: &LabReport) {
             e.plant_steps,
             e.malformed_commands
         );
+        if e.realtime != RtStatus::default() {
+            eprintln!("robot thread {}", e.realtime.summary());
+        }
     }
     let hits = r.shots.iter().filter(|s| s.intercepted).count();
     let returned = r.shots.iter().filter(|s| s.returned).count();
