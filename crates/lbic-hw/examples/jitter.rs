@@ -18,7 +18,9 @@
 //! (in the same process: the robot) gets SCHED_FIFO N + 2 on CPU 0 too, so that builds
 //! running on the machine cannot starve it past the 20 ms reply deadline (without it, a
 //! loaded machine stopped a run at 33 s: "no reply from the robot for 32.8 ms"); refusals
-//! are printed and the run goes on.
+//! are printed and the run goes on. `--emulator-cpu C` puts the emulator's thread on CPU C
+//! instead (with `--rt-priority`): `--emulator-cpu 1` shows the cross-CPU stall of
+//! docs/hardware.md.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -35,6 +37,7 @@ use lbic_hw::{Emulator, EmulatorOptions, Pamy2Driver, RobotConfig, rt};
 struct Args {
     seconds: f64,
     rt_priority: Option<i32>,
+    emulator_cpu: usize,
     out: Option<std::path::PathBuf>,
 }
 
@@ -42,6 +45,7 @@ fn args() -> Result<Args, String> {
     let mut a = Args {
         seconds: 60.0,
         rt_priority: None,
+        emulator_cpu: 0,
         out: None,
     };
     let mut it = std::env::args().skip(1);
@@ -57,10 +61,13 @@ fn args() -> Result<Args, String> {
             "--rt-priority" => {
                 a.rt_priority = Some(val()?.parse().map_err(|e| format!("--rt-priority: {e}"))?)
             }
+            "--emulator-cpu" => {
+                a.emulator_cpu = val()?.parse().map_err(|e| format!("--emulator-cpu: {e}"))?
+            }
             "--out" => a.out = Some(val()?.into()),
             "--help" | "-h" => {
                 println!(
-                    "jitter [--seconds S (60)] [--rt-priority N] [--out FILE]: the jitter table of a wall-clock run through the emulator"
+                    "jitter [--seconds S (60)] [--rt-priority N] [--emulator-cpu C (0)] [--out FILE]: the jitter table of a wall-clock run through the emulator"
                 );
                 std::process::exit(0);
             }
@@ -102,7 +109,7 @@ fn main() {
         eo.realtime = rt::RtRequest {
             fifo_priority: Some((p + 2).min(99)),
             lock_memory: false,
-            pin_cpu: Some(0),
+            pin_cpu: Some(a.emulator_cpu),
         };
     }
     let emu = Emulator::spawn(Box::new(Still), eo).unwrap();
