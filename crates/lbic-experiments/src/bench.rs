@@ -262,12 +262,23 @@ pub fn policy(reps: usize) -> Result<Vec<(String, f64)>> {
 }
 
 /// `sim_realtime_factor`: simulated seconds per wall second of the PAM arm simulator (its
-/// default, calibrated configuration) on one core, over 60 s of simulated time.
+/// default, calibrated configuration) on one core: the median of five rounds of 12 s of
+/// simulated time each (60 s in all, each round from rest), so that a time slice lost to
+/// another process spoils one round, not the figure; `sim_realtime_factor_min` and
+/// `_max` are the slowest and the fastest round.
 pub fn sim() -> Result<Vec<(String, f64)>> {
     let cfg = lbic_sim::arm::ArmSimConfig::default();
-    let sim_s = 60.0;
-    let t0 = Instant::now();
-    std::hint::black_box(lbic_sim::arm::bench_workload(&cfg, sim_s)?);
-    let wall = t0.elapsed().as_secs_f64();
-    Ok(vec![("sim_realtime_factor".into(), sim_s / wall)])
+    let (rounds, round_s) = (5, 12.0);
+    let mut factors = Vec::with_capacity(rounds);
+    for _ in 0..rounds {
+        let t0 = Instant::now();
+        std::hint::black_box(lbic_sim::arm::bench_workload(&cfg, round_s)?);
+        factors.push(round_s / t0.elapsed().as_secs_f64());
+    }
+    factors.sort_by(f64::total_cmp);
+    Ok(vec![
+        ("sim_realtime_factor".into(), factors[rounds / 2]),
+        ("sim_realtime_factor_min".into(), factors[0]),
+        ("sim_realtime_factor_max".into(), factors[rounds - 1]),
+    ])
 }

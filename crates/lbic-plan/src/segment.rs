@@ -298,13 +298,10 @@ impl Kin1 {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Basis {
-    /// `tau(t) = sum_k c[k] phi_k(t)`, `c[k] = tau^(k)(0)`; `d[j]` are the coefficients of
-    /// `tau^(j) = sum_r d[j][r] phi_r` (j = 0..3), `terms` the series length for this `alpha T`.
-    Series {
-        c: [f64; 6],
-        d: [[f64; 6]; 4],
-        terms: usize,
-    },
+    /// `tau(t) = sum_k c[k] phi_k(t)`, `c[k] = tau^(k)(0)`, `terms` the series length for
+    /// this `alpha T` (the coefficients of the derivatives, [`series_d`], are computed
+    /// where they are used, which keeps a segment small: a plan is moved by value).
+    Series { c: [f64; 6], terms: usize },
     /// `tau(t) = sum_i c[i] b_i(alpha t)` with the scaled exponential basis.
     Exp { c: [f64; 6] },
 }
@@ -326,11 +323,14 @@ fn cmul(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
     (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0)
 }
 
+/// The values of [`exp_basis`]: `(e^(u-U), e^(-u), E, M)`.
+type ExpValues = (f64, f64, (f64, f64), (f64, f64));
+
 /// The six scaled exponential basis values at `u` (segment length `uu` = alpha T):
 /// `[e^(u-U), e^(-u), Re E, Im E, Re M, Im M]` with `E = e^(w (u-U))`, `w = e^(i pi/3)`,
 /// `M = e^(m u)`, `m = e^(2 i pi/3)`.
 #[inline]
-fn exp_basis(u: f64, uu: f64) -> (f64, f64, (f64, f64), (f64, f64)) {
+fn exp_basis(u: f64, uu: f64) -> ExpValues {
     let g = (u - uu).exp();
     let d = (-u).exp();
     let (se, ce) = (SQRT3_2 * (u - uu)).sin_cos();
@@ -387,9 +387,18 @@ fn series_terms(uu: f64) -> usize {
     n
 }
 
-/// The series basis from `c[k] = tau^(k)(0)`, with the derivative coefficient table.
+/// The series basis from `c[k] = tau^(k)(0)`.
 fn series_basis(c: [f64; 6], alpha: f64, duration_s: f64) -> Basis {
-    let a6 = alpha.powi(6);
+    Basis::Series {
+        c,
+        terms: series_terms(alpha * duration_s),
+    }
+}
+
+/// The derivative coefficient table of the series basis: `tau^(j) = sum_r d[j][r] phi_r`
+/// (`j = 0..3`) for `tau = sum_k c[k] phi_k`, `a6 = alpha^6`.
+#[inline]
+fn series_d(c: &[f64; 6], a6: f64) -> [[f64; 6]; 4] {
     let mut d = [[0.0; 6]; 4];
     for (j, dj) in d.iter_mut().enumerate() {
         for k in 0..6 {
@@ -397,11 +406,23 @@ fn series_basis(c: [f64; 6], alpha: f64, duration_s: f64) -> Basis {
             dj[r] += c[k] * f;
         }
     }
-    Basis::Series {
-        c,
-        d,
-        terms: series_terms(alpha * duration_s),
-    }
+    d
+}
+
+/// The exponential basis at both ends of a segment of scaled length `uu = alpha T`:
+/// `(exp_basis(0, uu), exp_basis(uu, uu))` with the same values bit for bit (tested),
+/// from two `exp` and two `sin_cos` instead of six and four (`e^0 = 1`, `sin_cos(0) =
+/// (0, 1)` exactly, and `e^(-U)`, `e^(-U/2)` appear at both ends).
+#[inline]
+fn exp_basis_ends(uu: f64) -> [ExpValues; 2] {
+    let g = (-uu).exp();
+    let h = (-0.5 * uu).exp();
+    let (se, ce) = (SQRT3_2 * -uu).sin_cos();
+    let (sm, cm) = (SQRT3_2 * uu).sin_cos();
+    [
+        (g, 1.0, (h * ce, h * se), (1.0, 0.0)),
+        (1.0, g, (1.0, 0.0), (h * cm, h * sm)),
+    ]
 }
 
 /// `j`-th derivative of the series basis function `psi_k` in terms of `psi_r` values:
@@ -428,7 +449,8 @@ impl Segment {
     /// Solves the segment: the minimiser of `∫_0^T jerk^2 + alpha^6 tau^2 dt` with
     /// `(tau, tau', tau'')` fixed to `start` at `t = 0` and to `end` at `t = T = duration_s`.
     ///
-    /// `alpha` in 1/s (>= 0, finite), `duration_s` > 0, boundary values finite.
+    /// `alpha` in 1/s (>= 0, finite), `duration_s` > 0, boundary values finite. Rest to
+    /// rest (all six boundary values zero) is `tau = 0` without a system to solve.
     pub fn solve(alpha: f64, duration_s: f64, start: Kin1, end: Kin1) -> Result<Self, PlanError> {
         if !(alpha.is_finite() && alpha >= 0.0) {
             return Err(PlanError::invalid(
@@ -456,6 +478,44 @@ impl Segment {
                 return Err(PlanError::invalid(name, v, "boundary value must be finite"));
             }
         }
+        let basis = if [start, end]
+            .iter()
+            .all(|k| k.pos == 0.0 && k.vel == 0.0 && k.acc == 0.0)
+        {
+            // Rest to rest (the plan's hold): the minimiser is tau = 0, whose
+            // coefficients are zero in either basis (no system to solve).
+            Self::zero_basis(alpha, duration_s)
+        } else {
+            Self::solve_basis(alpha, duration_s, start, end)?
+        };
+        Ok(Self {
+            alpha,
+            duration_s,
+            basis,
+        })
+    }
+
+    /// The basis `tau = 0` of a rest-to-rest segment: the basis [`Self::solve`] chooses
+    /// for `alpha T`, every coefficient `+0`.
+    fn zero_basis(alpha: f64, duration_s: f64) -> Basis {
+        let uu = alpha * duration_s;
+        if uu < SERIES_SWITCH {
+            Basis::Series {
+                c: [0.0; 6],
+                terms: series_terms(uu),
+            }
+        } else {
+            Basis::Exp { c: [0.0; 6] }
+        }
+    }
+
+    /// The boundary system of [`Self::solve`] (inputs already checked) and its solution.
+    fn solve_basis(
+        alpha: f64,
+        duration_s: f64,
+        start: Kin1,
+        end: Kin1,
+    ) -> Result<Basis, PlanError> {
         let uu = alpha * duration_s;
         let singular = |e: crate::lu::SingularMatrix| PlanError::SingularBoundarySystem {
             alpha,
@@ -469,18 +529,20 @@ impl Segment {
             let terms = series_terms(uu);
             // Scaled known coefficients c~_k = tau^(k)(0) T^k, k = 0..2.
             let known = [start.pos, start.vel * t, start.acc * t * t];
+            // psi_r(1), r = 0..5 (each used three times below; the same values).
+            let p1: [f64; 6] = std::array::from_fn(|r| psi(r, 1.0, u6, terms));
             let mut m = [[0.0; 3]; 3];
             let mut rhs = [0.0; 3];
             let mut tj = 1.0;
             for j in 0..3 {
                 for k in 3..6 {
                     let (r, f) = series_shift(k, j, u6);
-                    m[j][k - 3] = f * psi(r, 1.0, u6, terms);
+                    m[j][k - 3] = f * p1[r];
                 }
                 let mut b = end.get(j) * tj;
                 for k in 0..3 {
                     let (r, f) = series_shift(k, j, u6);
-                    b -= known[k] * f * psi(r, 1.0, u6, terms);
+                    b -= known[k] * f * p1[r];
                 }
                 rhs[j] = b;
                 tj *= t;
@@ -499,8 +561,7 @@ impl Segment {
                 duration_s,
             )
         } else {
-            let (g0, d0, e0, m0) = exp_basis(0.0, uu);
-            let (g1, d1, e1, m1) = exp_basis(uu, uu);
+            let [(g0, d0, e0, m0), (g1, d1, e1, m1)] = exp_basis_ends(uu);
             let mut a = [[0.0; 6]; 6];
             let mut b = [0.0; 6];
             let mut aj = 1.0;
@@ -514,11 +575,7 @@ impl Segment {
             let c = lu_solve(a, b).map_err(singular)?;
             Basis::Exp { c }
         };
-        Ok(Self {
-            alpha,
-            duration_s,
-            basis,
-        })
+        Ok(basis)
     }
 
     /// The penalty weight alpha, 1/s.
@@ -603,8 +660,10 @@ impl Segment {
     /// `[tau, tau', tau'', tau''']` (position, velocity, acceleration, jerk) at local time `t` (s).
     pub fn kin(&self, t: f64) -> [f64; 4] {
         match self.basis {
-            Basis::Series { d, terms, .. } => {
-                let phi = phis(t, self.alpha.powi(6), terms);
+            Basis::Series { c, terms } => {
+                let a6 = self.alpha.powi(6);
+                let d = series_d(&c, a6);
+                let phi = phis(t, a6, terms);
                 std::array::from_fn(|j| (0..6).map(|r| d[j][r] * phi[r]).sum())
             }
             Basis::Exp { c } => {
@@ -1244,5 +1303,45 @@ mod tests {
                 .to_string()
                 .contains("start.vel")
         );
+    }
+
+    #[test]
+    fn exp_basis_ends_are_exp_basis_bit_for_bit() {
+        let bits = |e: ExpValues| [e.0, e.1, e.2.0, e.2.1, e.3.0, e.3.1].map(f64::to_bits);
+        let mut x = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uus: Vec<f64> = (0..=580).map(|k| 2.0 + 0.1 * k as f64).collect();
+        for _ in 0..2000 {
+            // A xorshift draw in [2, 62).
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            uus.push(2.0 + 60.0 * (x >> 11) as f64 / (1u64 << 53) as f64);
+        }
+        for uu in uus {
+            let [a, b] = exp_basis_ends(uu);
+            assert_eq!(bits(a), bits(exp_basis(0.0, uu)), "start, U = {uu}");
+            assert_eq!(bits(b), bits(exp_basis(uu, uu)), "end, U = {uu}");
+        }
+    }
+
+    #[test]
+    fn rest_to_rest_without_a_system_equals_the_solved_system() {
+        let z = Kin1::default();
+        for &alpha in &[0.0, 0.5, 2.0, 5.0, 9.0, 20.0] {
+            for &tt in &[0.05, 0.2, 0.2000000000000002, 0.7, 1.5, 3.0] {
+                let fast = Segment::solve(alpha, tt, z, z).unwrap();
+                let solved = Segment {
+                    alpha,
+                    duration_s: tt,
+                    basis: Segment::solve_basis(alpha, tt, z, z).unwrap(),
+                };
+                // Zero coefficients either way (the solved system may give -0).
+                assert_eq!(fast, solved, "alpha {alpha} T {tt}");
+                assert!(fast.is_zero());
+                for j in 0..4 {
+                    assert_eq!(fast.derivative(0.3 * tt, j), 0.0);
+                }
+            }
+        }
     }
 }
