@@ -221,6 +221,7 @@ impl<'a> OutRows<'a> {
             _mm256_set1_pd(r[2]),
         );
         let vdt = _mm256_set1_pd(dt);
+        let lane_idx = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
         // Rows A..D (four samples each) to four samples' [A, B, C, D].
         let tr = |a: __m256d, b: __m256d, c: __m256d, d: __m256d| {
             let (t0, t1) = (_mm256_unpacklo_pd(a, b), _mm256_unpackhi_pd(a, b));
@@ -236,11 +237,10 @@ impl<'a> OutRows<'a> {
             let j = 4 * qd;
             // SAFETY: every row holds cnt >= j + 4 values.
             let ld = |row: &[f64]| unsafe { _mm256_loadu_pd(row.as_ptr().add(j)) };
+            // (k + i) as f64 = k as f64 + i exactly (integers far below 2^53): one
+            // conversion per four samples.
             let k = k_first + j as i64;
-            let ts = _mm256_mul_pd(
-                _mm256_set_pd((k + 3) as f64, (k + 2) as f64, (k + 1) as f64, k as f64),
-                vdt,
-            );
+            let ts = _mm256_mul_pd(_mm256_add_pd(_mm256_set1_pd(k as f64), lane_idx), vdt);
             let t = _mm256_add_pd(ld(self.th), o0);
             let (a1, a2) = (ld(q1), ld(q2));
             let groups = [

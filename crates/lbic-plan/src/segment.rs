@@ -351,7 +351,8 @@ fn exp_row(j: usize, g: f64, d: f64, e: (f64, f64), m: (f64, f64)) -> [f64; 6] {
 
 /// `psi_k(s) = sum_{n < terms} U6^n s^(6n+k) / (6n+k)!` (scaled series basis,
 /// `U6 = (alpha T)^6`; with `T = 1`, `U6 = alpha^6` it is `phi_k(t)`).
-#[inline]
+/// (The solve evaluates it at `s = 1` only, inline; kept as the tests' reference.)
+#[cfg(test)]
 fn psi(k: usize, s: f64, u6: f64, terms: usize) -> f64 {
     let x = u6 * s.powi(6);
     let mut acc = 0.0;
@@ -529,8 +530,16 @@ impl Segment {
             let terms = series_terms(uu);
             // Scaled known coefficients c~_k = tau^(k)(0) T^k, k = 0..2.
             let known = [start.pos, start.vel * t, start.acc * t * t];
-            // psi_r(1), r = 0..5 (each used three times below; the same values).
-            let p1: [f64; 6] = std::array::from_fn(|r| psi(r, 1.0, u6, terms));
+            // psi_r(1), r = 0..5, each used three times below: psi's Horner sum with
+            // s = 1 (its products by s^6 = 1 and s^r = 1 are exact, so the same values).
+            let mut p1 = [0.0; 6];
+            for (r, v) in p1.iter_mut().enumerate() {
+                let mut acc = 0.0;
+                for n in (0..terms).rev() {
+                    acc = acc * u6 + INV_FACT[6 * n + r];
+                }
+                *v = acc;
+            }
             let mut m = [[0.0; 3]; 3];
             let mut rhs = [0.0; 3];
             let mut tj = 1.0;
@@ -619,19 +628,30 @@ impl Segment {
 
     /// `[tau, ..., tau^(5)](t)` at local time `t` (s), the six derivatives of
     /// [`Self::derivative`] from one evaluation of the basis.
+    ///
+    /// Series basis: `tau^(j) = sum_k c[k] phi_k^(j)` with `phi_k^(j) = phi_(k-j)` for
+    /// `k >= j` and `alpha^6 phi_(k+6-j)` for `k < j` ([`series_shift`] for `j < 6`),
+    /// summed over `k` in the same order as [`Self::derivative`] (whose factor 1 for
+    /// `k >= j` is an exact product), so the same values bit for bit (tested), in
+    /// straight-line code.
+    #[inline]
     fn derivatives6(&self, t: f64) -> [f64; 6] {
         match self.basis {
             Basis::Series { c, terms, .. } => {
                 let a6 = self.alpha.powi(6);
                 let phi = phis(t, a6, terms);
-                std::array::from_fn(|j| {
+                let mut out = [0.0; 6];
+                for (j, o) in out.iter_mut().enumerate() {
                     let mut s = 0.0;
-                    for k in 0..6 {
-                        let (r, f) = series_shift(k, j, a6);
-                        s += c[k] * f * phi[r];
+                    for k in 0..j {
+                        s += c[k] * a6 * phi[k + 6 - j];
                     }
-                    s
-                })
+                    for k in j..6 {
+                        s += c[k] * phi[k - j];
+                    }
+                    *o = s;
+                }
+                out
             }
             Basis::Exp { c } => {
                 let (g, d, e, m) = exp_basis(self.alpha * t, self.alpha * self.duration_s);
@@ -1340,6 +1360,55 @@ mod tests {
                 assert!(fast.is_zero());
                 for j in 0..4 {
                     assert_eq!(fast.derivative(0.3 * tt, j), 0.0);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn series_derivatives6_equals_derivative_bit_for_bit() {
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut draw = |lo: f64, hi: f64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            lo + (hi - lo) * (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut series = 0;
+        for _ in 0..300 {
+            let (alpha, tt) = (draw(0.0, 8.0), draw(0.05, 1.6));
+            let k = |d: &mut dyn FnMut(f64, f64) -> f64| Kin1 {
+                pos: d(-1.0, 1.0),
+                vel: d(-5.0, 5.0),
+                acc: d(-50.0, 50.0),
+            };
+            let (s, e) = (k(&mut draw), k(&mut draw));
+            let seg = Segment::solve(alpha, tt, s, e).unwrap();
+            if !seg.uses_series() {
+                continue;
+            }
+            series += 1;
+            for t in [0.0, 0.3 * tt, tt, 1.7 * tt] {
+                let d6 = seg.derivatives6(t);
+                for (j, v) in d6.iter().enumerate() {
+                    assert_eq!(v.to_bits(), seg.derivative(t, j).to_bits(), "j {j} t {t}");
+                }
+            }
+        }
+        assert!(series > 50 && series < 300, "{series} series segments");
+    }
+
+    #[test]
+    fn psi_at_one_is_the_horner_sum() {
+        for terms in 1..=SERIES_TERMS {
+            for &uu in &[0.0, 0.3, 1.0, 1.7, 1.999] {
+                let u6 = f64::powi(uu, 6);
+                for r in 0..6 {
+                    let mut acc = 0.0;
+                    for n in (0..terms).rev() {
+                        acc = acc * u6 + INV_FACT[6 * n + r];
+                    }
+                    assert_eq!(acc.to_bits(), psi(r, 1.0, u6, terms).to_bits());
                 }
             }
         }
