@@ -409,6 +409,10 @@ pub struct IlcMetrics {
     pub references_from: ReferenceOrigin,
     /// The configuration hash of the data set.
     pub config_hash: String,
+    /// With warm-started labels (`labels::warm`): the rounds' curve of robot time against
+    /// the warm-start network's error (also DIR/warm_start.json and .csv).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<Vec<labels::warm::WarmRound>>,
 }
 
 /// What the stage produced.
@@ -537,9 +541,26 @@ pub fn run_ilc(opts: &IlcOptions, progress: &dyn Progress) -> Result<IlcOutcome>
         )
         .map(|p| p as Box<dyn lbic_core::Plant>)
     };
-    let summaries = labels::generate(
-        out, &prep.cfg, &prep.hash, &models, &prep.refs, &plant_for, jobs, None, &events,
-    )?;
+    let (summaries, warm_rounds) = match &prep.cfg.warm_start {
+        None => (
+            labels::generate(
+                out, &prep.cfg, &prep.hash, &models, &prep.refs, &plant_for, jobs, None, &events,
+            )?,
+            None,
+        ),
+        Some(w) => {
+            let (s, curve) = labels::warm::generate_warm(
+                out, &prep.cfg, w, &prep.hash, &models, &prep.refs, &plant_for, jobs, &events,
+                progress,
+            )?;
+            crate::files::write_json(&out.join("warm_start.json"), &curve)?;
+            lbic_core::fsio::write_atomic(
+                &out.join("warm_start.csv"),
+                labels::warm::curve_csv(&curve).as_bytes(),
+            )?;
+            (s, Some(curve))
+        }
+    };
     progress.end("references");
 
     let m = labels::aggregate(&summaries, k);
@@ -554,6 +575,7 @@ pub fn run_ilc(opts: &IlcOptions, progress: &dyn Progress) -> Result<IlcOutcome>
         sysid_robot_time_s,
         references_from: prep.origin.clone(),
         config_hash: prep.hash.clone(),
+        warm_start: warm_rounds,
     };
     crate::files::write_json(&out.join("metrics.json"), &metrics)?;
     crate::files::write_json(

@@ -24,6 +24,7 @@ pub use error::PolicyError;
 pub use policy::Policy;
 pub use train::{
     EpochReport, LabelledReference, SequenceSet, StopReason, TrainOutcome, evaluate_loss, train,
+    train_from,
 };
 pub use weights::{NamedTensor, NetWeights};
 

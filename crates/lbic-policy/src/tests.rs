@@ -418,3 +418,73 @@ fn flipped_weight_bytes_fail_the_recorded_checksum_and_old_files_still_load() {
     assert_eq!(Policy::load(&dir).unwrap().weights(), policy.weights());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn fine_tuning_starts_from_the_given_policy() {
+    let mut rng = StdRng::seed_from_u64(8);
+    let mut make = |i: usize| {
+        let amp = [
+            rng.random_range(-0.5..0.5),
+            rng.random_range(-0.12..0.12),
+            rng.random_range(-0.4..0.4),
+        ];
+        let y = bump_reference(40, amp);
+        LabelledReference {
+            name: format!("ref{i}"),
+            u_star: inverse_model_labels(&y),
+            y_rel_rad: y,
+        }
+    };
+    let train_refs: Vec<_> = (0..6).map(&mut make).collect();
+    let val_refs: Vec<_> = (6..8).map(&mut make).collect();
+    let cfg = TrainConfig {
+        net: tiny_net(2, 5),
+        loss: Loss::L1,
+        max_epochs: 8,
+        patience: 8,
+        seed: 3,
+        ..TrainConfig::default()
+    };
+    let cold = train(&cfg, &train_refs, &val_refs, &mut |_| {}).unwrap();
+    // None is the cold training itself.
+    let none = crate::train::train_from(&cfg, None, &train_refs, &val_refs, &mut |_| {}).unwrap();
+    assert_eq!(none.best_val_loss, cold.best_val_loss);
+    // A vanishing learning rate leaves the given weights: the first epoch's validation
+    // loss is the given policy's.
+    let still = TrainConfig {
+        learning_rate: 1e-12,
+        max_epochs: 1,
+        ..cfg.clone()
+    };
+    let tuned = crate::train::train_from(
+        &still,
+        Some(&cold.policy),
+        &train_refs,
+        &val_refs,
+        &mut |_| {},
+    )
+    .unwrap();
+    let given = crate::train::evaluate_loss(&cold.policy, &val_refs, Loss::L1).unwrap();
+    for d in 0..3 {
+        assert!(
+            (tuned.history[0].val_loss[d] - given[d]).abs() <= 1e-5 * given[d],
+            "DoF{d}: {} vs {}",
+            tuned.history[0].val_loss[d],
+            given[d]
+        );
+    }
+    // Another architecture is refused.
+    let other = TrainConfig {
+        net: tiny_net(2, 6),
+        ..cfg
+    };
+    let e = crate::train::train_from(
+        &other,
+        Some(&cold.policy),
+        &train_refs,
+        &val_refs,
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("architecture"), "{e}");
+}

@@ -315,7 +315,26 @@ pub fn train(
     val_refs: &[LabelledReference],
     progress: &mut dyn FnMut(&EpochReport),
 ) -> Result<TrainOutcome, PolicyError> {
+    train_from(cfg, None, train_refs, val_refs, progress)
+}
+
+/// [`train`] starting from the weights of `init` (fine-tuning; its architecture must be
+/// `cfg.net`) instead of the seeded initialisation; `None` is [`train`].
+pub fn train_from(
+    cfg: &TrainConfig,
+    init: Option<&Policy>,
+    train_refs: &[LabelledReference],
+    val_refs: &[LabelledReference],
+    progress: &mut dyn FnMut(&EpochReport),
+) -> Result<TrainOutcome, PolicyError> {
     cfg.validate()?;
+    if let Some(p) = init
+        && (p.net_config() != &cfg.net || p.weights().len() != IN_DOFS)
+    {
+        return Err(PolicyError::InvalidData(
+            "the initial policy's architecture differs from the training configuration's".into(),
+        ));
+    }
     let train_set = SequenceSet::build(train_refs, cfg)?;
     SequenceSet::build(val_refs, cfg)?;
     if train_set.is_empty() || val_refs.is_empty() {
@@ -326,14 +345,17 @@ pub fn train(
         )));
     }
     let device = Device::flex().autodiff();
-    let init: Vec<NetWeights> = (0..IN_DOFS)
-        .map(|d| {
-            NetWeights::init(
-                &cfg.net,
-                lbic_core::derive_seed(cfg.seed, &format!("policy-init-{d}")),
-            )
-        })
-        .collect();
+    let init: Vec<NetWeights> = match init {
+        Some(p) => p.weights().to_vec(),
+        None => (0..IN_DOFS)
+            .map(|d| {
+                NetWeights::init(
+                    &cfg.net,
+                    lbic_core::derive_seed(cfg.seed, &format!("policy-init-{d}")),
+                )
+            })
+            .collect(),
+    };
     let mut model = Nets {
         nets: init
             .iter()

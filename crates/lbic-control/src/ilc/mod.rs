@@ -350,6 +350,50 @@ impl Ilc {
         }
     }
 
+    /// A warm start (issue 19, learning reference after reference): the prior of the
+    /// disturbance is the one under which the input update of eq. (7) returns `u0`
+    /// (per learned DoF, length `q`, pressure units; e.g. the feedforward a network
+    /// trained on earlier references predicts), i.e. the prior mean
+    /// `e_hat^0 = Bd d_hat^0 = y_des - Bu clip(u0)` with the prior variances of
+    /// [`Ilc::initial_state`] (`P = P0`). The first input is `u^0 = clip(pinv(Bu)
+    /// (y_des - e_hat^0))`: `clip(u0)` on every sample that reaches the output within the
+    /// horizon. Without a warm start (`e_hat^0 = 0`) this is [`Ilc::initial_state`].
+    pub fn initial_state_from(&self, u0: &[Vec<f64>]) -> Result<IlcState, IlcError> {
+        if u0.len() != NUM_LEARNED_DOFS {
+            return Err(IlcError::InvalidReference {
+                dof: u0.len(),
+                len: 0,
+                reason: "a warm start needs exactly three input sequences (DoF0..DoF2)",
+            });
+        }
+        let mut kalman = Vec::with_capacity(NUM_LEARNED_DOFS);
+        let mut u = Vec::with_capacity(NUM_LEARNED_DOFS);
+        let mut clipped = 0;
+        for (i, ((d, y), u0)) in self.dofs.iter().zip(&self.y_des).zip(u0).enumerate() {
+            if u0.len() != self.q || u0.iter().any(|v| !v.is_finite()) {
+                return Err(IlcError::InvalidReference {
+                    dof: i,
+                    len: u0.len(),
+                    reason: "a warm-start input must be finite and of the horizon's length",
+                });
+            }
+            let u0c: Vec<f64> = u0.iter().map(|v| v.clamp(d.u_min, d.u_max)).collect();
+            let bu_u = lower_toeplitz_mul(&d.bu_col, &u0c);
+            let mut k = d.filter.initial_state();
+            k.e_hat = y.iter().zip(&bu_u).map(|(a, b)| a - b).collect();
+            let up = self.input_for(d, y, &k.e_hat);
+            clipped += up.clipped;
+            u.push(up.u);
+            kalman.push(k);
+        }
+        Ok(IlcState {
+            kalman,
+            u,
+            clipped,
+            updates: 0,
+        })
+    }
+
     /// The input update of eq. (7) from `e_hat = Bd d_hat`.
     fn input_for(&self, d: &IlcDof, y_des: &[f64], e_hat: &[f64]) -> InputUpdate {
         let update = match self.config.limit_mode {
@@ -465,8 +509,19 @@ impl Ilc {
         plant: &mut dyn Plant,
         progress: &mut dyn FnMut(IlcProgress),
     ) -> Result<IlcRun, IlcError> {
+        self.run_from(plant, self.initial_state(), progress)
+    }
+
+    /// [`Ilc::run`] from the state `state` (e.g. [`Ilc::initial_state_from`], a warm
+    /// start) instead of [`Ilc::initial_state`].
+    pub fn run_from(
+        &self,
+        plant: &mut dyn Plant,
+        state: IlcState,
+        progress: &mut dyn FnMut(IlcProgress),
+    ) -> Result<IlcRun, IlcError> {
         let cfg = &self.config;
-        let mut state = self.initial_state();
+        let mut state = state;
         let mut records: Vec<IterationRecord> = Vec::with_capacity(cfg.iterations);
         let mut best = 0;
         let mut growing = 0;

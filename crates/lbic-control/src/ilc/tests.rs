@@ -417,3 +417,70 @@ fn a_plateau_stops_early_and_keeps_the_best_trial() {
     assert_eq!(e[best_iteration], best);
     assert!((early.robot_time_s / full.robot_time_s - n as f64 / 30.0).abs() < 1e-12);
 }
+
+#[test]
+fn a_warm_start_from_the_cold_first_input_is_the_cold_start() {
+    let q = 150;
+    let y_des = bump_reference(q, [0.3, 0.25, -0.2]);
+    for models in [set_a(), set_b()] {
+        let ilc = Ilc::new(&IlcConfig::default(), &models, &y_des).unwrap();
+        let cold = ilc.initial_state();
+        let warm = ilc.initial_state_from(&cold.u).unwrap();
+        for (a, b) in warm.u.iter().zip(&cold.u) {
+            let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            for (x, y) in a.iter().zip(b) {
+                assert!((x - y).abs() <= 1e-9 * scale, "{x} vs {y}");
+            }
+        }
+        assert_eq!(warm.updates, 0);
+        for (w, c) in warm.kalman.iter().zip(&cold.kalman) {
+            assert_eq!(w.p, c.p, "the prior variances are the cold start's");
+        }
+    }
+}
+
+#[test]
+fn a_warm_start_at_the_learned_input_starts_where_the_cold_run_ended() {
+    let q = 150;
+    let y_des = bump_reference(q, [0.3, 0.25, -0.2]);
+    let models = set_a();
+    let plant = || InputDisturbed {
+        inner: TfPlant::new(models.clone(), wide_plant_config(0.0)).unwrap(),
+        w: disturbance(q),
+        k: 0,
+    };
+    let ilc = Ilc::new(&exact_config(), &models, &y_des).unwrap();
+    let cold = ilc.run(&mut plant(), &mut |_| {}).unwrap();
+    let learned = &cold.iterations[cold.star].u;
+    let state = ilc.initial_state_from(learned).unwrap();
+    let warm = ilc.run_from(&mut plant(), state, &mut |_| {}).unwrap();
+    let (ec, ew) = (cold.error_history_rad(), warm.error_history_rad());
+    assert!(ec[0] > 1e-3, "{ec:?}");
+    assert!(
+        ew[0] < 1e-11,
+        "the first warm trial is the learned input: {ew:?}"
+    );
+    assert_eq!(warm.outcome, IlcOutcome::Converged { iteration: 0 });
+    // A warm start halfway (the cold run's second input) is at least as good as the cold
+    // start at every trial that both ran.
+    let mid = ilc.initial_state_from(&cold.iterations[1].u).unwrap();
+    let half = ilc.run_from(&mut plant(), mid, &mut |_| {}).unwrap();
+    assert!(half.iterations.len() < cold.iterations.len(), "{half:?}");
+    assert!((half.error_history_rad()[0] - ec[1]).abs() <= 1e-9 * ec[1]);
+}
+
+#[test]
+fn a_warm_start_of_the_wrong_shape_is_refused_by_name() {
+    let q = 50;
+    let y_des = bump_reference(q, [0.1, 0.1, 0.1]);
+    let ilc = Ilc::new(&IlcConfig::default(), &set_a(), &y_des).unwrap();
+    let e = ilc.initial_state_from(&vec![vec![0.0; q]; 2]).unwrap_err();
+    assert!(e.to_string().contains("three input sequences"), "{e}");
+    let mut u = vec![vec![0.0; q]; 3];
+    u[1].pop();
+    let e = ilc.initial_state_from(&u).unwrap_err();
+    assert!(e.to_string().contains("horizon's length"), "{e}");
+    let mut u = vec![vec![0.0; q]; 3];
+    u[2][7] = f64::NAN;
+    assert!(ilc.initial_state_from(&u).is_err());
+}

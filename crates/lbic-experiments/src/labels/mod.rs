@@ -10,6 +10,7 @@
 
 pub mod references;
 pub mod store;
+pub mod warm;
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -57,6 +58,11 @@ pub struct LabelConfig {
     /// vision samples and the next 30 Hz tick), so that `T1 = t_hit - launcher_first_plan_s`
     /// as in the online loop.
     pub launcher_first_plan_s: f64,
+    /// Learn the references in rounds, each new reference's first trial the feedforward
+    /// of a CNN trained on the references learnt so far ([`warm`]; issue 19). Absent (the
+    /// default, the paper's protocol): every reference starts from the model inverse.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<warm::WarmStartConfig>,
 }
 
 /// Where the references' interceptions come from.
@@ -97,6 +103,7 @@ impl Default for LabelConfig {
             },
             source: ReferenceSource::Recorded,
             launcher_first_plan_s: 0.1,
+            warm_start: None,
         }
     }
 }
@@ -136,6 +143,9 @@ impl LabelConfig {
                 "label config `launcher_first_plan_s` = {} must be within 0..0.5 s",
                 self.launcher_first_plan_s
             ));
+        }
+        if let Some(w) = &self.warm_start {
+            w.validate()?;
         }
         Ok(())
     }
@@ -196,10 +206,32 @@ pub fn run_reference(
     plant: &mut dyn Plant,
     events: &(dyn Fn(LabelEvent) + Sync),
 ) -> Result<ReferenceSummary> {
-    let ilc = Ilc::new(&cfg.ilc, nominal, &r.y_des)
+    run_reference_from(out, cfg, hash, nominal, r, plant, events, None)
+}
+
+/// [`run_reference`] from a warm start (its ILC configuration and first input) when
+/// `start` is given.
+#[allow(clippy::too_many_arguments)]
+pub fn run_reference_from(
+    out: &Path,
+    cfg: &LabelConfig,
+    hash: &str,
+    nominal: &[TransferFunction],
+    r: &LabelReference,
+    plant: &mut dyn Plant,
+    events: &(dyn Fn(LabelEvent) + Sync),
+    start: Option<&warm::WarmStart>,
+) -> Result<ReferenceSummary> {
+    let ilc = Ilc::new(start.map_or(&cfg.ilc, |w| &w.ilc), nominal, &r.y_des)
         .with_context(|| format!("setting up the ILC of reference {}", r.index))?;
+    let state = match start {
+        Some(w) => ilc
+            .initial_state_from(&w.u0)
+            .with_context(|| format!("warm start of reference {}", r.index))?,
+        None => ilc.initial_state(),
+    };
     let run = ilc
-        .run(plant, &mut |p| {
+        .run_from(plant, state, &mut |p| {
             events(LabelEvent::Iteration {
                 index: r.index,
                 iteration: p.iteration,
@@ -263,6 +295,7 @@ pub fn run_reference(
         config_hash: hash.into(),
         series_fnv1a64: None,
         history_fnv1a64: None,
+        warm_start_round: start.map(|w| w.round),
     };
     store::write_reference(out, &mut summary, &series, &store::history_csv(&rows))?;
     Ok(summary)
@@ -293,6 +326,26 @@ pub fn generate(
     stop_after: Option<usize>,
     events: &(dyn Fn(LabelEvent) + Sync),
 ) -> Result<Vec<ReferenceSummary>> {
+    let none = std::collections::BTreeMap::new();
+    generate_with(
+        out, cfg, hash, nominal, refs, plant_for, jobs, stop_after, events, &none,
+    )
+}
+
+/// [`generate`] with warm starts: reference `i` starts from `starts[&i]` when present.
+#[allow(clippy::too_many_arguments)]
+pub fn generate_with(
+    out: &Path,
+    cfg: &LabelConfig,
+    hash: &str,
+    nominal: &[TransferFunction],
+    refs: &[LabelReference],
+    plant_for: &(dyn Fn(usize) -> Result<Box<dyn Plant>> + Sync),
+    jobs: usize,
+    stop_after: Option<usize>,
+    events: &(dyn Fn(LabelEvent) + Sync),
+    starts: &std::collections::BTreeMap<usize, warm::WarmStart>,
+) -> Result<Vec<ReferenceSummary>> {
     let mut pending = Vec::new();
     for r in refs {
         match store::load_summary(out, r.index, hash)? {
@@ -319,7 +372,16 @@ pub fn generate(
                     let r = pending[j];
                     events(LabelEvent::Started { index: r.index });
                     let result = plant_for(r.index).and_then(|mut plant| {
-                        run_reference(out, cfg, hash, nominal, r, plant.as_mut(), events)
+                        run_reference_from(
+                            out,
+                            cfg,
+                            hash,
+                            nominal,
+                            r,
+                            plant.as_mut(),
+                            events,
+                            starts.get(&r.index),
+                        )
                     });
                     match result {
                         Ok(s) => events(LabelEvent::Finished {

@@ -75,6 +75,10 @@ pub struct ReferenceSummary {
     /// FNV-1a 64 checksum of the history CSV's bytes, as `series_fnv1a64`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history_fnv1a64: Option<String>,
+    /// The warm-start round whose network gave the first trial (`labels::warm`); absent
+    /// when the reference started from the model inverse (the paper's start).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start_round: Option<usize>,
 }
 
 /// Paths of reference `index`'s files.

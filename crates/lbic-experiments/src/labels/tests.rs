@@ -304,3 +304,101 @@ fn online_references_pass_through_their_interceptions() {
         );
     }
 }
+
+#[test]
+fn warm_rounds_put_the_cold_references_first_then_chunks() {
+    use warm::rounds;
+    let order: Vec<usize> = (0..11).collect();
+    assert_eq!(
+        rounds(&order, 4, 3),
+        vec![vec![0, 1, 2, 3], vec![4, 5, 6], vec![7, 8, 9], vec![10]]
+    );
+    assert_eq!(rounds(&order, 20, 3), vec![order.clone()]);
+    assert_eq!(rounds(&order[..2], 1, 5), vec![vec![0], vec![1]]);
+    let cfg = small_config();
+    let (refs, _) = sample_references(&cfg.plan_config(), &cfg.sampler, 5, 3, 1, None).unwrap();
+    // Reverse the splits' order: training references still come first.
+    let mut shuffled = refs.clone();
+    shuffled.reverse();
+    let order: Vec<usize> = warm::learning_order(&shuffled)
+        .iter()
+        .map(|r| r.index)
+        .collect();
+    assert_eq!(order, vec![0, 1, 2, 3, 4]);
+    let bad = warm::WarmStartConfig {
+        round_references: 0,
+        ..Default::default()
+    };
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("round_references")
+    );
+}
+
+/// Learning in rounds: the later rounds start from the network, which is saved per round;
+/// a resumed run gives the same data set and curve.
+#[test]
+fn warm_labels_learn_in_rounds_and_resume_to_the_same_data_set() {
+    let mut cfg = small_config();
+    cfg.references = 5;
+    cfg.train_fraction = 0.6;
+    cfg.ilc.iterations = 4;
+    let w = warm::WarmStartConfig {
+        cold_references: 2,
+        round_references: 2,
+        epochs: 2,
+        fine_tune_epochs: 1,
+        plateau_min_trials: 2,
+        ..Default::default()
+    };
+    cfg.warm_start = Some(w.clone());
+    cfg.validate().unwrap();
+    let (refs, _) =
+        sample_references(&cfg.plan_config(), &cfg.sampler, 5, cfg.n_train(), 2, None).unwrap();
+    let models = presets::set_a().to_vec();
+    let plant_for = |i: usize| plant(plant_seed(cfg.seed, i));
+    let quiet = |_: LabelEvent| {};
+    let silent = crate::progress::Silent;
+    let a = tmp("warm-full");
+    let (full, curve) = warm::generate_warm(
+        &a, &cfg, &w, "h1", &models, &refs, &plant_for, 2, &quiet, &silent,
+    )
+    .unwrap();
+    assert_eq!(full.len(), 5);
+    // Rounds: [0, 1] cold, [2, 3] from the network trained on 0 and 1, [4] (validation)
+    // from the network fine-tuned on 0..=2 (3 is validation: never trained on).
+    assert_eq!(curve.len(), 3);
+    assert_eq!(curve[0].references, vec![0, 1]);
+    assert_eq!((curve[1].trained_on, curve[1].epochs), (2, 2));
+    assert_eq!((curve[2].trained_on, curve[2].epochs), (3, 1));
+    let rounds: Vec<_> = full.iter().map(|s| s.warm_start_round).collect();
+    assert_eq!(rounds, vec![None, None, Some(1), Some(1), Some(2)]);
+    assert!(warm::round_dir(&a, 1).join("policy.safetensors").is_file());
+    let total: f64 = full.iter().map(|s| s.robot_time_s).sum();
+    assert!((curve[2].robot_time_cumulative_s - total).abs() < 1e-9);
+    // The first trial of a warm reference is the saved network's feedforward.
+    let p = lbic_policy::Policy::load(&warm::round_dir(&a, 1)).unwrap();
+    let u0 = warm::policy_inputs(&p, &refs[2]).unwrap();
+    assert_eq!(u0.len(), 3);
+    // Killed after the first round: the rest resumes and gives the same files.
+    let b = tmp("warm-resumed");
+    let two: Vec<_> = refs[..2].to_vec();
+    generate(&b, &cfg, "h1", &models, &two, &plant_for, 1, None, &quiet).unwrap();
+    let (resumed, curve_b) = warm::generate_warm(
+        &b, &cfg, &w, "h1", &models, &refs, &plant_for, 1, &quiet, &silent,
+    )
+    .unwrap();
+    assert_eq!(resumed, full);
+    assert_eq!(curve_b, curve);
+    assert_eq!(files(&a), files(&b));
+    // Resumed again with every round done: the saved networks are loaded, nothing changes.
+    let (again, curve_c) = warm::generate_warm(
+        &b, &cfg, &w, "h1", &models, &refs, &plant_for, 1, &quiet, &silent,
+    )
+    .unwrap();
+    assert_eq!((again, curve_c), (full, curve));
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}

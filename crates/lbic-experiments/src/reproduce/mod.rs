@@ -96,6 +96,10 @@ pub enum Protocol {
     /// after 10 trials, when 3 trials gained less than 5 % (`plateau_window` 3,
     /// `plateau_gain` 0.05).
     Short,
+    /// `short`'s identification, and labels learnt reference after reference: each new
+    /// reference starts from the feedforward of a CNN trained on the training references
+    /// learnt so far and stops on a plateau after 5 trials (`labels::warm`, issue 19).
+    Warm,
 }
 
 impl Protocol {
@@ -103,16 +107,19 @@ impl Protocol {
     pub fn sysid(self) -> lbic_control::sysid::SysidConfig {
         match self {
             Protocol::Paper => lbic_control::sysid::SysidConfig::default(),
-            Protocol::Short => lbic_control::sysid::SysidConfig::short(),
+            Protocol::Short | Protocol::Warm => lbic_control::sysid::SysidConfig::short(),
         }
     }
 
     /// The label stage's configuration.
     pub fn labels(self) -> crate::labels::LabelConfig {
         let mut c = crate::labels::LabelConfig::default();
-        if self == Protocol::Short {
+        if matches!(self, Protocol::Short | Protocol::Warm) {
             c.ilc.plateau_window = 3;
             c.ilc.plateau_gain = 0.05;
+        }
+        if self == Protocol::Warm {
+            c.warm_start = Some(crate::labels::warm::WarmStartConfig::default());
         }
         c
     }
@@ -283,15 +290,26 @@ fn run_stage(
         }
         Stage::Ilc => {
             let nominal = NominalSpec::File(out.join("sysid").join("model.json"));
+            let mut labels = crate::labels::LabelConfig {
+                scene: o.scene,
+                ..o.protocol.labels()
+            };
+            if o.quick
+                && let Some(w) = &mut labels.warm_start
+            {
+                // 6 references: 2 cold, then rounds of 2, short trainings.
+                w.cold_references = 2;
+                w.round_references = 2;
+                w.epochs = 5;
+                w.fine_tune_epochs = 3;
+                w.plateau_min_trials = 3;
+            }
             let r = run_ilc(
                 &IlcOptions {
                     references: o.quick.then_some(6),
                     iterations: o.quick.then_some(6),
                     source: Some(o.source),
-                    labels: crate::labels::LabelConfig {
-                        scene: o.scene,
-                        ..o.protocol.labels()
-                    },
+                    labels,
                     ..IlcOptions::new(&dir, PlantKind::Sim, nominal, o.seed)
                 },
                 reporter,

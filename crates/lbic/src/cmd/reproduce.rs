@@ -61,7 +61,11 @@ pub struct ReproduceArgs {
     /// Robot-time protocol: `paper` (default: 10 multisine realisations of 12 periods per
     /// DoF, 1.33 h; 30 ILC trials per reference) or `short` (2 kept periods and 5 to 10
     /// realisations chosen from the measured FRF variance; each reference's ILC stopped,
-    /// after 10 trials, when 3 trials gained less than 5 %, its best trial kept).
+    /// after 10 trials, when 3 trials gained less than 5 %, its best trial kept) or `warm`
+    /// (`short`'s identification; the references learnt in rounds, training references
+    /// first, each new one's first ILC trial the feedforward of a CNN trained on the
+    /// training references learnt so far, stopped on a plateau after 5 trials; the curve
+    /// of robot time against that network's error in DIR/ilc/warm_start.csv).
     #[arg(long, value_enum, default_value = "paper")]
     pub protocol: lbic_experiments::reproduce::Protocol,
     /// Ignore finished stages in DIR and run everything again.
