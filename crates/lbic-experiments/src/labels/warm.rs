@@ -14,7 +14,10 @@
 //!               was added), and each reference of the round starts from
 //!               u^0 = pi^r(y_des) (Ilc::initial_state_from: the disturbance prior under
 //!               which eq. (7) returns u^0) and stops by the plateau rule of this config
-//!               (`plateau_window`, `plateau_gain`, after `plateau_min_trials`)
+//!               (`plateau_window`, `plateau_gain`, after `plateau_min_trials`: 10 by
+//!               default, as from the model inverse: the first update from a good start
+//!               overshoots, seed 0's error went 30-75 mm -> 90-260 mm at trial 2 and
+//!               back under 10 mm by trial 10; with 5 the rule kept many first trials)
 //! ```
 //!
 //! No validation label ever trains a warm-start network, and the training's early stopping
@@ -78,7 +81,7 @@ impl Default for WarmStartConfig {
             learning_rate: 3e-3,
             plateau_window: 3,
             plateau_gain: 0.05,
-            plateau_min_trials: 5,
+            plateau_min_trials: 10,
         }
     }
 }
