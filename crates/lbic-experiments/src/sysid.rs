@@ -106,6 +106,8 @@ pub fn resolve_sysid_config(
         cfg.signals = 3;
         cfg.periods = 3;
         cfg.transient_periods = cfg.transient_periods.min(2);
+        // A variance-chosen length (`short`) still fits in the 3 signals.
+        cfg.min_signals = cfg.min_signals.min(cfg.signals);
     }
     cfg.seed = lbic_core::derive_seed(seed, "sysid");
     cfg.validate().context("invalid sysid configuration")?;

@@ -14,10 +14,11 @@
 //!               was added), and each reference of the round starts from
 //!               u^0 = pi^r(y_des) (Ilc::initial_state_from: the disturbance prior under
 //!               which eq. (7) returns u^0) and stops by the plateau rule of this config
-//!               (`plateau_window`, `plateau_gain`, after `plateau_min_trials`: 10 by
-//!               default, as from the model inverse: the first update from a good start
-//!               overshoots, seed 0's error went 30-75 mm -> 90-260 mm at trial 2 and
-//!               back under 10 mm by trial 10; with 5 the rule kept many first trials)
+//!               (`plateau_window`, `plateau_gain`, after `plateau_min_trials`: 5 by
+//!               default; the first update from a good start overshoots, seed 0's error
+//!               went 30-75 mm -> 90-260 mm at trial 2 and back under 10 mm by trial 10,
+//!               so with 5 the rule often keeps the network's input: labels 19 mm, yet
+//!               LBIC 9.6 mm on validation in 0.91 h; with 10: labels 6.2 mm in 1.16 h)
 //! ```
 //!
 //! No validation label ever trains a warm-start network, and the training's early stopping
@@ -81,7 +82,7 @@ impl Default for WarmStartConfig {
             learning_rate: 3e-3,
             plateau_window: 3,
             plateau_gain: 0.05,
-            plateau_min_trials: 10,
+            plateau_min_trials: 5,
         }
     }
 }

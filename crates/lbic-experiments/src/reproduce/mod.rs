@@ -98,7 +98,7 @@ pub enum Protocol {
     Short,
     /// `short`'s identification, and labels learnt reference after reference: each new
     /// reference starts from the feedforward of a CNN trained on the training references
-    /// learnt so far and stops on a plateau after 10 trials (`labels::warm`, issue 19).
+    /// learnt so far and stops on a plateau after 5 trials (`labels::warm`, issue 19).
     Warm,
 }
 

@@ -64,7 +64,7 @@ pub struct ReproduceArgs {
     /// after 10 trials, when 3 trials gained less than 5 %, its best trial kept) or `warm`
     /// (`short`'s identification; the references learnt in rounds, training references
     /// first, each new one's first ILC trial the feedforward of a CNN trained on the
-    /// training references learnt so far, stopped on a plateau after 10 trials; the curve
+    /// training references learnt so far, stopped on a plateau after 5 trials; the curve
     /// of robot time against that network's error in DIR/ilc/warm_start.csv).
     #[arg(long, value_enum, default_value = "paper")]
     pub protocol: lbic_experiments::reproduce::Protocol,
