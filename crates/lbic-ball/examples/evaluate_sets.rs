@@ -2,7 +2,8 @@
 //! (the library part of `lbic ball evaluate`, without the figure).
 //!
 //! `cargo run --release -p lbic-ball --example evaluate_sets -- DIR... [--models linear,spin]
-//! [--horizons 0,0.1,0.2] [--prior-weights 0.001,0.01,0.1|none] [--no-prior-in-table-fit]`
+//! [--horizons 0,0.1,0.2] [--prior-weights 0.001,0.01,0.1|none] [--no-prior-in-table-fit]
+//! [--spin-physics grip|rigid]`
 
 use lbic_ball::evaluate::{EvalOptions, ModelKind, evaluate};
 
@@ -25,6 +26,11 @@ fn main() {
             // Comma-separated weights of the spin prior; "" or "none": no prior.
             let list = args.next().unwrap_or_default();
             opts.spin_prior_weights = list.split(',').filter_map(|w| w.parse().ok()).collect();
+        } else if a == "--spin-physics" {
+            // grip (default) or rigid (session 8's spin model).
+            if args.next().as_deref() == Some("rigid") {
+                opts = opts.with_rigid_spin();
+            }
         } else if a == "--no-prior-in-table-fit" {
             opts.spin_prior_in_table_fit = false;
         } else if a == "--horizons" {
@@ -63,14 +69,18 @@ fn main() {
     for f in &ev.fitted {
         if let Some(m) = f.spin {
             println!(
-                "{:30} {:13} e {:.3} slope {:.3} mu {:.3} kd {:.4} km {:.5} ({} arcs)",
+                "{:30} {:13} e {:.3} slope {:.3} mu {:.3} e_t {:.3} tilt ({:+.4}, {:+.4}) kd {:.4} km {:.5} S0 {:.2} ({} arcs)",
                 f.set,
                 f.protocol.name(),
                 m.restitution,
                 m.restitution_slope_per_mps,
                 m.friction,
+                m.tangential_restitution,
+                m.table_normal_xy[0],
+                m.table_normal_xy[1],
                 m.kd_per_m,
                 m.km,
+                m.magnus_s0,
                 f.arcs
             );
         }

@@ -20,9 +20,14 @@
 //!
 //! Models: `linear` = the EKF with the linear impact `v+ = Gamma v-` (fitted Gammas
 //! are pooled in the frame of the flight heading, so sets of different frames share
-//! them); `spin` = the spin arc fit with the physical bounce ([`crate::spin`]):
-//! restitution (and its speed slope), friction and `km` fitted on the samples after
-//! the bounce, `kd` the median of the per-arc drag fits of the training arcs.
+//! them); `spin` = the spin arc fit with the physical bounce ([`crate::spin`]): by
+//! default ([`EvalOptions::spin_start`], [`EvalOptions::spin_free`]) the lift law
+//! `C_L = S / (1 + 2 S)` (not fitted), and restitution (and its speed slope), friction,
+//! the grip's tangential restitution and the table's tilt across the flight fitted on
+//! the samples after the bounce; every arc flies with its own drag (the evaluated one
+//! fitted on its samples before the cut). [`EvalOptions::with_rigid_spin`]: session 8's
+//! model (linear Magnus with `km` fitted, rolling bounce, level table, the training arcs'
+//! median drag).
 
 use std::collections::BTreeMap;
 
@@ -124,7 +129,7 @@ pub struct EvalOptions {
     pub segment: SegmentParams,
     /// Longest window of samples before the cut the spin arc is fitted on, s (0.6).
     pub spin_window_s: f64,
-    /// Evaluations of the table fit (Nelder-Mead) per fit (300).
+    /// Evaluations of the table fit (Nelder-Mead) per fit (500).
     pub table_fit_evals: usize,
     /// Arcs whose predicted paths are kept for figures (first arcs of the first sets).
     pub examples: usize,
@@ -138,7 +143,62 @@ pub struct EvalOptions {
     /// on the training arcs' spin arcs fitted with that prior, so that the bounce model
     /// sees spins estimated as the prediction estimates them.
     pub spin_prior_in_table_fit: bool,
+    /// The spin model's start and fixed values (the default protocol uses it as is):
+    /// by default the lift law `C_L = S / (1 + 2 S)` (`km` 0.00559, `magnus_s0` 0.5;
+    /// Sawicki et al. 2003), restitution 0.9, friction 0.25, level table.
+    pub spin_start: SpinModel,
+    /// The table parameters the spin model fits on the training arcs (default:
+    /// restitution, its slope, friction, tangential restitution and the table's tilt;
+    /// `km` and `magnus_s0` stay at `spin_start`'s lift law).
+    pub spin_free: TableFitFree,
+    /// The drag of every arc fitted on its own samples (the evaluated arc: those before
+    /// the cut), instead of the training arcs' median (default true).
+    pub spin_kd_per_arc: bool,
 }
+
+impl EvalOptions {
+    /// The spin model of session 8 (`--spin-physics rigid`): linear Magnus force with
+    /// `km` fitted, the rigid rolling bounce on a level table, every arc flown with the
+    /// training arcs' median drag.
+    pub fn with_rigid_spin(self) -> Self {
+        Self {
+            spin_start: SpinModel::default(),
+            spin_free: TableFitFree::default(),
+            spin_kd_per_arc: false,
+            ..self
+        }
+    }
+}
+
+/// [`EvalOptions::spin_start`]'s default: the lift law `C_L = S / (1 + 2 S)`.
+pub fn default_spin_start() -> SpinModel {
+    SpinModel {
+        km: LIFT_KM0,
+        magnus_s0: LIFT_S0,
+        ..SpinModel::default()
+    }
+}
+
+/// [`EvalOptions::spin_free`]'s default.
+pub fn default_spin_free() -> TableFitFree {
+    TableFitFree {
+        restitution: true,
+        restitution_slope: true,
+        friction: true,
+        km: false,
+        magnus_s0: false,
+        tangential_restitution: true,
+        table_tilt: true,
+    }
+}
+
+/// Small-spin Magnus coefficient of a 40 mm, 2.7 g ball with `C_L = S` at small `S`:
+/// `rho A r / (2 m)` with air 1.2 kg/m^3 (`C_L (rho/2) A |v|^2 / m = km |w| |v|`).
+pub const LIFT_KM0: f64 = 1.2 * std::f64::consts::PI * 0.02 * 0.02 * 0.02 / (2.0 * 0.0027);
+
+/// Saturation of the lift law `C_L = S / (1 + S / S0)` with `S0 = 0.5`
+/// (`C_L = 1 / (2 + 1 / S)`, Sawicki, Hubbard, Stronge, Am. J. Phys. 71, 2003).
+pub const LIFT_S0: f64 = 0.5;
 
 impl Default for EvalOptions {
     fn default() -> Self {
@@ -147,10 +207,13 @@ impl Default for EvalOptions {
             models: vec![ModelKind::Linear, ModelKind::Spin],
             segment: SegmentParams::default(),
             spin_window_s: 0.6,
-            table_fit_evals: 300,
+            table_fit_evals: 500,
             examples: 4,
             spin_prior_weights: vec![1e-3, 1e-2, 1e-1],
             spin_prior_in_table_fit: true,
+            spin_start: default_spin_start(),
+            spin_free: default_spin_free(),
+            spin_kd_per_arc: true,
         }
     }
 }
@@ -529,12 +592,16 @@ struct SpinPrior {
     weight: f64,
 }
 
+/// The spin arc of `p` on the samples up to `idx` (at most `window_s` before it), with
+/// the drag `kd`, or (`kd_free`) the arc's own drag fitted on those samples (started at
+/// `kd`; `kd` when the fit leaves 0.01-0.4 1/m).
 fn spin_arc_at(
     p: &Prep,
     idx: usize,
     kd: f64,
     window_s: f64,
     prior: Option<SpinPrior>,
+    kd_free: bool,
 ) -> Option<SpinArc> {
     let t_end = p.tr.t_s[idx];
     let s = (0..=idx).find(|&j| p.tr.t_s[j] >= t_end - window_s)?;
@@ -542,6 +609,14 @@ fn spin_arc_at(
     if let Some(pr) = prior {
         o.prior_a = pr.a;
         o.prior_weight = pr.weight;
+    }
+    if kd_free {
+        let own = SpinFitOptions { fit_kd: true, ..o };
+        if let Some(arc) = fit_spin_arc(&p.tr.t_s[s..=idx], &p.tr.p_m[s..=idx], &own)
+            .filter(|a| (0.01..=0.4).contains(&a.kd_per_m))
+        {
+            return Some(arc);
+        }
     }
     fit_spin_arc(&p.tr.t_s[s..=idx], &p.tr.p_m[s..=idx], &o)
 }
@@ -564,13 +639,14 @@ fn training_error(
     model: &SpinModel,
     window_s: f64,
     prior: SpinPrior,
+    kd_free: bool,
 ) -> Option<f64> {
     let query: Vec<f64> = if p.apex.is_none() {
         p.after.iter().map(|&j| p.tr.t_s[j]).collect()
     } else {
         Vec::new()
     };
-    let pred = predict_spin(p, cut, model, window_s, Some(prior), &query, false).ok()?;
+    let pred = predict_spin(p, cut, model, window_s, Some(prior), kd_free, &query, false).ok()?;
     match p.apex {
         Some(a) => pred.apex.map(|x| (x - a).norm()),
         None => {
@@ -602,6 +678,7 @@ fn choose_prior(
     h: f64,
     window_s: f64,
     weights: &[f64],
+    kd_free: bool,
 ) -> Option<SpinPrior> {
     if weights.is_empty() {
         return None;
@@ -610,7 +687,7 @@ fn choose_prior(
         .iter()
         .filter_map(|&j| {
             let (cut, _) = used_until(&preps[j], h)?;
-            let arc = spin_arc_at(&preps[j], cut, model.kd_per_m, window_s, None)?;
+            let arc = spin_arc_at(&preps[j], cut, model.kd_per_m, window_s, None, kd_free)?;
             Some((j, cut, arc.a))
         })
         .collect();
@@ -637,6 +714,7 @@ fn choose_prior(
                 model,
                 window_s,
                 SpinPrior { a: c, weight: w },
+                kd_free,
             ) {
                 sum += e;
                 n += 1;
@@ -653,18 +731,25 @@ fn choose_prior(
     best.map(|(weight, _)| SpinPrior { a: centre, weight })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn predict_spin(
     p: &Prep,
     idx: usize,
     model: &SpinModel,
     window_s: f64,
     prior: Option<SpinPrior>,
+    kd_free: bool,
     query: &[f64],
     want_path: bool,
 ) -> Result<Pred, String> {
-    let arc = spin_arc_at(p, idx, model.kd_per_m, window_s, prior)
+    let arc = spin_arc_at(p, idx, model.kd_per_m, window_s, prior, kd_free)
         .ok_or_else(|| "spin arc fit failed".to_string())?;
-    let st = arc.state(model.km);
+    // The arc flies on with the drag it was fitted with (the model's unless `kd_free`).
+    let model = &SpinModel {
+        kd_per_m: arc.kd_per_m,
+        ..*model
+    };
+    let st = arc.state_for(model);
     let f = rollout(model, &st, p.plane, query, 0.002, 2.0);
     let path = match (want_path, f.apex) {
         (true, Some((ta, _))) => {
@@ -717,6 +802,7 @@ fn bounce_arcs(
     kd: f64,
     window_s: f64,
     prior_weight: f64,
+    kd_free: bool,
 ) -> Vec<BounceArc> {
     let plain: Vec<(usize, SpinArc)> = arcs
         .iter()
@@ -726,7 +812,10 @@ fn bounce_arcs(
             if p.after.len() < 5 || b.mismatch_m > 0.02 {
                 return None;
             }
-            Some((i, spin_arc_at(p, b.last_before, kd, window_s, None)?))
+            Some((
+                i,
+                spin_arc_at(p, b.last_before, kd, window_s, None, kd_free)?,
+            ))
         })
         .collect();
     let centre = median3(&plain.iter().map(|x| x.1.a).collect::<Vec<_>>());
@@ -741,7 +830,7 @@ fn bounce_arcs(
                         a,
                         weight: prior_weight,
                     };
-                    spin_arc_at(p, b.last_before, kd, window_s, Some(prior))?
+                    spin_arc_at(p, b.last_before, kd, window_s, Some(prior), kd_free)?
                 }
                 _ => arc,
             };
@@ -768,16 +857,18 @@ fn fit_spin(
         kd_per_m: kd,
         ..*start
     };
-    let training = bounce_arcs(preps, arcs, kd, opts.spin_window_s, prior_weight);
+    let training = bounce_arcs(
+        preps,
+        arcs,
+        kd,
+        opts.spin_window_s,
+        prior_weight,
+        opts.spin_kd_per_arc,
+    );
     if training.len() < 3 {
         return None;
     }
-    let m = fit_table(
-        &training,
-        &base,
-        &TableFitFree::default(),
-        opts.table_fit_evals,
-    );
+    let m = fit_table(&training, &base, &opts.spin_free, opts.table_fit_evals);
     Some((m, training.len()))
 }
 
@@ -887,7 +978,7 @@ pub fn evaluate(
                     )
                 }
                 ModelKind::Spin => {
-                    let d = SpinModel::default();
+                    let d = opts.spin_start;
                     let c = fit_spin(&preps, &others, &d, opts, 0.0);
                     let w = fit_spin(&preps, idx, &d, opts, 0.0);
                     for (pr, f) in [(Protocol::OtherSets, c), (Protocol::LeaveOneOut, w)] {
@@ -999,6 +1090,7 @@ pub fn evaluate(
                                         h,
                                         opts.spin_window_s,
                                         &opts.spin_prior_weights,
+                                        opts.spin_kd_per_arc,
                                     )
                                 } else {
                                     None
@@ -1027,6 +1119,7 @@ pub fn evaluate(
                                     &m,
                                     opts.spin_window_s,
                                     prior,
+                                    opts.spin_kd_per_arc,
                                     &query,
                                     want_path,
                                 )

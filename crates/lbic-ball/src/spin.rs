@@ -5,7 +5,9 @@
 //!
 //! Flight (world frame, SI): `dp/dt = v`, `dv/dt = -kd |v| v + km (w x v) - g e_z`,
 //! `w` constant during a flight (the decay is a few % per second, below what one
-//! arc shows).
+//! arc shows); optionally with a lift saturating in the spin parameter
+//! `S = r |w| / |v|`, `km / (1 + S / S0)` ([`SpinModel::km_at`]). The bounce optionally
+//! grips (tangential restitution, [`bounce_gripping`]) on a tilted table ([`bounce_on`]).
 //!
 //! Bounce (table normal `e_z`, ball a thin shell `I = 2/3 m r^2`, point contact with
 //! Coulomb friction `mu`, restitution `e`): with the slip of the contact point
@@ -43,8 +45,26 @@ pub struct SpinModel {
     pub friction: f64,
     /// Quadratic drag `kd`, 1/m.
     pub kd_per_m: f64,
-    /// Magnus coefficient `km` (acceleration `km (w x v)`).
+    /// Magnus coefficient `km` (acceleration `km (w x v)`); with `magnus_s0 > 0` its
+    /// small-spin limit ([`SpinModel::km_at`]).
     pub km: f64,
+    /// Saturation of the Magnus force, spin parameter `S0` (dimensionless; 0, the
+    /// default: none, the linear `km (w x v)`). With `S0 > 0` the Magnus coefficient
+    /// falls with the spin parameter `S = r |w| / |v|` as `km / (1 + S / S0)`, i.e. the
+    /// lift coefficient `C_L = c S / (1 + S / S0)` grows linearly at small spin and
+    /// saturates at `c S0` (module docs; docs/ball-spin.md).
+    #[serde(default)]
+    pub magnus_s0: f64,
+    /// Tangential restitution `e_t` of the grip at the contact (0, the default: the
+    /// ball leaves rolling when friction stops the slip; Garwin 1969, Cross 2002: a
+    /// real ball grips and the slip reverses to `-e_t v_s`). [`bounce_gripping`].
+    #[serde(default)]
+    pub tangential_restitution: f64,
+    /// The table's normal in the frame of the data, its `x` and `y` components over `z`
+    /// (`n ~ (n_x, n_y, 1)`; default 0, 0: level). A tilt of a degree moves the lateral
+    /// velocity after the bounce by about `(1 + e) |v_z| n_y`.
+    #[serde(default)]
+    pub table_normal_xy: [f64; 2],
     /// Gravity, m/s^2.
     pub g_mps2: f64,
     /// Ball radius, m.
@@ -59,6 +79,9 @@ impl Default for SpinModel {
             friction: 0.25,
             kd_per_m: 0.1062,
             km: 0.0057,
+            magnus_s0: 0.0,
+            tangential_restitution: 0.0,
+            table_normal_xy: [0.0, 0.0],
             g_mps2: 9.802,
             radius_m: 0.02,
         }
@@ -100,6 +123,29 @@ impl SpinModel {
             "in (0, 0.1)",
         )?;
         ParamError::check(
+            self.tangential_restitution.is_finite()
+                && (0.0..=1.0).contains(&self.tangential_restitution),
+            "spin.tangential_restitution",
+            self.tangential_restitution,
+            "in [0, 1]",
+        )?;
+        ParamError::check(
+            self.table_normal_xy
+                .iter()
+                .all(|x| x.is_finite() && x.abs() < 0.2),
+            "spin.table_normal_xy",
+            self.table_normal_xy[0]
+                .abs()
+                .max(self.table_normal_xy[1].abs()),
+            "|n_x|, |n_y| < 0.2 (about 11 degrees)",
+        )?;
+        ParamError::check(
+            self.magnus_s0.is_finite() && (0.0..=100.0).contains(&self.magnus_s0),
+            "spin.magnus_s0",
+            self.magnus_s0,
+            "in [0, 100] (0: linear Magnus)",
+        )?;
+        ParamError::check(
             self.g_mps2.is_finite() && self.g_mps2 > 0.0 && self.g_mps2 < 20.0,
             "spin.g_mps2",
             self.g_mps2,
@@ -111,6 +157,35 @@ impl SpinModel {
             self.radius_m,
             "in (0, 0.1)",
         )
+    }
+
+    /// The Magnus coefficient at spin `w_norm` (rad/s) and speed `v_norm` (m/s):
+    /// `km / (1 + S / S0)` with `S = r w_norm / v_norm` (`km` when `magnus_s0` is 0).
+    pub fn km_at(&self, w_norm: f64, v_norm: f64) -> f64 {
+        if self.magnus_s0 <= 0.0 || v_norm <= 1e-9 {
+            return self.km;
+        }
+        self.km / (1.0 + self.radius_m * w_norm / (v_norm * self.magnus_s0))
+    }
+
+    /// The spin `w` (rad/s) whose Magnus acceleration at velocity `v` is `a x v`, i.e. the
+    /// inverse of `a = km_at(|w|, |v|) w` (`a / km` when `magnus_s0` is 0). With
+    /// saturation, `|a| = km |w| / (1 + r |w| / (|v| S0))` gives
+    /// `|w| = |a| / (km - |a| r / (|v| S0))`; the curvature can at most reach the
+    /// saturated `km |v| S0 / r`, and beyond 90 % of it the spin is taken at that 90 %
+    /// (`|w| <= 9 |v| S0 / r`), so that noise near saturation cannot make it infinite.
+    pub fn spin_from_a(&self, a: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+        let vn = v.norm();
+        if self.magnus_s0 <= 0.0 || vn <= 1e-9 {
+            return a / self.km;
+        }
+        let an = a.norm();
+        if an <= 0.0 {
+            return Vector3::zeros();
+        }
+        let r = self.radius_m;
+        let den = (self.km - an * r / (vn * self.magnus_s0)).max(0.1 * self.km);
+        a * (1.0 / den)
     }
 
     /// Restitution at normal impact speed `vz_abs` (m/s), clamped to [0.3, 1].
@@ -138,14 +213,35 @@ pub fn bounce(
     mu: f64,
     r: f64,
 ) -> (Vector3<f64>, Vector3<f64>, ContactRegime) {
+    bounce_gripping(v, w, e, mu, r, 0.0)
+}
+
+/// [`bounce`] with a tangential restitution `e_t` in [0, 1] (Garwin 1969; Cross,
+/// Am. J. Phys. 70, 2002): where friction suffices, the ball grips and the slip of the
+/// contact point reverses to `-e_t v_s`, i.e. `alpha = min(mu (1 + e) |v_z| / |v_s|,
+/// 2/5 (1 + e_t))` (Coulomb still bounds the tangential impulse); `e_t = 0` is
+/// [`bounce`] (rolling), bit for bit. Same updates of `v` and `w` with that `alpha`.
+pub fn bounce_gripping(
+    v: &Vector3<f64>,
+    w: &Vector3<f64>,
+    e: f64,
+    mu: f64,
+    r: f64,
+    e_t: f64,
+) -> (Vector3<f64>, Vector3<f64>, ContactRegime) {
     let vs = (v.x - r * w.y, v.y + r * w.x);
     let slip = (vs.0 * vs.0 + vs.1 * vs.1).sqrt();
+    let grip_alpha = if e_t > 0.0 {
+        ROLLING_ALPHA * (1.0 + e_t.min(1.0))
+    } else {
+        ROLLING_ALPHA
+    };
     let (alpha, regime) = if slip > 1e-12 {
         let a = mu * (1.0 + e) * v.z.abs() / slip;
-        if a < ROLLING_ALPHA {
+        if a < grip_alpha {
             (a, ContactRegime::Sliding)
         } else {
-            (ROLLING_ALPHA, ContactRegime::Rolling)
+            (grip_alpha, ContactRegime::Rolling)
         }
     } else {
         (0.0, ContactRegime::Rolling)
@@ -156,6 +252,40 @@ pub fn bounce(
         Vector3::new(w.x - k * vs.1, w.y + k * vs.0, w.z),
         regime,
     )
+}
+
+/// The table's frame `[e1, e2, n]` (rows: tangent along x, tangent along y, normal)
+/// when `model.table_normal_xy` is not zero.
+fn table_frame(model: &SpinModel) -> Option<[Vector3<f64>; 3]> {
+    let [nx, ny] = model.table_normal_xy;
+    if nx == 0.0 && ny == 0.0 {
+        return None;
+    }
+    let n = Vector3::new(nx, ny, 1.0).normalize();
+    let e1 = (Vector3::x() - n * n.x).normalize();
+    let e2 = n.cross(&e1);
+    Some([e1, e2, n])
+}
+
+/// The bounce of `model` ([`bounce_gripping`] with its friction, tangential
+/// restitution and radius) on its table, tilted by `table_normal_xy`: `v` and `w` in
+/// the table's frame, bounced, back; restitution `e`.
+pub fn bounce_on(
+    model: &SpinModel,
+    v: &Vector3<f64>,
+    w: &Vector3<f64>,
+    e: f64,
+) -> (Vector3<f64>, Vector3<f64>, ContactRegime) {
+    let (mu, r, et) = (model.friction, model.radius_m, model.tangential_restitution);
+    match table_frame(model) {
+        None => bounce_gripping(v, w, e, mu, r, et),
+        Some(f) => {
+            let to = |x: &Vector3<f64>| Vector3::new(x.dot(&f[0]), x.dot(&f[1]), x.dot(&f[2]));
+            let back = |x: Vector3<f64>| f[0] * x.x + f[1] * x.y + f[2] * x.z;
+            let (vt, wt, regime) = bounce_gripping(&to(v), &to(w), e, mu, r, et);
+            (back(vt), back(wt), regime)
+        }
+    }
 }
 
 /// Acceleration of the spinning ball, `-kd |v| v + a x v - g e_z` with `a = km w`.
@@ -224,8 +354,10 @@ fn arr(v: Vector3<f64>) -> [f64; 3] {
 
 /// Rolls the ball `s` forward in steps of `dt_s` over at most `horizon_s`, bouncing
 /// once on the plane `z = plane_z_m` (ball centre; infinite plane), up to the apex
-/// after the bounce and at least to the last of `times_s` (ascending). Cost: one RK4
-/// step per `dt_s` plus the root searches at the bounce and the apex.
+/// after the bounce and at least to the last of `times_s` (ascending). The Magnus
+/// acceleration is `a x v` with `a = km_at(|w|, |v|) w` ([`SpinModel::km_at`]) taken at
+/// the start and again just after the bounce, constant in between (the spin is). Cost:
+/// one RK4 step per `dt_s` plus the root searches at the bounce and the apex.
 pub fn rollout(
     model: &SpinModel,
     s: &SpinState,
@@ -234,11 +366,11 @@ pub fn rollout(
     dt_s: f64,
     horizon_s: f64,
 ) -> Forecast {
-    let (kd, g, r) = (model.kd_per_m, model.g_mps2, model.radius_m);
+    let (kd, g) = (model.kd_per_m, model.g_mps2);
     let mut p = v3(s.p);
     let mut v = v3(s.v);
     let mut w = v3(s.w);
-    let mut a = w * model.km;
+    let mut a = w * model.km_at(w.norm(), v.norm());
     let mut t = s.t_s;
     let mut out = Forecast {
         bounce: None,
@@ -275,13 +407,13 @@ pub fn rollout(
                     .push(arr(rk4(&p0, &v0, &a, kd, g, times_s[qi] - t).0));
                 qi += 1;
             }
-            let e = model.restitution_at(vb.z.abs());
-            let (va, wa, regime) = bounce(&vb, &w, e, model.friction, r);
+            let e = model.restitution_at(table_frame(model).map_or(vb.z, |f| vb.dot(&f[2])).abs());
+            let (va, wa, regime) = bounce_on(model, &vb, &w, e);
             out.bounce = Some((t + tau, arr(pb)));
             out.regime = Some(regime);
             out.spin_after = Some(arr(wa));
             w = wa;
-            a = w * model.km;
+            a = w * model.km_at(w.norm(), va.norm());
             p = pb;
             v = va;
             t += tau;
@@ -336,6 +468,18 @@ pub struct SpinArc {
 }
 
 impl SpinArc {
+    /// The state at `t_ref_s` with the spin of `model` ([`SpinModel::spin_from_a`]:
+    /// `w = a / km` for the linear Magnus force); [`rollout`] then flies the fitted `a`.
+    pub fn state_for(&self, model: &SpinModel) -> SpinState {
+        let w = model.spin_from_a(&v3(self.a), &v3(self.v));
+        SpinState {
+            t_s: self.t_ref_s,
+            p: self.p,
+            v: self.v,
+            w: arr(w),
+        }
+    }
+
     /// The state at `t_ref_s` with the spin `w = a / km`.
     pub fn state(&self, km: f64) -> SpinState {
         SpinState {
@@ -730,10 +874,16 @@ pub struct BounceArc {
 }
 
 /// Sum of squared position residuals after the bounce over `arcs` for `model`, m^2.
+/// Each arc flies with its own drag (`before.kd_per_m`, the drag its arc was fitted
+/// with), so that sets of different drag can be pooled; `model.kd_per_m` is not used.
 pub fn bounce_cost(model: &SpinModel, arcs: &[BounceArc]) -> f64 {
     let mut s = 0.0;
     for arc in arcs {
-        let st = arc.before.state(model.km);
+        let model = &SpinModel {
+            kd_per_m: arc.before.kd_per_m,
+            ..*model
+        };
+        let st = arc.before.state_for(model);
         let f = rollout(model, &st, arc.plane_z_m, &arc.t_after_s, 0.002, 1.5);
         if f.at.len() != arc.p_after_m.len() || f.bounce.is_none() {
             s += 1.0 * arc.p_after_m.len() as f64;
@@ -757,6 +907,17 @@ pub struct TableFitFree {
     pub friction: bool,
     /// Magnus `km`.
     pub km: bool,
+    /// The Magnus saturation `magnus_s0` (started at 0.5 when the start model has none).
+    #[serde(default)]
+    pub magnus_s0: bool,
+    /// The tangential restitution `tangential_restitution` (started at 0.2 when 0).
+    #[serde(default)]
+    pub tangential_restitution: bool,
+    /// The table's tilt across the flight: the component of `table_normal_xy` across
+    /// the arcs' mean horizontal heading (the one along it trades with restitution and
+    /// friction and stays at the start's).
+    #[serde(default)]
+    pub table_tilt: bool,
 }
 
 impl Default for TableFitFree {
@@ -766,11 +927,26 @@ impl Default for TableFitFree {
             restitution_slope: true,
             friction: true,
             km: true,
+            magnus_s0: false,
+            tangential_restitution: false,
+            table_tilt: false,
         }
     }
 }
 
-fn pack(m: &SpinModel, free: &TableFitFree) -> Vec<f64> {
+/// Unit vector across the mean horizontal heading of the arcs before their bounces.
+fn lateral_of(arcs: &[BounceArc]) -> [f64; 2] {
+    let (sx, sy) = arcs.iter().fold((0.0, 0.0), |(x, y), a| {
+        let n = (a.before.v[0].powi(2) + a.before.v[1].powi(2))
+            .sqrt()
+            .max(1e-9);
+        (x + a.before.v[0] / n, y + a.before.v[1] / n)
+    });
+    let h = sy.atan2(sx);
+    [-h.sin(), h.cos()]
+}
+
+fn pack(m: &SpinModel, free: &TableFitFree, lat: [f64; 2]) -> Vec<f64> {
     let mut v = Vec::new();
     if free.restitution {
         v.push(m.restitution);
@@ -784,10 +960,26 @@ fn pack(m: &SpinModel, free: &TableFitFree) -> Vec<f64> {
     if free.km {
         v.push((m.km * 1000.0).ln());
     }
+    if free.magnus_s0 {
+        let s0 = if m.magnus_s0 > 0.0 { m.magnus_s0 } else { 0.5 };
+        v.push(s0.ln());
+    }
+    if free.tangential_restitution {
+        let et = if m.tangential_restitution > 0.0 {
+            m.tangential_restitution
+        } else {
+            0.2
+        };
+        v.push(et);
+    }
+    if free.table_tilt {
+        let n = m.table_normal_xy;
+        v.push((n[0] * lat[0] + n[1] * lat[1]) * 100.0);
+    }
     v
 }
 
-fn unpack(x: &[f64], base: &SpinModel, free: &TableFitFree) -> SpinModel {
+fn unpack(x: &[f64], base: &SpinModel, free: &TableFitFree, lat: [f64; 2]) -> SpinModel {
     let mut m = *base;
     let mut i = 0;
     let mut next = || {
@@ -810,6 +1002,20 @@ fn unpack(x: &[f64], base: &SpinModel, free: &TableFitFree) -> SpinModel {
     if free.km {
         m.km = (next().exp() / 1000.0).clamp(1e-3, 0.01);
     }
+    if free.magnus_s0 {
+        // Lift saturating between S 0.05 and 5 (spheres: C_L levels off near S ~ 0.3-1).
+        m.magnus_s0 = next().exp().clamp(0.05, 5.0);
+    }
+    if free.tangential_restitution {
+        m.tangential_restitution = next().clamp(0.0, 1.0);
+    }
+    if free.table_tilt {
+        // At most about 3 degrees across; the part along the heading kept.
+        let n = base.table_normal_xy;
+        let across = n[0] * lat[0] + n[1] * lat[1];
+        let t = (next() / 100.0).clamp(-0.05, 0.05);
+        m.table_normal_xy = [n[0] + (t - across) * lat[0], n[1] + (t - across) * lat[1]];
+    }
     m
 }
 
@@ -822,12 +1028,13 @@ pub fn fit_table(
     free: &TableFitFree,
     max_evals: usize,
 ) -> SpinModel {
-    let x0 = pack(start, free);
+    let lat = lateral_of(arcs);
+    let x0 = pack(start, free, lat);
     let d = x0.len();
     if d == 0 || arcs.is_empty() {
         return *start;
     }
-    let f = |x: &[f64]| bounce_cost(&unpack(x, start, free), arcs);
+    let f = |x: &[f64]| bounce_cost(&unpack(x, start, free, lat), arcs);
     let steps: Vec<f64> = {
         let mut s = Vec::new();
         if free.restitution {
@@ -842,61 +1049,85 @@ pub fn fit_table(
         if free.km {
             s.push(0.4);
         }
+        if free.magnus_s0 {
+            s.push(0.5);
+        }
+        if free.tangential_restitution {
+            s.push(0.15);
+        }
+        if free.table_tilt {
+            s.push(0.5);
+        }
         s
     };
-    let mut simplex: Vec<(Vec<f64>, f64)> = Vec::with_capacity(d + 1);
-    simplex.push((x0.clone(), f(&x0)));
-    for k in 0..d {
-        let mut x = x0.clone();
-        x[k] += steps[k];
-        let c = f(&x);
-        simplex.push((x, c));
-    }
-    let mut evals = d + 1;
-    while evals < max_evals {
-        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let best = simplex[0].1;
-        let worst = simplex[d].1;
-        if (worst - best).abs() <= 1e-10 * best.abs().max(1e-12) {
-            break;
+    // Nelder-Mead, restarted from the best point (brought back inside the bounds) while
+    // a converged round leaves evaluations: a simplex that collapsed against a bound or
+    // in a flat direction stalls otherwise.
+    let mut xs = x0;
+    let mut evals = 0;
+    let mut best_cost = f64::INFINITY;
+    loop {
+        let mut simplex: Vec<(Vec<f64>, f64)> = Vec::with_capacity(d + 1);
+        simplex.push((xs.clone(), f(&xs)));
+        for k in 0..d {
+            let mut x = xs.clone();
+            x[k] += steps[k];
+            let c = f(&x);
+            simplex.push((x, c));
         }
-        let centroid: Vec<f64> = (0..d)
-            .map(|k| simplex[..d].iter().map(|s| s.0[k]).sum::<f64>() / d as f64)
-            .collect();
-        let along = |t: f64| -> Vec<f64> {
-            (0..d)
-                .map(|k| centroid[k] + t * (simplex[d].0[k] - centroid[k]))
-                .collect()
-        };
-        let xr = along(-1.0);
-        let fr = f(&xr);
-        evals += 1;
-        if fr < simplex[0].1 {
-            let xe = along(-2.0);
-            let fe = f(&xe);
+        evals += d + 1;
+        while evals < max_evals {
+            simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let best = simplex[0].1;
+            let worst = simplex[d].1;
+            if (worst - best).abs() <= 1e-10 * best.abs().max(1e-12) {
+                break;
+            }
+            let centroid: Vec<f64> = (0..d)
+                .map(|k| simplex[..d].iter().map(|s| s.0[k]).sum::<f64>() / d as f64)
+                .collect();
+            let along = |t: f64| -> Vec<f64> {
+                (0..d)
+                    .map(|k| centroid[k] + t * (simplex[d].0[k] - centroid[k]))
+                    .collect()
+            };
+            let xr = along(-1.0);
+            let fr = f(&xr);
             evals += 1;
-            simplex[d] = if fe < fr { (xe, fe) } else { (xr, fr) };
-        } else if fr < simplex[d - 1].1 {
-            simplex[d] = (xr, fr);
-        } else {
-            let xc = along(0.5);
-            let fc = f(&xc);
-            evals += 1;
-            if fc < simplex[d].1 {
-                simplex[d] = (xc, fc);
+            if fr < simplex[0].1 {
+                let xe = along(-2.0);
+                let fe = f(&xe);
+                evals += 1;
+                simplex[d] = if fe < fr { (xe, fe) } else { (xr, fr) };
+            } else if fr < simplex[d - 1].1 {
+                simplex[d] = (xr, fr);
             } else {
-                let b = simplex[0].0.clone();
-                for s in simplex.iter_mut().skip(1) {
-                    let x: Vec<f64> = (0..d).map(|k| b[k] + 0.5 * (s.0[k] - b[k])).collect();
-                    let c = f(&x);
-                    *s = (x, c);
+                let xc = along(0.5);
+                let fc = f(&xc);
+                evals += 1;
+                if fc < simplex[d].1 {
+                    simplex[d] = (xc, fc);
+                } else {
+                    let b = simplex[0].0.clone();
+                    for s in simplex.iter_mut().skip(1) {
+                        let x: Vec<f64> = (0..d).map(|k| b[k] + 0.5 * (s.0[k] - b[k])).collect();
+                        let c = f(&x);
+                        *s = (x, c);
+                    }
+                    evals += d;
                 }
-                evals += d;
             }
         }
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let (x, c) = simplex.swap_remove(0);
+        let improved = c < best_cost * (1.0 - 1e-6);
+        best_cost = best_cost.min(c);
+        xs = pack(&unpack(&x, start, free, lat), free, lat);
+        if !improved || evals + 4 * (d + 1) > max_evals {
+            break;
+        }
     }
-    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-    unpack(&simplex[0].0, start, free)
+    unpack(&xs, start, free, lat)
 }
 
 #[cfg(test)]
@@ -950,6 +1181,134 @@ mod tests {
             0.5 * v.norm_squared() + 0.5 * (2.0 / 3.0) * R * R * w.norm_squared()
         };
         assert!(ke(&vp, &wp) < ke(&v, &w));
+    }
+
+    #[test]
+    fn gripping_reverses_the_slip_and_reduces_to_rolling_at_zero() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+        let ke = |v: &Vector3<f64>, w: &Vector3<f64>| {
+            0.5 * v.norm_squared() + 0.5 * (2.0 / 3.0) * R * R * w.norm_squared()
+        };
+        let ez = Vector3::new(0.0, 0.0, 1.0);
+        let l = |v: &Vector3<f64>, w: &Vector3<f64>| {
+            let h = Vector3::new(v.x, v.y, 0.0);
+            ez.cross(&h) * R + w * (2.0 / 3.0 * R * R)
+        };
+        for _ in 0..200 {
+            let v = Vector3::new(
+                rng.random_range(-6.0..6.0),
+                rng.random_range(-6.0..6.0),
+                rng.random_range(-5.0..-0.5),
+            );
+            let w = Vector3::new(
+                rng.random_range(-300.0..300.0),
+                rng.random_range(-300.0..300.0),
+                rng.random_range(-100.0..100.0),
+            );
+            let (e, mu) = (rng.random_range(0.7..1.0), rng.random_range(0.05..1.5));
+            // e_t = 0 is the rolling law bit for bit.
+            assert_eq!(
+                bounce_gripping(&v, &w, e, mu, R, 0.0),
+                bounce(&v, &w, e, mu, R)
+            );
+            let et = rng.random_range(0.0..1.0);
+            let (vp, wp, reg) = bounce_gripping(&v, &w, e, mu, R, et);
+            let slip0 = Vector3::new(v.x - R * w.y, v.y + R * w.x, 0.0);
+            let slip1 = Vector3::new(vp.x - R * wp.y, vp.y + R * wp.x, 0.0);
+            if reg == ContactRegime::Rolling {
+                // Gripped: the slip reverses to -e_t of itself.
+                assert!((slip1 + slip0 * et).norm() < 1e-9 * (1.0 + slip0.norm()));
+            } else {
+                // Coulomb-limited: the slip scales by 1 - 5/2 alpha along itself, between
+                // the grip's -e_t and 1.
+                let k = slip1.dot(&slip0) / slip0.norm_squared();
+                assert!((slip1 - slip0 * k).norm() < 1e-9 * (1.0 + slip0.norm()));
+                assert!(k > -et - 1e-9 && k <= 1.0 + 1e-12, "{k} {et}");
+            }
+            // Angular momentum about the contact conserved; energy never grows.
+            let (l0, l1) = (l(&v, &w), l(&vp, &wp));
+            assert!((l0.x - l1.x).abs() < 1e-12 && (l0.y - l1.y).abs() < 1e-12);
+            assert!(ke(&vp, &wp) <= ke(&v, &w) + 1e-9);
+            assert!((vp.z + e * v.z).abs() < 1e-12 && (wp.z - w.z).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn tilted_table_bounces_about_its_own_normal() {
+        let model = SpinModel {
+            friction: 0.3,
+            tangential_restitution: 0.2,
+            table_normal_xy: [0.02, -0.03],
+            ..SpinModel::default()
+        };
+        let n = Vector3::new(0.02, -0.03, 1.0).normalize();
+        // Head-on along the normal without spin: straight back, scaled by e.
+        let v = -n * 3.0;
+        let (vp, wp, _) = bounce_on(&model, &v, &Vector3::zeros(), 0.9);
+        assert!((vp - n * 2.7).norm() < 1e-12 && wp.norm() < 1e-12);
+        // A level table: bounce_on is bounce_gripping.
+        let level = SpinModel {
+            table_normal_xy: [0.0, 0.0],
+            ..model
+        };
+        let (v, w) = (Vector3::new(4.0, 0.3, -3.0), Vector3::new(0.0, 120.0, 10.0));
+        assert_eq!(
+            bounce_on(&level, &v, &w, 0.9),
+            bounce_gripping(&v, &w, 0.9, 0.3, R, 0.2)
+        );
+        // Tilted: the same as bouncing a level table in the rotated frame (normal
+        // component reversed and scaled, tangential one as the level law says).
+        let (vp, _, _) = bounce_on(&model, &v, &w, 0.9);
+        assert!((vp.dot(&n) + 0.9 * v.dot(&n)).abs() < 1e-12);
+        // The lateral tilt pushes the ball toward -y here (n_y < 0).
+        let (vl, _, _) = bounce_on(&level, &v, &w, 0.9);
+        assert!(vp.y < vl.y - 0.1, "{vp:?} {vl:?}");
+    }
+
+    #[test]
+    fn saturating_magnus_inverts_and_is_linear_without_it() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+        let lin = SpinModel::default();
+        let sat = SpinModel {
+            km: 0.00559,
+            magnus_s0: 0.5,
+            ..SpinModel::default()
+        };
+        for _ in 0..100 {
+            let v = Vector3::new(
+                rng.random_range(3.0..7.0),
+                rng.random_range(-0.5..0.5),
+                rng.random_range(-3.0..3.0),
+            );
+            let a = Vector3::new(
+                0.0,
+                rng.random_range(-0.6..0.6),
+                rng.random_range(-0.2..0.2),
+            );
+            assert_eq!(lin.spin_from_a(&a, &v), a / lin.km);
+            assert_eq!(lin.km_at(200.0, 5.0), lin.km);
+            let w = sat.spin_from_a(&a, &v);
+            let back = w * sat.km_at(w.norm(), v.norm());
+            // Below 90 % of saturation the inverse is exact.
+            let sat_a = sat.km * v.norm() * sat.magnus_s0 / R;
+            if a.norm() < 0.85 * sat_a {
+                assert!(
+                    (back - a).norm() < 1e-12 * (1.0 + a.norm()),
+                    "{a:?} {back:?}"
+                );
+            }
+            // The lift coefficient C_L = S / (1 + 2 S) (km = rho A r / (2 m)).
+            let s_par = R * w.norm() / v.norm();
+            let cl = sat.km_at(w.norm(), v.norm()) * s_par / sat.km;
+            assert!((cl - s_par / (1.0 + 2.0 * s_par)).abs() < 1e-12);
+        }
+        // A curvature beyond the saturated lift is held at 90 % of it.
+        let v = Vector3::new(5.0, 0.0, 0.0);
+        let a = Vector3::new(0.0, 10.0, 0.0);
+        let w = sat.spin_from_a(&a, &v);
+        assert!(w.norm().is_finite() && (w.norm() - 10.0 / (0.1 * sat.km)).abs() < 1e-6);
     }
 
     #[test]
@@ -1156,6 +1515,83 @@ mod tests {
         assert!((fit.restitution - 0.88).abs() < 0.01, "{fit:?}");
         assert!((fit.friction - 0.3).abs() < 0.03, "{fit:?}");
         assert!((fit.km - 0.003).abs() < 0.0005, "{fit:?}");
+    }
+
+    #[test]
+    fn table_fit_recovers_grip_and_tilt() {
+        use rand::{RngExt, SeedableRng};
+        // Linear Magnus here (the arc fit's constant `a` is then exact; the saturating
+        // lift has its own test above).
+        let truth = SpinModel {
+            restitution: 0.92,
+            friction: 0.3,
+            km: 0.003,
+            tangential_restitution: 0.3,
+            table_normal_xy: [0.0, 0.012],
+            ..SpinModel::default()
+        };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+        let plane = 0.76;
+        let mut arcs = Vec::new();
+        for _ in 0..10 {
+            let s = SpinState {
+                t_s: 0.0,
+                p: [0.0, rng.random_range(-0.1..0.1), 1.2],
+                v: [rng.random_range(4.0..6.0), rng.random_range(-0.2..0.2), 0.5],
+                // Spins from none to rolling topspin: the grip needs rolling bounces.
+                w: [0.0, rng.random_range(0.0..250.0), 0.0],
+            };
+            let (ts, ps) = synth(&truth, &s, plane, 1.0 / 180.0, 1.0);
+            let tb = rollout(&truth, &s, plane, &[], 0.001, 2.0)
+                .bounce
+                .unwrap()
+                .0;
+            let before: Vec<usize> = (0..ts.len()).filter(|&i| ts[i] < tb).collect();
+            let after: Vec<usize> = (0..ts.len())
+                .filter(|&i| ts[i] > tb && ts[i] < tb + 0.25)
+                .collect();
+            let tb_ts: Vec<f64> = before.iter().map(|&i| ts[i]).collect();
+            let tb_ps: Vec<[f64; 3]> = before.iter().map(|&i| ps[i]).collect();
+            let arc = fit_spin_arc(&tb_ts, &tb_ps, &SpinFitOptions::default()).unwrap();
+            arcs.push(BounceArc {
+                before: arc,
+                plane_z_m: plane,
+                t_after_s: after.iter().map(|&i| ts[i]).collect(),
+                p_after_m: after.iter().map(|&i| ps[i]).collect(),
+            });
+        }
+        let start = SpinModel {
+            km: 0.003,
+            ..SpinModel::default()
+        };
+        let free = TableFitFree {
+            restitution_slope: false,
+            km: false,
+            tangential_restitution: true,
+            table_tilt: true,
+            ..TableFitFree::default()
+        };
+        let fit = fit_table(&arcs, &start, &free, 1500);
+        // At least as good as the truth (whose cost is not zero: the arc fit before the
+        // bounce does not see the part of `a` along `v`).
+        assert!(bounce_cost(&fit, &arcs) <= 1.001 * bounce_cost(&truth, &arcs));
+        assert!((fit.restitution - 0.92).abs() < 0.01, "{fit:?}");
+        assert!((fit.friction - 0.3).abs() < 0.03, "{fit:?}");
+        assert!((fit.tangential_restitution - 0.3).abs() < 0.05, "{fit:?}");
+        assert!((fit.table_normal_xy[1] - 0.012).abs() < 0.004, "{fit:?}");
+        // Only the tilt across the mean heading (about y here) is fitted.
+        assert!(fit.table_normal_xy[0].abs() < 1e-3, "{fit:?}");
+        // Without the grip and the tilt the same arcs fit worse.
+        let plain = fit_table(
+            &arcs,
+            &start,
+            &TableFitFree {
+                km: false,
+                ..TableFitFree::default()
+            },
+            800,
+        );
+        assert!(bounce_cost(&fit, &arcs) < 0.2 * bounce_cost(&plain, &arcs));
     }
 
     #[test]

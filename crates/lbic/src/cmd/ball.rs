@@ -55,6 +55,13 @@ pub struct EvaluateArgs {
     /// Sample rate for files without time stamps (launcher_2019), Hz (default: 1/0.0109 s).
     #[arg(long)]
     pub rate_hz: Option<f64>,
+    /// Physics of the spin model: `grip` (the default: lift saturating with the spin,
+    /// C_L = S / (1 + 2 S); the ball grips the table with a tangential restitution; the
+    /// table's tilt across the flight fitted; each arc's own drag) or `rigid` (linear
+    /// Magnus with km fitted, rolling bounce, level table, the training arcs' median
+    /// drag). docs/ball-spin.md.
+    #[arg(long, default_value = "grip")]
+    pub spin_physics: String,
 }
 
 /// Fit the linear table-impact model v+ = Gamma v- by least squares. Each trajectory is
@@ -315,6 +322,11 @@ fn evaluate(a: &EvaluateArgs) -> Result<()> {
         horizons_s: a.horizons_s.clone(),
         models,
         ..EvalOptions::default()
+    };
+    let opts = match a.spin_physics.trim() {
+        "grip" => opts,
+        "rigid" => opts.with_rigid_spin(),
+        other => bail!("--spin-physics: unknown physics `{other}` (grip, rigid)"),
     };
     let started = std::time::Instant::now();
     let ev = lbic_ball::evaluate::evaluate(trajectories, &opts, &|m: &str| {
