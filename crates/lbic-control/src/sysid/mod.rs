@@ -7,6 +7,10 @@
 //!    default 0.1-4 Hz, `N = 1000`, peak `peak_u`) on that DoF, `u = 0` on the
 //!    others, for `transient_periods + periods` periods; the first
 //!    `transient_periods` are discarded. Outputs are `q - plant.rest_q_rad()`.
+//!    A period in which an observation's time stamp moved by more than
+//!    `timing_tolerance_s` from the 10 ms period (a stall of the robot's link or of
+//!    the caller) is dropped with the `transient_periods` after it, and the
+//!    realisation runs on until it has `periods` undisturbed periods.
 //!    Sample `y_n` is the observation *before* `u_n` is applied, so the FRF is in
 //!    the FACTS convention (`b0` lags one sample).
 //! 2. **Best linear approximation** ([`bla`]): per-bin DFTs, mean over periods,
@@ -26,7 +30,7 @@ use crate::complex::C64;
 use crate::error::ControlError;
 use crate::tf::{SAMPLE_RATE_HZ, TransferFunction};
 use fit::FitCandidate;
-use lbic_core::{CONTROL_DT_S, NUM_DOFS, Plant, PlantError};
+use lbic_core::{CONTROL_DT_S, CONTROL_PERIOD_NS, NUM_DOFS, Plant, PlantError};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -83,6 +87,20 @@ pub enum SysidError {
     NoStableFit {
         /// DoF index.
         dof: usize,
+    },
+    /// The plant's time base was disturbed in too many periods of one realisation.
+    #[error(
+        "DoF{dof}, realisation {realisation}: {dropped} periods had observation time steps off \
+         the 10 ms period by more than the timing tolerance (the robot's link or the control \
+         thread stalled); the identification stops rather than fit a disturbed FRF"
+    )]
+    TimingFaults {
+        /// DoF index.
+        dof: usize,
+        /// Realisation index.
+        realisation: usize,
+        /// Periods dropped so far.
+        dropped: usize,
     },
     /// A model or linear-algebra error.
     #[error(transparent)]
@@ -183,6 +201,15 @@ pub struct SysidConfig {
     pub periods: usize,
     /// Periods discarded at the start of each realisation (default 2).
     pub transient_periods: usize,
+    /// Largest deviation of an observation's time stamp step from the 10 ms control
+    /// period, s, before the period holding it counts as disturbed (default 0.005, half a
+    /// period; 0 turns the check off). A stall of the robot's link or of the caller
+    /// (`|t_k - t_{k-1} - 10 ms| > tol`) shifts the arm's time base against the
+    /// excitation's: that period and the next `transient_periods` periods are dropped and
+    /// the realisation runs on until it has `periods` undisturbed ones (at most
+    /// `periods` extra periods; more fail with [`SysidError::TimingFaults`]). A simulated
+    /// plant steps exactly 10 ms and never trips it.
+    pub timing_tolerance_s: f64,
     /// Seed of the multisine phases (stream `"sysid-multisine"`).
     pub seed: u64,
     /// Parametric fit settings.
@@ -200,6 +227,7 @@ impl Default for SysidConfig {
             signals: 10,
             periods: 10,
             transient_periods: 2,
+            timing_tolerance_s: 0.005,
             target_rel_std: 0.0,
             min_signals: 3,
             seed: 0,
@@ -338,6 +366,13 @@ impl SysidConfig {
                 "must be below period_samples / 2 (Nyquist)",
             ));
         }
+        if !(self.timing_tolerance_s.is_finite() && self.timing_tolerance_s >= 0.0) {
+            return Err(invalid(
+                "timing_tolerance_s",
+                self.timing_tolerance_s,
+                "must be finite and >= 0 (0 turns the check off)",
+            ));
+        }
         if !(self.target_rel_std.is_finite() && self.target_rel_std >= 0.0) {
             return Err(invalid(
                 "target_rel_std",
@@ -416,7 +451,8 @@ impl SysidConfig {
     }
 
     /// Plant steps one call of [`identify`] takes:
-    /// `dofs x signals x (transient_periods + periods) x period_samples`.
+    /// `dofs x signals x (transient_periods + periods) x period_samples`, plus the periods a
+    /// disturbed time base makes it run again (`timing_tolerance_s`; none on a simulated plant).
     /// Saturates at `u64::MAX` (a configuration that large fails [`Self::validate`]).
     pub fn total_steps(&self) -> u64 {
         [
@@ -502,6 +538,10 @@ pub struct DofReport {
     /// `max_k sqrt(total_var_k) / |G_BLA(k)|` of the final BLA.
     #[serde(default)]
     pub max_rel_std: f64,
+    /// Periods dropped because the plant's time base was disturbed in them, and run again
+    /// (`SysidConfig::timing_tolerance_s`; 0 on a simulated plant).
+    #[serde(default)]
+    pub periods_dropped: usize,
 }
 
 /// Result of [`identify`].
@@ -541,7 +581,6 @@ pub fn identify(
     let bins = config.bins();
     let total_steps = config.total_steps();
     let keep = config.periods * n;
-    let skip = config.transient_periods * n;
     let rest = plant.rest_q_rad();
     let mut rng = lbic_core::rng_for(config.seed, "sysid-multisine");
     let mut done: u64 = 0;
@@ -551,6 +590,7 @@ pub fn identify(
         let mut records = Vec::with_capacity(config.signals);
         // The BLA that met `target_rel_std`, if one did: the DoF's final estimate.
         let mut stopped_with = None;
+        let mut periods_dropped = 0usize;
         for r in 0..config.signals {
             let s =
                 multisine::multisine(n, config.k_min, config.k_max, config.peak_u[dof], &mut rng);
@@ -559,31 +599,65 @@ pub fn identify(
                 u: Vec::with_capacity(keep),
                 y: Vec::with_capacity(keep),
             };
-            for step in 0..skip + keep {
-                let y = obs.q_rad[dof] - rest[dof];
-                if !y.is_finite() {
-                    return Err(SysidError::NonFiniteObservation {
-                        dof,
-                        step,
-                        value: obs.q_rad[dof],
-                    });
+            let tol_ns = config.timing_tolerance_s * 1e9;
+            let mut prev_t = obs.t_ns;
+            // Periods still to discard before the next kept one (the transient).
+            let mut settle = config.transient_periods;
+            let mut period_u = Vec::with_capacity(n);
+            let mut period_y = Vec::with_capacity(n);
+            let mut step = 0usize;
+            let mut kept = 0usize;
+            let mut dropped_here = 0usize;
+            while kept < config.periods {
+                period_u.clear();
+                period_y.clear();
+                let mut disturbed = false;
+                for &s_i in &s {
+                    let y = obs.q_rad[dof] - rest[dof];
+                    if !y.is_finite() {
+                        return Err(SysidError::NonFiniteObservation {
+                            dof,
+                            step,
+                            value: obs.q_rad[dof],
+                        });
+                    }
+                    if step > 0 && tol_ns > 0.0 {
+                        let dt = (obs.t_ns - prev_t) as f64;
+                        disturbed |= (dt - CONTROL_PERIOD_NS as f64).abs() > tol_ns;
+                    }
+                    prev_t = obs.t_ns;
+                    let mut u = [0.0; NUM_DOFS];
+                    u[dof] = s_i;
+                    period_u.push(u[dof]);
+                    period_y.push(y);
+                    obs = plant.step(&u)?;
+                    done += 1;
+                    step += 1;
                 }
-                let mut u = [0.0; NUM_DOFS];
-                u[dof] = s[step % n];
-                if step >= skip {
-                    rec.u.push(u[dof]);
-                    rec.y.push(y);
-                }
-                obs = plant.step(&u)?;
-                done += 1;
-                if (step + 1) % n == 0 {
-                    progress(SysidProgress {
-                        stage: SysidStage::Exciting,
-                        dof,
-                        realisation: r,
-                        done_steps: done,
-                        total_steps,
-                    });
+                progress(SysidProgress {
+                    stage: SysidStage::Exciting,
+                    dof,
+                    realisation: r,
+                    done_steps: done,
+                    total_steps,
+                });
+                if disturbed {
+                    dropped_here += 1;
+                    periods_dropped += 1;
+                    if dropped_here > config.periods {
+                        return Err(SysidError::TimingFaults {
+                            dof,
+                            realisation: r,
+                            dropped: dropped_here,
+                        });
+                    }
+                    settle = config.transient_periods;
+                } else if settle > 0 {
+                    settle -= 1;
+                } else {
+                    rec.u.extend_from_slice(&period_u);
+                    rec.y.extend_from_slice(&period_y);
+                    kept += 1;
                 }
             }
             records.push(rec);
@@ -641,6 +715,7 @@ pub fn identify(
             clipped_commands: plant.stats().clipped[dof] - clipped_before,
             signals_used: records.len(),
             max_rel_std: max_rel_std(&bla),
+            periods_dropped,
         });
     }
     Ok(SysidReport {

@@ -194,8 +194,12 @@ pub fn run(args: &SysidArgs) -> Result<()> {
         report.robot_time_s
     );
     for (d, dev) in report.dofs.iter().zip(&r.deviations) {
+        let dropped = match d.periods_dropped {
+            0 => String::new(),
+            n => format!("; {n} periods dropped and run again (time base disturbed)"),
+        };
         println!(
-            "  DoF{}: delay {}, orders {}/{}; vs set A over 0.2-4 Hz: {:.3} dB, {:.3} deg",
+            "  DoF{}: delay {}, orders {}/{}; vs set A over 0.2-4 Hz: {:.3} dB, {:.3} deg{dropped}",
             d.dof,
             d.model.delay(),
             d.model.num_order(),
