@@ -92,7 +92,7 @@ const STALLS: [usize; 2] = [25_400, 53_000 + 25_700];
 #[test]
 fn stalled_periods_are_dropped_and_the_frf_is_exact() {
     let mut plant = Stalling::new(STALLS.to_vec());
-    let report = sysid::identify(&mut plant, &config(0.005), &mut |_| {}).unwrap();
+    let report = sysid::identify(&mut plant, &config(0.02), &mut |_| {}).unwrap();
     assert_eq!(report.dofs[0].periods_dropped, 2);
     // Each stall costs the disturbed period and 25 settling ones.
     assert_eq!(report.steps, 2 * (27 + 26) * 1000);
@@ -116,7 +116,7 @@ fn without_the_check_the_stalls_corrupt_the_frf() {
 #[test]
 fn an_undisturbed_plant_drops_nothing() {
     let mut plant = Stalling::new(vec![]);
-    let report = sysid::identify(&mut plant, &config(0.005), &mut |_| {}).unwrap();
+    let report = sysid::identify(&mut plant, &config(0.02), &mut |_| {}).unwrap();
     assert_eq!(report.dofs[0].periods_dropped, 0);
     assert_eq!(report.steps, 2 * 27 * 1000);
     assert!(worst_error(&report) <= 1e-9);
@@ -129,7 +129,7 @@ fn a_link_that_keeps_stalling_stops_the_identification() {
     let mut plant = Stalling::new(stalls);
     let cfg = SysidConfig {
         transient_periods: 0,
-        ..config(0.005)
+        ..config(0.02)
     };
     let err = sysid::identify(&mut plant, &cfg, &mut |_| {}).unwrap_err();
     assert!(
