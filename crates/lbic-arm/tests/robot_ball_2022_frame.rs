@@ -12,10 +12,9 @@ use std::path::PathBuf;
 use lbic_arm::ArmGeometry;
 
 fn data_dir() -> PathBuf {
-    PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/robot_ball_2022"
-    ))
+    lbic_core::data::shared_data_dir()
+        .unwrap_or_default()
+        .join("robot_ball_2022")
 }
 
 /// Per run: (ball position, joint angles q0..q2) at the ball's smallest y, if the ball

@@ -12,7 +12,7 @@ use lbic_ball::segment::fit_arc;
 use lbic_ball::{FlightParams, load_dir};
 
 fn main() {
-    let dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"));
+    let dir = lbic_core::data::shared_data_dir().unwrap_or_default();
     let Ok((trajs, _)) = load_dir(&dir, None) else {
         println!("skipped: real data not found");
         return;

@@ -5,17 +5,14 @@
 //!
 //! `cargo run --release -p lbic-ball --example rate_check`
 
-use std::path::PathBuf;
-
 use lbic_ball::data::group_by_set;
 use lbic_ball::segment::{SegmentParams, find_bounce, fit_arc};
 use lbic_ball::{FlightParams, load_dir};
 
 fn main() {
-    let dir = PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/launcher_2019"
-    ));
+    let dir = lbic_core::data::shared_data_dir()
+        .unwrap_or_default()
+        .join("launcher_2019");
     let Ok((trajs, _)) = load_dir(&dir, None) else {
         println!("skipped: real data not found");
         return;

@@ -47,9 +47,8 @@ fn main() {
     let dir = std::env::args()
         .nth(1)
         .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"))
-        });
+        .or_else(lbic_core::data::shared_data_dir)
+        .unwrap_or_default();
     let Ok((trajs, skipped)) = load_dir(&dir, None) else {
         println!("skipped: real data not found");
         return;

@@ -9,6 +9,9 @@
 //! - [`model`]: the filter's spin-free model on `x = (p, v)` with the bounce and the
 //!   saltation Jacobian;
 //! - [`ekf`]: the EKF (180 Hz), with gating, track restarts and rejection reasons;
+//! - [`apex`]: the apex after the bounce, the interception point: its definition and
+//!   the one way to find it from a state and a flight model, from sampled states, or from
+//!   measured positions;
 //! - [`predict`]: the apex after the first bounce with cubature uncertainty (60 Hz);
 //! - [`data`], [`segment`], [`impact_fit`], [`offline`]: recorded data, bounce
 //!   segmentation with arc fits, the least-squares Gamma, and predictions on files.
@@ -21,6 +24,7 @@
 //!   (`apex_m`, `t_apex_s` on the file's clock);
 //! - "one 60 Hz prediction" = [`predict_apex`] (see `examples/bench_predict.rs`).
 
+pub mod apex;
 pub mod contact;
 pub mod data;
 pub mod ekf;

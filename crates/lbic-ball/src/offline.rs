@@ -7,7 +7,7 @@
 //! crossing at the bounce, [`crate::segment::find_bounce`]), and the default
 //! impact model is FACTS' Gamma rotated to the flight heading seen by the filter.
 
-use nalgebra::{Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix6, Vector6};
 use serde::{Deserialize, Serialize};
 
 use crate::data::Trajectory;
@@ -16,7 +16,10 @@ use crate::error::BallError;
 use crate::model::BallModel;
 use crate::params::{ImpactModel, TableGeometry};
 use crate::predict::{ApexPrediction, PredictParams, predict_apex as predict_from_state};
-use crate::segment::{SegmentParams, find_bounce, fit_arc};
+use crate::segment::{SegmentParams, find_bounce};
+
+/// The apex a recorded trajectory shows (moved to [`crate::apex`], the apex's one home).
+pub use crate::apex::observed_apex;
 
 /// Options of [`predict_apex`].
 ///
@@ -251,35 +254,6 @@ pub fn filter_state(
         });
     }
     Ok((st, model, zc))
-}
-
-/// The apex after the first bounce that the data itself shows: an arc fitted to
-/// the samples after the bounce (up to 0.1 s past the highest sample, within the
-/// first flight), evaluated where its vz = 0. `None` when the data does not show
-/// it (fewer than 3 samples after the highest one, or it is at the flight's end).
-pub fn observed_apex(tr: &Trajectory, sp: &SegmentParams) -> Option<(f64, Vector3<f64>, f64)> {
-    let b = find_bounce(&tr.t_s, &tr.p_m, sp)?;
-    let (s, e) = (b.first_after, b.flight_end);
-    let imax = (s..e).max_by(|&i, &j| tr.p_m[i][2].total_cmp(&tr.p_m[j][2]))?;
-    if imax + 3 > e - 1 || imax <= s + 1 {
-        return None;
-    }
-    let tmax = tr.t_s[imax];
-    let e2 = (imax..e)
-        .rev()
-        .find(|&j| tr.t_s[j] <= tmax + 0.1)
-        .unwrap_or(e - 1);
-    let s2 = (s..=imax).find(|&j| tr.t_s[j] >= tmax - 0.15).unwrap_or(s);
-    let arc = fit_arc(&tr.t_s[s2..=e2], &tr.p_m[s2..=e2], &sp.flight)?;
-    let vz = |t: f64| arc.state_at(t)[5];
-    let (lo, hi) = (tr.t_s[s2], tr.t_s[e2]);
-    let (a, c) = (vz(lo), vz(hi));
-    if !(a > 0.0 && c < 0.0) {
-        return None;
-    }
-    let t = crate::flight::locate_root(vz, lo, hi, a, c, 1e-7);
-    let x = arc.state_at(t);
-    Some((t, Vector3::new(x[0], x[1], x[2]), b.t_s))
 }
 
 /// Predicts from an explicit state (for callers with their own filter):

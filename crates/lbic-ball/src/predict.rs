@@ -15,8 +15,9 @@
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
+use crate::apex::{NoApex, apex_of_flight};
 use crate::error::ParamError;
-use crate::flight::{locate_root, rk4_step};
+use crate::flight::{BallState, locate_root, rk4_step};
 use crate::model::{BallModel, from_state, to_state};
 
 /// Prediction settings.
@@ -110,7 +111,8 @@ pub enum PredictError {
 type Rollout = (f64, Vector6<f64>, Option<(f64, Vector3<f64>)>);
 
 /// Rolls `x` at `t_s` forward; `bounced` says the ball is already after the bounce.
-/// Returns the first apex after a bounce.
+/// Returns the first apex after a bounce: the model's flight up to the bounce on its
+/// table (Gamma), then [`crate::apex::apex_of_flight`] with the steps left.
 pub fn rollout_to_apex(
     model: &BallModel,
     x: &Vector6<f64>,
@@ -131,71 +133,60 @@ pub fn rollout_to_apex(
     let gamma = model.impact.gamma_matrix();
     let mut cur = to_state(x);
     let mut t = t_s;
-    let mut bounce: Option<(f64, Vector3<f64>)> = None;
-    let mut after = bounced;
     let n = (pp.horizon_s / pp.dt_s).ceil() as usize;
-    for _ in 0..n {
-        let mut next = rk4_step(&cur, pp.dt_s, &fl);
-        if !after {
-            let (g0, g1) = (cur.p.z - zc, next.p.z - zc);
-            let crossing = g0 > -1e-9 && g1 < 0.0;
-            let penetrated = g0 <= -1e-9 && g0 > -model.max_penetration_m && cur.v.z < 0.0;
-            if crossing || penetrated {
-                let tau = if crossing {
-                    locate_root(
-                        |u| rk4_step(&cur, u, &fl).p.z - zc,
-                        0.0,
-                        pp.dt_s,
-                        g0.max(f64::MIN_POSITIVE),
-                        g1,
-                        1e-10,
-                    )
-                } else {
-                    0.0
-                };
-                let mut before = rk4_step(&cur, tau, &fl);
-                if model.table.over_table(before.p.x, before.p.y) && before.v.z < 0.0 {
-                    bounce = Some((t + tau, before.p));
-                    after = true;
-                    before.v = gamma * before.v;
-                    next = rk4_step(&before, pp.dt_s - tau, &fl);
-                    // The apex cannot lie inside the bounce step (vz jumps up).
-                    cur = next;
-                    t += pp.dt_s;
-                    continue;
-                }
+    let after_bounce =
+        |start: &BallState, t: f64, steps: usize, bounce: Option<(f64, Vector3<f64>)>| {
+            match apex_of_flight(&fl, start, t, pp.dt_s, steps) {
+                Ok((t_apex, apex)) => Ok((t_apex, from_state(&apex), bounce)),
+                Err(NoApex::NonFinite) => Err(PredictError::NonFiniteState),
+                Err(NoApex::NotWithinSteps) => Err(PredictError::NoApex {
+                    horizon_s: pp.horizon_s,
+                }),
             }
-        }
-        if after && cur.v.z > 0.0 && next.v.z <= 0.0 {
-            let tau = locate_root(
-                |u| rk4_step(&cur, u, &fl).v.z,
-                0.0,
-                pp.dt_s,
-                cur.v.z,
-                next.v.z,
-                1e-9,
-            );
-            let apex = from_state(&rk4_step(&cur, tau, &fl));
-            return Ok((t + tau, apex, bounce));
+        };
+    if bounced {
+        return after_bounce(&cur, t, n, None);
+    }
+    for i in 0..n {
+        let next = rk4_step(&cur, pp.dt_s, &fl);
+        let (g0, g1) = (cur.p.z - zc, next.p.z - zc);
+        let crossing = g0 > -1e-9 && g1 < 0.0;
+        let penetrated = g0 <= -1e-9 && g0 > -model.max_penetration_m && cur.v.z < 0.0;
+        if crossing || penetrated {
+            let tau = if crossing {
+                locate_root(
+                    |u| rk4_step(&cur, u, &fl).p.z - zc,
+                    0.0,
+                    pp.dt_s,
+                    g0.max(f64::MIN_POSITIVE),
+                    g1,
+                    1e-10,
+                )
+            } else {
+                0.0
+            };
+            let mut before = rk4_step(&cur, tau, &fl);
+            if model.table.over_table(before.p.x, before.p.y) && before.v.z < 0.0 {
+                let bounce = Some((t + tau, before.p));
+                before.v = gamma * before.v;
+                // The apex cannot lie inside the bounce step (vz jumps up): the search
+                // starts at the step's end.
+                let after = rk4_step(&before, pp.dt_s - tau, &fl);
+                return after_bounce(&after, t + pp.dt_s, n - i - 1, bounce);
+            }
         }
         cur = next;
         t += pp.dt_s;
         if !cur.is_finite() {
             return Err(PredictError::NonFiniteState);
         }
-        if !after && cur.p.z < zc - 0.5 {
+        if cur.p.z < zc - 0.5 {
             break;
         }
     }
-    if after {
-        Err(PredictError::NoApex {
-            horizon_s: pp.horizon_s,
-        })
-    } else {
-        Err(PredictError::NoBounce {
-            horizon_s: pp.horizon_s,
-        })
-    }
+    Err(PredictError::NoBounce {
+        horizon_s: pp.horizon_s,
+    })
 }
 
 /// Predicts the apex after the first bounce from the estimate `x` (covariance `p`)

@@ -429,10 +429,13 @@ pub fn rollout(
             qi += 1;
         }
         if out.bounce.is_some() && out.apex.is_none() && v.z > 0.0 && vn.z <= 0.0 {
-            let (p0, v0) = (p, v);
-            let h = step_end - t;
-            let tau = locate_root(|u| rk4(&p0, &v0, &a, kd, g, u).1.z, 0.0, h, v.z, vn.z, 1e-9);
-            out.apex = Some((t + tau, arr(rk4(&p0, &v0, &a, kd, g, tau).0)));
+            let flight = crate::apex::MagnusFlight {
+                a,
+                kd_per_m: kd,
+                g_mps2: g,
+            };
+            let (tau, (pa, _)) = crate::apex::apex_in_step(&flight, &(p, v), step_end - t, vn.z);
+            out.apex = Some((t + tau, arr(pa)));
         }
         p = pn;
         v = vn;

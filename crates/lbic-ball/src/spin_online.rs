@@ -28,10 +28,10 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::apex::MagnusFlight;
 use crate::error::ParamError;
-use crate::flight::locate_root;
 use crate::spin::{
-    SpinArc, SpinFitOptions, SpinModel, SpinState, fit_spin_arc, refit_spin_arc, rk4, rollout,
+    SpinArc, SpinFitOptions, SpinModel, SpinState, fit_spin_arc, refit_spin_arc, rollout,
 };
 
 /// Capacity of the sample ring (0.7 s at 180 Hz).
@@ -512,42 +512,28 @@ fn velocity_at_apex(
 }
 
 /// The apex of a flight without bounce (`v_z` = 0 going down) from `state`: time s,
-/// position m, velocity m/s.
+/// position m, velocity m/s (its `v_z` reported as 0); [`crate::apex::apex_of_flight`]
+/// with the spin model's flight, at most 100 000 steps.
 fn apex_of_flight(
     model: &SpinModel,
     state: &SpinState,
     dt_s: f64,
     horizon_s: f64,
 ) -> Result<(f64, [f64; 3], [f64; 3]), OnlineError> {
-    let a = Vector3::new(state.w[0], state.w[1], state.w[2]) * model.km;
-    let (kd, g) = (model.kd_per_m, model.g_mps2);
-    let mut p = Vector3::new(state.p[0], state.p[1], state.p[2]);
-    let mut v = Vector3::new(state.v[0], state.v[1], state.v[2]);
+    let flight = MagnusFlight {
+        a: Vector3::new(state.w[0], state.w[1], state.w[2]) * model.km,
+        kd_per_m: model.kd_per_m,
+        g_mps2: model.g_mps2,
+    };
+    let p = Vector3::new(state.p[0], state.p[1], state.p[2]);
+    let v = Vector3::new(state.v[0], state.v[1], state.v[2]);
     if v.z <= 0.0 {
         return Err(OnlineError::PastApex);
     }
-    let mut t = state.t_s;
     let n = ((horizon_s / dt_s).ceil() as usize).min(100_000);
-    for _ in 0..n {
-        let (pn, vn) = rk4(&p, &v, &a, kd, g, dt_s);
-        if vn.z <= 0.0 {
-            let (p0, v0) = (p, v);
-            let tau = locate_root(
-                |u| rk4(&p0, &v0, &a, kd, g, u).1.z,
-                0.0,
-                dt_s,
-                v.z,
-                vn.z,
-                1e-9,
-            );
-            let (pa, va) = rk4(&p0, &v0, &a, kd, g, tau);
-            return Ok((t + tau, [pa.x, pa.y, pa.z], [va.x, va.y, 0.0]));
-        }
-        p = pn;
-        v = vn;
-        t += dt_s;
-    }
-    Err(OnlineError::NoApex)
+    let (t, (pa, va)) = crate::apex::apex_of_flight(&flight, &(p, v), state.t_s, dt_s, n)
+        .map_err(|_| OnlineError::NoApex)?;
+    Ok((t, [pa.x, pa.y, pa.z], [va.x, va.y, 0.0]))
 }
 
 #[cfg(test)]

@@ -14,8 +14,7 @@ use lbic_ball::offline::{PredictOptions, observed_apex, predict_apex};
 use lbic_ball::{Trajectory, load_dir, load_trajectory};
 
 fn data_dir() -> Option<PathBuf> {
-    let d = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"));
-    d.is_dir().then_some(d)
+    lbic_core::data::shared_data_dir()
 }
 
 fn median(v: &mut [f64]) -> f64 {

@@ -12,6 +12,7 @@ use lbic_core::fsio::write_atomic;
 use lbic_policy::Policy;
 use serde::{Deserialize, Serialize};
 
+use crate::labels::references::LabelSplit;
 use crate::labels::store::{DataRef, DataSet, load_data};
 use crate::plant::PlantKind;
 use crate::progress::Progress;
@@ -37,8 +38,8 @@ pub struct EvaluateOptions {
 pub struct RefErrors {
     /// Reference index.
     pub index: usize,
-    /// `train` or `validation`.
-    pub split: String,
+    /// The split (`train` or `validation` in the files).
+    pub split: LabelSplit,
     /// Samples.
     pub q: usize,
     /// u* replayed open loop.
@@ -189,7 +190,7 @@ pub fn run_evaluate(opts: &EvaluateOptions, progress: &dyn Progress) -> Result<E
         .with_context(|| format!("LBIC run of reference {}", r.index))?;
         rows.push(RefErrors {
             index: r.index,
-            split: r.split.clone(),
+            split: r.split,
             q: r.y_des.len(),
             ilc_m: ee_error(&data, r, &ilc),
             ff_m: ee_error(&data, r, &ff),
@@ -200,22 +201,27 @@ pub fn run_evaluate(opts: &EvaluateOptions, progress: &dyn Progress) -> Result<E
         progress.advance("evaluate", i as u64 + 1, "");
     }
     progress.end("evaluate");
-    let split_mean = |split: &str, f: &dyn Fn(&RefErrors) -> f64| {
+    let split_mean = |split: LabelSplit, f: &dyn Fn(&RefErrors) -> f64| {
         mean(rows.iter().filter(|e| e.split == split).map(f))
     };
     let metrics = EvaluateMetrics {
-        ff_train_m: split_mean("train", &|e| e.ff_m),
-        ff_validation_m: split_mean("validation", &|e| e.ff_m),
-        ilc_train_m: split_mean("train", &|e| e.ilc_m),
-        ilc_validation_m: split_mean("validation", &|e| e.ilc_m),
-        lbic_train_m: split_mean("train", &|e| e.lbic_m),
-        lbic_validation_m: split_mean("validation", &|e| e.lbic_m),
-        ilc_recorded_train_m: split_mean("train", &|e| e.ilc_recorded_m.unwrap_or(f64::NAN)),
-        ilc_recorded_validation_m: split_mean("validation", &|e| {
+        ff_train_m: split_mean(LabelSplit::Train, &|e| e.ff_m),
+        ff_validation_m: split_mean(LabelSplit::Validation, &|e| e.ff_m),
+        ilc_train_m: split_mean(LabelSplit::Train, &|e| e.ilc_m),
+        ilc_validation_m: split_mean(LabelSplit::Validation, &|e| e.ilc_m),
+        lbic_train_m: split_mean(LabelSplit::Train, &|e| e.lbic_m),
+        lbic_validation_m: split_mean(LabelSplit::Validation, &|e| e.lbic_m),
+        ilc_recorded_train_m: split_mean(LabelSplit::Train, &|e| {
             e.ilc_recorded_m.unwrap_or(f64::NAN)
         }),
-        train_references: rows.iter().filter(|e| e.split == "train").count(),
-        validation_references: rows.iter().filter(|e| e.split == "validation").count(),
+        ilc_recorded_validation_m: split_mean(LabelSplit::Validation, &|e| {
+            e.ilc_recorded_m.unwrap_or(f64::NAN)
+        }),
+        train_references: rows.iter().filter(|e| e.split == LabelSplit::Train).count(),
+        validation_references: rows
+            .iter()
+            .filter(|e| e.split == LabelSplit::Validation)
+            .count(),
         synthetic_labels: data.synthetic,
         plant: format!("{kind:?}"),
         policy: PolicyInfo {

@@ -6,6 +6,12 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::de::DeserializeOwned;
 
+/// A number the file must hold, `null` allowed (serde would take a missing `Option` as
+/// `None`; with this reader a missing field is an error).
+pub fn nullable<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    <Option<f64> as serde::Deserialize>::deserialize(d)
+}
+
 /// Reads and parses a JSON file into `T`.
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
     let text =

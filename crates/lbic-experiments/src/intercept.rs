@@ -9,6 +9,7 @@
 //! in DIR/round_log.json) and a re-run with the same configuration resumes; DIR/metrics.json
 //! and DIR/config.json at the end.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -614,7 +615,7 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
         s.finish(out)?;
     }
     let metrics = summarise(&rows, ff_name, t_wall.elapsed().as_secs_f64());
-    crate::files::write_json(&out.join("metrics.json"), &metrics_json(&metrics, &cfg))?;
+    write_metrics(&out.join("metrics.json"), &metrics, &cfg)?;
     Ok(InterceptOutcome {
         metrics,
         rows,
@@ -644,41 +645,155 @@ pub fn summarise(rows: &[TrialRow], feedforward: String, wall_s: f64) -> Interce
     }
 }
 
-/// DIR/metrics.json: the summary, its headline figures at the top level, the paper's
-/// figures beside them, the definitions and the configuration.
-fn metrics_json(metrics: &InterceptMetrics, cfg: &RunConfig) -> serde_json::Value {
-    use crate::paper;
-    serde_json::json!({
-        "summary": metrics,
-        "trials": metrics.trials,
-        "intercepted": metrics.intercepted,
-        "returned": metrics.returned,
-        "playable": metrics.playable,
-        "intercepted_playable": metrics.intercepted_playable,
-        "returned_playable": metrics.returned_playable,
-        "mean_distance_m": metrics.mean_distance_m,
-        "mean_tracking_error_m": metrics.mean_tracking_error_m,
-        "paper": {
-            "intercepted": paper::INTERCEPTED,
-            "returned": paper::RETURNED,
-            "mean_distance_m": paper::ROUND_TRACKING_ERROR_M,
-            "note": "the paper's 0.07 m (Fig. 9) is the eq. (8) end-effector tracking error over an interception round: compare with mean_tracking_error_m"
-        },
-        "definitions": {
-            "intercepted": "the racket blade (0.149 x 0.188 m) touched the ball",
-            "playable": "balls whose first contact (without the racket) is the robot's half of the table; the launcher's recorded spread sends a few past the table's near edge, and those cannot be hit after a bounce",
-            "returned": "the ball's first table contact after the hit lies beyond the net (y > the net: the scene's table centre y)",
-            "mean_distance_m": "planned interception point vs the ball centre at the racket contact, over intercepted balls",
-            "mean_tracking_error_m": "eq. (8) over the round: mean end-effector distance between the final stitched reference and the arm, over planned rounds",
-            "mean_ee_to_target_m": "end effector vs planned point at the tick nearest the planned hit time",
-        },
-        "config": cfg,
-    })
+/// DIR/metrics.json of the stage (also DIR/realtime/metrics.json of the reproduction)
+/// without the configuration: the summary, its headline figures at the top level, the
+/// paper's figures beside them and the definitions. Written by [`run_intercept`] with the
+/// configuration beside it, read back by the reproduction's metrics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InterceptFile {
+    /// The summary of the run.
+    pub summary: InterceptMetrics,
+    /// Trials played.
+    pub trials: u64,
+    /// Balls the racket touched.
+    pub intercepted: u64,
+    /// Balls returned onto the opponent's half.
+    pub returned: u64,
+    /// Balls whose first contact is the robot's half.
+    pub playable: u64,
+    /// Playable balls touched.
+    pub intercepted_playable: u64,
+    /// Playable balls returned.
+    pub returned_playable: u64,
+    /// Planned point vs ball at the hit, m (`null`: no interception).
+    #[serde(deserialize_with = "crate::files::nullable")]
+    pub mean_distance_m: Option<f64>,
+    /// Mean eq. (8) tracking error over the planned rounds, m (`null`: none planned).
+    #[serde(deserialize_with = "crate::files::nullable")]
+    pub mean_tracking_error_m: Option<f64>,
+    /// The paper's figures beside them.
+    pub paper: InterceptPaper,
+    /// What each figure means.
+    pub definitions: BTreeMap<String, String>,
+}
+
+/// The paper's figures in the intercept stage's metrics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InterceptPaper {
+    /// Interceptions.
+    pub intercepted: String,
+    /// Returns.
+    pub returned: String,
+    /// Fig. 9's error, m.
+    pub mean_distance_m: f64,
+    /// How to compare.
+    pub note: String,
+}
+
+impl InterceptFile {
+    /// The file of a run with the summary `metrics`.
+    pub fn new(metrics: &InterceptMetrics) -> Self {
+        use crate::paper;
+        let definitions = [
+            (
+                "intercepted",
+                "the racket blade (0.149 x 0.188 m) touched the ball",
+            ),
+            (
+                "playable",
+                "balls whose first contact (without the racket) is the robot's half of the table; the launcher's recorded spread sends a few past the table's near edge, and those cannot be hit after a bounce",
+            ),
+            (
+                "returned",
+                "the ball's first table contact after the hit lies beyond the net (y > the net: the scene's table centre y)",
+            ),
+            (
+                "mean_distance_m",
+                "planned interception point vs the ball centre at the racket contact, over intercepted balls",
+            ),
+            (
+                "mean_tracking_error_m",
+                "eq. (8) over the round: mean end-effector distance between the final stitched reference and the arm, over planned rounds",
+            ),
+            (
+                "mean_ee_to_target_m",
+                "end effector vs planned point at the tick nearest the planned hit time",
+            ),
+        ];
+        Self {
+            summary: metrics.clone(),
+            trials: metrics.trials,
+            intercepted: metrics.intercepted,
+            returned: metrics.returned,
+            playable: metrics.playable,
+            intercepted_playable: metrics.intercepted_playable,
+            returned_playable: metrics.returned_playable,
+            mean_distance_m: metrics.mean_distance_m,
+            mean_tracking_error_m: metrics.mean_tracking_error_m,
+            paper: InterceptPaper {
+                intercepted: paper::INTERCEPTED.into(),
+                returned: paper::RETURNED.into(),
+                mean_distance_m: paper::ROUND_TRACKING_ERROR_M,
+                note: "the paper's 0.07 m (Fig. 9) is the eq. (8) end-effector tracking error over an interception round: compare with mean_tracking_error_m".into(),
+            },
+            definitions: definitions
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect(),
+        }
+    }
+}
+
+/// DIR/metrics.json as written: the [`InterceptFile`] and the run's configuration.
+#[derive(Serialize)]
+struct InterceptFileWithConfig<'a> {
+    #[serde(flatten)]
+    file: InterceptFile,
+    config: &'a RunConfig,
+}
+
+/// Writes DIR/metrics.json (keys in sorted order at every level, as a JSON object).
+fn write_metrics(path: &Path, metrics: &InterceptMetrics, cfg: &RunConfig) -> Result<()> {
+    let written = InterceptFileWithConfig {
+        file: InterceptFile::new(metrics),
+        config: cfg,
+    };
+    crate::files::write_json(path, &serde_json::to_value(&written)?)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// DIR/metrics.json holds the file struct and the configuration, and reads back into
+    /// an equal [`InterceptFile`]; `None` means are written as `null`.
+    #[test]
+    fn metrics_json_is_the_file_struct_with_the_configuration() {
+        let metrics = summarise(&[], "zero".into(), 1.5);
+        assert_eq!(metrics.mean_distance_m, None);
+        let cfg = RunConfig {
+            seed: 3,
+            feedforward: FeedforwardKind::Zero,
+            policy: None,
+            launcher: LauncherKind::Fixed,
+            plant: "Sim".into(),
+            realtime: false,
+            round: RoundConfig::default(),
+            scene: Scene::default(),
+            ball_world: BallWorldParams::default(),
+        };
+        let dir = std::env::temp_dir().join(format!("lbic-intercept-file-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("metrics.json");
+        write_metrics(&path, &metrics, &cfg).unwrap();
+        let back: InterceptFile = crate::files::read_json(&path).unwrap();
+        assert_eq!(back, InterceptFile::new(&metrics));
+        let v: serde_json::Value = crate::files::read_json(&path).unwrap();
+        assert!(v["mean_distance_m"].is_null());
+        assert_eq!(v["config"], serde_json::to_value(&cfg).unwrap());
+        assert_eq!(v["definitions"].as_object().unwrap().len(), 6);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn a_ball_is_playable_when_it_first_bounces_on_the_robots_half() {

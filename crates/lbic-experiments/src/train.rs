@@ -20,6 +20,7 @@ use lbic_policy::{
 };
 use serde::{Deserialize, Serialize};
 
+use crate::labels::references::LabelSplit;
 use crate::labels::store::{DataRef, load_data, write_synthetic};
 use crate::progress::Progress;
 
@@ -322,8 +323,8 @@ pub fn run_train(opts: &TrainOptions, progress: &dyn Progress) -> Result<TrainOu
     // One run per folder: the lock is held until the stage returns.
     let _lock = crate::files::lock_output(&opts.out, progress)?;
     let data = load_data(&opts.data)?;
-    let train_refs = labelled(&data.split("train"));
-    let val_refs = labelled(&data.split("validation"));
+    let train_refs = labelled(&data.split(LabelSplit::Train));
+    let val_refs = labelled(&data.split(LabelSplit::Validation));
     if train_refs.is_empty() || val_refs.is_empty() {
         bail!(
             "{}: need train and validation references (got {} and {})",
@@ -476,8 +477,8 @@ mod tests {
         assert_eq!(t.chosen().map(|c| c.kernel_height), Some(7));
         let set = load_data(&data).unwrap();
         assert!(set.synthetic);
-        assert_eq!(set.split("train").len(), 30);
-        assert_eq!(set.split("validation").len(), 13);
+        assert_eq!(set.split(LabelSplit::Train).len(), 30);
+        assert_eq!(set.split(LabelSplit::Validation).len(), 13);
         let p = lbic_policy::Policy::load(&out).unwrap();
         assert_eq!(p.net_config().kernel_height, 7);
         let e = crate::evaluate::run_evaluate(

@@ -75,11 +75,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|(_, a)| a)
         .cloned()
         .unwrap_or_else(|| {
-            concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../../shared/data/pamy1_interceptions.csv"
-            )
-            .to_string()
+            lbic_core::data::shared_data_file("pamy1_interceptions.csv")
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| "pamy1_interceptions.csv".into())
         });
     let mut cfg = if paper {
         PlanConfig::paper()

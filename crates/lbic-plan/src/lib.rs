@@ -10,6 +10,9 @@
 //!   joint ranges) and [`Planner::replan`] (from any time of a previous plan, exactly
 //!   continuous).
 //! * [`reference`](mod@reference): the sampled [`JointReference`] and its CSV.
+//! * [`hit`]: the hit selection, where on the predicted flight through the apex the
+//!   racket meets the ball (return window, reach bound), for the online planner and the
+//!   label sources alike.
 //! * [`ydes`]: interceptions from ball trajectories (apex after the first bounce), the
 //!   loader of the authors' `pamy1_interceptions.csv` with its frame, and the seeded
 //!   [`ReferenceSampler`].
@@ -32,6 +35,7 @@
 
 pub mod config;
 pub mod error;
+pub mod hit;
 pub mod lu;
 pub mod plan;
 pub mod reference;
@@ -43,6 +47,7 @@ pub use config::{
     PlanTuning, SwingDirection,
 };
 pub use error::{BallTrajectoryError, LoadError, PlanError};
+pub use hit::HitSelection;
 pub use plan::{CylinderPlan, HitTarget, Plan, PlanSegment, Planner, SegmentKind};
 pub use reference::{CSV_HEADER, JointReference, RefSample};
 pub use segment::{Kin1, Segment};

@@ -7,7 +7,9 @@
 //!   within `tol_m` of the bounce height; the interception point is the apex after it
 //!   (vertex of a least-squares parabola `z(t)` fitted around the highest post-bounce
 //!   sample; `x, y` from straight-line fits at the vertex time); `T1` is the apex time
-//!   minus the first sample's time (the launch).
+//!   minus the first sample's time (the launch). This is the label rule on measured
+//!   positions; the apex's definition and its other estimators (from a state and a flight
+//!   model, from sampled true states, from an arc fit) are `lbic-ball`'s `apex` module.
 //! * `pamy1_interceptions.csv`: see [`pamy1_world_from_vision`] for the frame.
 //! * [`ReferenceSampler`]: draws interceptions with replacement (optionally jittered),
 //!   plans each, returns the references; deterministic given the RNG.

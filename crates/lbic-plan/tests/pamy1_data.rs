@@ -2,7 +2,6 @@
 //! (`../shared/data/pamy1_interceptions.csv`); skipped when the data are absent.
 
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns
-use std::path::PathBuf;
 
 use lbic_arm::cylinder::cylinder_from_world;
 use lbic_plan::{
@@ -13,12 +12,10 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 
 fn data() -> Option<Vec<RecordedInterception>> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"))
-        .join("pamy1_interceptions.csv");
-    if !p.exists() {
+    let Some(p) = lbic_core::data::shared_data_file("pamy1_interceptions.csv") else {
         println!("skipped: real data not found");
         return None;
-    }
+    };
     Some(load_pamy1_interceptions(&p).unwrap())
 }
 

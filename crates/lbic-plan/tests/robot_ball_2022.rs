@@ -52,7 +52,8 @@ fn flights(path: &PathBuf) -> Vec<Vec<BallSample>> {
 
 #[test]
 fn apex_after_bounce_on_recorded_flights() {
-    let dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"))
+    let dir = lbic_core::data::shared_data_dir()
+        .unwrap_or_default()
         .join("robot_ball_2022");
     if !dir.exists() {
         println!("skipped: real data not found");

@@ -12,7 +12,7 @@
 use lbic_arm::ArmScene;
 use lbic_core::TimeNs;
 use lbic_core::time::{CONTROL_PERIOD_NS, ns_to_s, s_to_ns};
-use lbic_plan::{CylinderPlan, HitTarget, PlanConfig, PlanTuning, Planner};
+use lbic_plan::{CylinderPlan, HitSelection, HitTarget, PlanConfig, PlanTuning, Planner};
 use serde::{Deserialize, Serialize};
 
 use crate::aim::ReturnAim;
@@ -475,76 +475,25 @@ impl PlanningComponent {
         }
     }
 
-    /// The interception point and time for a prediction: the apex when it lies inside the
-    /// return window `q0_window_rad` and within `max_hit_distance_m` of the shoulder, else
-    /// the nearest point in time of the flight through it that does, within
-    /// `max_hit_shift_s`:
-    ///
-    /// `p(d) = apex + v_apex d - (0, 0, g d^2 / 2)`, `q0(d) = atan2(p_y - s_y, p_x - s_x)`,
-    /// `r(d) = |p(d) - s|` (s: the shoulder). The smallest `|d|` on a 1 ms grid over
-    /// `[-max, max]` with `q0(d)` in the window and `r(d) <= max_hit_distance_m` is found,
-    /// then the edge of that feasible set refined by bisection (so the hit lies exactly on
-    /// the window's edge or at the distance bound). When no `d` is feasible, the `d` of the
-    /// grid with the least violation `r(d) e_q(d) + max(0, r(d) - r_max)` (`e_q`: q0's
-    /// distance from the window, rad; the smaller `|d|` on ties) is taken, and a point
-    /// still beyond `r_max` is pulled towards the shoulder onto it: the blade centre then
-    /// meets the ball up to `r - r_max` along the forearm, inside the blade's 0.094 m
-    /// half-height. Drag is neglected: `kd v^2 = 0.1062 x 1.5^2 = 0.24 m/s^2` at the apex
-    /// speed moves the ball by `0.24 x 0.1^2 / 2 = 1.2 mm` over 0.1 s.
-    /// Returns (point, world m; time, ns).
+    /// The hit selection of this planner: its return window, reach bound and largest
+    /// shift, the scene's shoulder and gravity ([`lbic_plan::hit`]).
+    pub fn hit_selection(&self) -> HitSelection {
+        HitSelection {
+            q0_window_rad: self.params.q0_window_rad,
+            max_hit_shift_s: self.params.max_hit_shift_s,
+            max_hit_distance_m: self.params.max_hit_distance_m,
+            shoulder_m: self.scene.arm.geometry.shoulder_in_world_m,
+            g_mps2: self.scene.flight.g_mps2,
+        }
+    }
+
+    /// The interception point and time for a prediction: [`HitSelection::hit`] on its
+    /// apex (the apex when it lies inside the return window `q0_window_rad` and within
+    /// `max_hit_distance_m` of the shoulder, else the nearest point in time of the flight
+    /// through it that does, within `max_hit_shift_s`). Returns (point, world m; time, ns).
     pub fn hit_on_flight(&self, pred: &PredictionMsg) -> ([f64; 3], TimeNs) {
-        const GRID_S: f64 = 1e-3;
-        let g = self.scene.flight.g_mps2;
-        let (a, v) = (pred.apex_m, pred.apex_v_mps);
-        let s = self.scene.arm.geometry.shoulder_in_world_m;
-        let at = |d: f64| [a[0] + v[0] * d, a[1] + v[1] * d, a[2] - 0.5 * g * d * d];
-        let [lo, hi] = self.params.q0_window_rad;
-        let r_max = self.params.max_hit_distance_m;
-        // Violation of the window (as an arc at the hit's distance) and of the reach, m.
-        let violation = |d: f64| {
-            let p = at(d);
-            let q = (p[1] - s[1]).atan2(p[0] - s[0]);
-            let r = dist(&p, &s);
-            r * (lo - q).max(q - hi).max(0.0) + (r - r_max).max(0.0)
-        };
-        let feasible = |d: f64| violation(d) <= 0.0;
-        let max = self.params.max_hit_shift_s;
-        let steps = (max / GRID_S).floor() as usize;
-        let (mut best_d, mut best_v) = (0.0, violation(0.0));
-        if best_v > 0.0 {
-            'scan: for k in 1..=steps {
-                for sign in [1.0, -1.0] {
-                    let d1 = sign * k as f64 * GRID_S;
-                    let v1 = violation(d1);
-                    if v1 < best_v {
-                        (best_d, best_v) = (d1, v1);
-                    }
-                    if v1 > 0.0 {
-                        continue;
-                    }
-                    // The edge between the infeasible grid point before and d1.
-                    let (mut x0, mut x1) = (d1 - sign * GRID_S, d1);
-                    for _ in 0..40 {
-                        let m = 0.5 * (x0 + x1);
-                        if feasible(m) {
-                            x1 = m;
-                        } else {
-                            x0 = m;
-                        }
-                    }
-                    best_d = x1;
-                    break 'scan;
-                }
-            }
-        }
-        let mut p = at(best_d);
-        let r = dist(&p, &s);
-        if r > r_max {
-            for (pk, sk) in p.iter_mut().zip(s) {
-                *pk = sk + (*pk - sk) * r_max / r;
-            }
-        }
-        (p, pred.t_apex_ns + s_to_ns(best_d))
+        let (p, shift_s) = self.hit_selection().hit(&pred.apex_m, &pred.apex_v_mps);
+        (p, pred.t_apex_ns + s_to_ns(shift_s))
     }
 
     /// Extra DoF3 roll (over the controller's held roll) for the hit at `point` and

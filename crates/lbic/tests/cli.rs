@@ -19,13 +19,11 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 fn data_dir() -> Option<PathBuf> {
-    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if d.is_dir() {
-        Some(d)
-    } else {
+    let d = lbic_core::data::shared_data_dir();
+    if d.is_none() {
         eprintln!("skipped: real data not found");
-        None
     }
+    d
 }
 
 fn json(path: &Path) -> serde_json::Value {

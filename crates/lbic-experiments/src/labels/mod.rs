@@ -25,7 +25,7 @@ use lbic_plan::{PlanConfig, PlanTuning, SamplerConfig};
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
 
-use references::LabelReference;
+use references::{LabelReference, LabelSplit};
 use store::{HistoryRow, ReferenceSummary, Series};
 
 /// Most references a data set may hold (the paper's has 43; each is 30 trials of robot time).
@@ -275,7 +275,7 @@ pub fn run_reference_from(
         .collect();
     let mut summary = ReferenceSummary {
         index: r.index,
-        split: r.split.as_str().into(),
+        split: r.split,
         interception_m: r.interception.point_world_m,
         t_hit_s: r.interception.t_hit_s,
         pool_index: r.pool_index,
@@ -470,11 +470,11 @@ pub fn aggregate(summaries: &[ReferenceSummary], iterations: usize) -> Metrics {
         .iter()
         .position(|&e| e <= 1.1 * fin)
         .map_or(iterations, |k| k + 1);
-    let split_mean = |name: &str| {
+    let split_mean = |split: LabelSplit| {
         mean(
             summaries
                 .iter()
-                .filter(|s| s.split == name)
+                .filter(|s| s.split == split)
                 .map(|s| s.ee_error_final_m),
         )
     };
@@ -496,8 +496,8 @@ pub fn aggregate(summaries: &[ReferenceSummary], iterations: usize) -> Metrics {
             .iter()
             .map(|s| s.ee_error_final_m)
             .fold(0.0, f64::max),
-        ilc_error_final_train_m: split_mean("train"),
-        ilc_error_final_validation_m: split_mean("validation"),
+        ilc_error_final_train_m: split_mean(LabelSplit::Train),
+        ilc_error_final_validation_m: split_mean(LabelSplit::Validation),
         references: summaries.len(),
         iterations,
         robot_time_s: summaries.iter().map(|s| s.robot_time_s).sum(),

@@ -26,17 +26,17 @@ use lbic_plan::{
     Interception, InterceptionSet, PlanConfig, PlanTuning, Planner, ReferenceSampler,
     SamplerConfig, Split, load_pamy1_interceptions,
 };
-use lbic_runtime::messages::PredictionMsg;
 use lbic_runtime::{PlanningComponent, PlanningParams};
 use lbic_sim::ballworld::{BallWorldParams, simulate_truth};
 use rand::RngExt;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{LabelConfig, ReferenceSource};
 use crate::scene::Scene;
 
-/// Which split a reference belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+/// Which split a reference belongs to: written `"train"` / `"validation"` in every file
+/// (summaries, manifest, CSV), read back as this type (anything else is refused).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum LabelSplit {
     /// Training set of the CNN.
@@ -46,12 +46,31 @@ pub enum LabelSplit {
 }
 
 impl LabelSplit {
+    /// Both splits, training first.
+    pub const ALL: [LabelSplit; 2] = [LabelSplit::Train, LabelSplit::Validation];
+
     /// `"train"` or `"validation"`.
     pub fn as_str(self) -> &'static str {
         match self {
             LabelSplit::Train => "train",
             LabelSplit::Validation => "validation",
         }
+    }
+}
+
+impl std::fmt::Display for LabelSplit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for LabelSplit {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        LabelSplit::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| format!("unknown split `{s}` (train or validation)"))
     }
 }
 
@@ -231,7 +250,8 @@ const LAUNCHER_TRIES_PER_REFERENCE: usize = 20;
 
 /// The interception the online planner would choose for one simulated launcher ball:
 /// the true apex after the first table bounce, moved along the flight into the return
-/// window by [`PlanningComponent::hit_on_flight`]. `None` when the ball's first contact
+/// window by the online planner's hit selection ([`PlanningComponent::hit_selection`],
+/// [`lbic_plan::HitSelection::hit`]). `None` when the ball's first contact
 /// is not the robot's half of the table or it has no apex after the bounce. Returns (point, world m; time
 /// from the launch, s).
 pub fn launcher_interception(
@@ -251,14 +271,11 @@ pub fn launcher_interception(
     let Some((t_apex_s, apex)) = truth.apex_after_first_bounce() else {
         return Ok(None);
     };
-    let pred = PredictionMsg {
-        valid: true,
-        apex_m: [apex.p.x, apex.p.y, apex.p.z],
-        t_apex_ns: s_to_ns(t_apex_s),
-        apex_v_mps: [apex.v.x, apex.v.y, 0.0],
-        ..PredictionMsg::default()
-    };
-    let (point, t_hit_ns) = planning.hit_on_flight(&pred);
+    let (point, shift_s) = planning
+        .hit_selection()
+        .hit(&[apex.p.x, apex.p.y, apex.p.z], &[apex.v.x, apex.v.y, 0.0]);
+    // On the loop's nanosecond clock, as the online planner times its hit.
+    let t_hit_ns = s_to_ns(t_apex_s) + s_to_ns(shift_s);
     Ok(Some((point, ns_to_s(t_hit_ns))))
 }
 

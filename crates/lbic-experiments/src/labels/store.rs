@@ -13,6 +13,8 @@ use lbic_control::IlcOutcome;
 use lbic_core::fsio::write_atomic;
 use serde::{Deserialize, Serialize};
 
+use super::references::LabelSplit;
+
 /// Sub-folder of the per-reference files.
 pub const REFS_DIR: &str = "refs";
 
@@ -31,8 +33,8 @@ max_q0_rad,max_q1_rad,max_q2_rad,clipped_samples,max_abs_q3_rad";
 pub struct ReferenceSummary {
     /// Index in the data set.
     pub index: usize,
-    /// `"train"` or `"validation"`.
-    pub split: String,
+    /// The split (`"train"` or `"validation"` in the file).
+    pub split: LabelSplit,
     /// Interception point, world frame, m.
     pub interception_m: [f64; 3],
     /// Time from launch to interception, s.
@@ -337,8 +339,8 @@ pub fn fnv1a_hex(text: &str) -> String {
 pub struct DataRef {
     /// Index in the data set.
     pub index: usize,
-    /// `train` or `validation`.
-    pub split: String,
+    /// The split.
+    pub split: LabelSplit,
     /// Sample times, s (`y_des[k]` is wanted at `t_s[k]`).
     pub t_s: Vec<f64>,
     /// Reference, deviation from rest, rad (DoF0-2).
@@ -368,8 +370,8 @@ pub struct DataSet {
 
 impl DataSet {
     /// References of one split.
-    pub fn split(&self, name: &str) -> Vec<&DataRef> {
-        self.refs.iter().filter(|r| r.split == name).collect()
+    pub fn split(&self, split: LabelSplit) -> Vec<&DataRef> {
+        self.refs.iter().filter(|r| r.split == split).collect()
     }
 }
 
@@ -416,11 +418,13 @@ pub fn load_data(dir: &Path) -> Result<DataSet> {
             .and_then(|v| v.as_u64())
             .with_context(|| format!("{}: a reference without `index`", mpath.display()))?
             as usize;
-        let split = e
-            .get("split")
-            .and_then(|v| v.as_str())
-            .unwrap_or("train")
-            .to_string();
+        // A reference without a split is a training reference (older manifests).
+        let split = match e.get("split").and_then(|v| v.as_str()) {
+            None => LabelSplit::Train,
+            Some(s) => s
+                .parse::<LabelSplit>()
+                .map_err(|why| anyhow::anyhow!("{}: reference {index}: {why}", mpath.display()))?,
+        };
         let series = match e.get("series").and_then(|v| v.as_str()) {
             Some(f) if !f.trim().is_empty() => dir.join(f),
             _ => bail!(
@@ -636,4 +640,53 @@ pub fn write_synthetic(dir: &Path, seed: u64) -> Result<()> {
     });
     crate::files::write_json(&dir.join("manifest.json"), &manifest)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The split is read back as the type it was written from; a manifest entry without
+    /// one is a training reference, and an unknown name is refused naming the manifest.
+    #[test]
+    fn splits_read_back_typed_and_unknown_names_are_refused() {
+        let dir = std::env::temp_dir().join(format!("lbic-store-split-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        write_synthetic(&dir, 3).unwrap();
+        let set = load_data(&dir).unwrap();
+        let counts = LabelSplit::ALL.map(|s| set.split(s).len());
+        assert_eq!(counts, [30, 13]);
+        assert_eq!(counts.iter().sum::<usize>(), set.refs.len());
+        let mpath = dir.join("manifest.json");
+        let manifest: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&mpath).unwrap()).unwrap();
+        let first_validation = set.split(LabelSplit::Validation)[0].index as u64;
+        // The manifest with the first validation reference's split replaced by `split`.
+        let write_with = |split: Option<&str>| {
+            let mut m = manifest.clone();
+            for r in m["references"].as_array_mut().unwrap() {
+                if r["index"].as_u64() == Some(first_validation) {
+                    match split {
+                        Some(s) => r["split"] = serde_json::json!(s),
+                        None => {
+                            r.as_object_mut().unwrap().remove("split");
+                        }
+                    }
+                }
+            }
+            std::fs::write(&mpath, serde_json::to_string(&m).unwrap()).unwrap();
+        };
+        write_with(None);
+        let set = load_data(&dir).unwrap();
+        assert_eq!(LabelSplit::ALL.map(|s| set.split(s).len()), [31, 12]);
+        write_with(Some("valid"));
+        let msg = format!("{:#}", load_data(&dir).unwrap_err());
+        assert!(
+            msg.contains("manifest.json")
+                && msg.contains(&format!("reference {first_validation}"))
+                && msg.contains("unknown split `valid`"),
+            "{msg}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

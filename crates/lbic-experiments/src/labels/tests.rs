@@ -143,14 +143,11 @@ fn resume_after_a_killed_run_gives_the_same_data_set() {
 
 #[test]
 fn recorded_interceptions_give_the_authors_split() {
-    let path = Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/pamy1_interceptions.csv"
-    ));
-    if !path.exists() {
+    let Some(path) = lbic_core::data::shared_data_file("pamy1_interceptions.csv") else {
         eprintln!("skipped: real data not found");
         return;
-    }
+    };
+    let path = path.as_path();
     let cfg = LabelConfig::default();
     let (refs, origin) = sample_references(
         &cfg.plan_config(),

@@ -1,6 +1,6 @@
 //! DIR/metrics.json of the reproduction as types: one section per stage, each read from
 //! the stage's own file with the struct its writer uses where that struct can be read back
-//! ([`SysidSummary`], [`Selection`], [`InterceptMetrics`], ...), else with a reader of the
+//! ([`SysidSummary`], [`Selection`], [`InterceptMetrics`](crate::intercept::InterceptMetrics), ...), else with a reader of the
 //! fields the report shows. A stage file without a field the report needs is refused with
 //! the file and the field named (serde's message: "missing field `x`").
 //!
@@ -12,23 +12,19 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Result;
-use serde::{Deserialize, Deserializer, Serialize};
+use serde::{Deserialize, Serialize};
 
 use super::{ReproduceSettings, StageLog};
 use crate::baseline::Fig10;
 use crate::evaluate::PolicyInfo;
 use crate::files::read_json;
-use crate::intercept::InterceptMetrics;
 use crate::paper;
 use crate::sysid::{SysidSummary, load_sysid_summary};
 use crate::train::Selection;
 use lbic_runtime::TaskTiming;
 
-/// A number the file must hold, `null` allowed (serde would take a missing `Option` as
-/// `None`; with this reader a missing field is an error).
-pub fn nullable<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
-    Option::<f64>::deserialize(d)
-}
+pub use crate::files::nullable;
+pub use crate::intercept::{InterceptFile, InterceptPaper};
 
 /// DIR/metrics.json.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -172,48 +168,6 @@ pub struct EvaluateSummary {
     pub metric: String,
 }
 
-/// DIR/intercept/metrics.json (and DIR/realtime/metrics.json) without the configuration.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct InterceptFile {
-    /// The summary of the run.
-    pub summary: InterceptMetrics,
-    /// Trials played.
-    pub trials: u64,
-    /// Balls the racket touched.
-    pub intercepted: u64,
-    /// Balls returned onto the opponent's half.
-    pub returned: u64,
-    /// Balls whose first contact is the robot's half.
-    pub playable: u64,
-    /// Playable balls touched.
-    pub intercepted_playable: u64,
-    /// Playable balls returned.
-    pub returned_playable: u64,
-    /// Planned point vs ball at the hit, m (`null`: no interception).
-    #[serde(deserialize_with = "nullable")]
-    pub mean_distance_m: Option<f64>,
-    /// Mean eq. (8) tracking error over the planned rounds, m (`null`: none planned).
-    #[serde(deserialize_with = "nullable")]
-    pub mean_tracking_error_m: Option<f64>,
-    /// The paper's figures beside them.
-    pub paper: InterceptPaper,
-    /// What each figure means.
-    pub definitions: BTreeMap<String, String>,
-}
-
-/// The paper's figures in the intercept stage's metrics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct InterceptPaper {
-    /// Interceptions.
-    pub intercepted: String,
-    /// Returns.
-    pub returned: String,
-    /// Fig. 9's error, m.
-    pub mean_distance_m: f64,
-    /// How to compare.
-    pub note: String,
-}
-
 /// The real-time rounds' section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RealtimeSection {
@@ -329,6 +283,7 @@ pub fn collect_metrics(
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
+    use crate::intercept::InterceptMetrics;
     use crate::sysid::Deviation;
     use crate::train::{Candidate, SelectionSummary};
     use lbic_policy::{Loss, StopReason, TrainConfig};

@@ -165,17 +165,11 @@ impl TruthTrajectory {
     }
 
     /// The apex after the first table bounce: `(t_s, state)` where vz turns
-    /// negative, interpolated linearly in vz between samples.
+    /// negative, interpolated linearly in vz between samples
+    /// ([`lbic_ball::apex::apex_time_of_samples`]), the state re-integrated there.
     pub fn apex_after_first_bounce(&self) -> Option<(f64, BallState)> {
         let tb = self.first_bounce()?.t_s;
-        let w = self
-            .samples
-            .windows(2)
-            .find(|w| w[0].0 >= tb && w[0].1.v.z > 0.0 && w[1].1.v.z <= 0.0)?;
-        let (t0, s0) = w[0];
-        let (t1, s1) = w[1];
-        let f = s0.v.z / (s0.v.z - s1.v.z);
-        let t = t0 + f * (t1 - t0);
+        let t = lbic_ball::apex::apex_time_of_samples(&self.samples, tb, |s| s.v.z)?;
         self.state_at(t).map(|s| (t, s))
     }
 }

@@ -9,6 +9,7 @@ use clap::Args;
 use lbic_control::tracking::TrackingRun;
 use lbic_experiments::PlantKind;
 use lbic_experiments::evaluate::{EvaluateOptions, EvaluateOutcome, RefErrors, run_evaluate};
+use lbic_experiments::labels::references::LabelSplit;
 use lbic_experiments::labels::store::{DataRef, DataSet};
 
 use crate::plot::{self, Panel, Series, Style};
@@ -56,7 +57,7 @@ pub fn figures(out: &Path, e: &EvaluateOutcome, fig5_index: Option<usize>) -> Re
         None => data
             .refs
             .iter()
-            .position(|r| r.split == "validation")
+            .position(|r| r.split == LabelSplit::Validation)
             .unwrap_or(0),
     };
     let (Some(r), Some((ilc, lbic))) = (data.refs.get(fig5_pos), e.runs.get(fig5_pos)) else {
@@ -113,8 +114,8 @@ fn fig4(path: &std::path::Path, rows: &[RefErrors]) -> Result<()> {
     let mut x0 = 0.0;
     let mut y_max: f64 = 0.0;
     let mut sep = None;
-    for (si, split) in ["train", "validation"].iter().enumerate() {
-        let mut sel: Vec<&RefErrors> = rows.iter().filter(|e| e.split == *split).collect();
+    for (si, split) in LabelSplit::ALL.into_iter().enumerate() {
+        let mut sel: Vec<&RefErrors> = rows.iter().filter(|e| e.split == split).collect();
         sel.sort_by(|a, b| a.ilc_m.total_cmp(&b.ilc_m));
         let xs: Vec<f64> = (0..sel.len()).map(|i| x0 + i as f64).collect();
         let label = |name: &str| {

@@ -8,6 +8,7 @@ use anyhow::Result;
 use clap::Args;
 use lbic_experiments::PlantKind;
 use lbic_experiments::ilc::{IlcOptions, IlcOutcome, NominalSpec, run_ilc};
+use lbic_experiments::labels::references::LabelSplit;
 use lbic_experiments::labels::store;
 use lbic_experiments::labels::{LabelConfig, Metrics, ReferenceSource};
 
@@ -195,9 +196,9 @@ impl IlcArgs {
 pub fn figures(out: &Path, r: &IlcOutcome) -> Result<Vec<PathBuf>> {
     error_plot(out, &r.metrics.metrics)?;
     let mut figs = Vec::new();
-    for split in ["train", "validation"] {
+    for split in LabelSplit::ALL {
         if let Some(s) = r.summaries.iter().find(|s| s.split == split) {
-            figs.push(fig3(out, s.index, split, s.iterations_run)?);
+            figs.push(fig3(out, s.index, split.as_str(), s.iterations_run)?);
         }
     }
     Ok(figs)
