@@ -285,7 +285,7 @@ pub fn generate_warm(
         if round > 0 {
             let train_done: Vec<&ReferenceSummary> = finished
                 .values()
-                .filter(|s| s.split == LabelSplit::Train.as_str())
+                .filter(|s| s.split == LabelSplit::Train)
                 .collect();
             if !train_done.is_empty() && train_done.len() != trained_on {
                 let data = train_done
