@@ -4,7 +4,7 @@
 //! periods it disturbed are dropped and run again (`SysidConfig::timing_tolerance_s`).
 
 use lbic_control::sysid::{self, SysidConfig, SysidError};
-use lbic_control::{C64, TfPlant, TfPlantConfig, presets};
+use lbic_control::{C64, ControlError, TfPlant, TfPlantConfig, presets};
 use lbic_core::{NUM_DOFS, Observation, Plant, PlantError, PlantStats};
 
 /// Set B without noise; at the listed calls of `step` the arm runs `extra` further
@@ -18,17 +18,17 @@ struct Stalling {
 }
 
 impl Stalling {
-    fn new(stall_at: Vec<usize>) -> Self {
+    fn new(stall_at: Vec<usize>) -> Result<Self, ControlError> {
         let quiet = TfPlantConfig {
             noise_std_rad: [0.0; NUM_DOFS],
             ..TfPlantConfig::default()
         };
-        Self {
-            inner: TfPlant::set_b(quiet).unwrap(),
+        Ok(Self {
+            inner: TfPlant::set_b(quiet)?,
             calls: 0,
             stall_at,
             extra: 10,
-        }
+        })
     }
 }
 
@@ -91,7 +91,7 @@ const STALLS: [usize; 2] = [25_400, 53_000 + 25_700];
 
 #[test]
 fn stalled_periods_are_dropped_and_the_frf_is_exact() {
-    let mut plant = Stalling::new(STALLS.to_vec());
+    let mut plant = Stalling::new(STALLS.to_vec()).unwrap();
     let report = sysid::identify(&mut plant, &config(0.02), &mut |_| {}).unwrap();
     assert_eq!(report.dofs[0].periods_dropped, 2);
     // Each stall costs the disturbed period and 25 settling ones.
@@ -103,7 +103,7 @@ fn stalled_periods_are_dropped_and_the_frf_is_exact() {
 #[test]
 fn without_the_check_the_stalls_corrupt_the_frf() {
     // The same places in the first kept periods, which now follow 25 transient ones directly.
-    let mut plant = Stalling::new(vec![25_400, 27_000 + 25_700]);
+    let mut plant = Stalling::new(vec![25_400, 27_000 + 25_700]).unwrap();
     let report = sysid::identify(&mut plant, &config(0.0), &mut |_| {}).unwrap();
     assert_eq!(report.dofs[0].periods_dropped, 0);
     let err = worst_error(&report);
@@ -115,7 +115,7 @@ fn without_the_check_the_stalls_corrupt_the_frf() {
 
 #[test]
 fn an_undisturbed_plant_drops_nothing() {
-    let mut plant = Stalling::new(vec![]);
+    let mut plant = Stalling::new(vec![]).unwrap();
     let report = sysid::identify(&mut plant, &config(0.02), &mut |_| {}).unwrap();
     assert_eq!(report.dofs[0].periods_dropped, 0);
     assert_eq!(report.steps, 2 * 27 * 1000);
@@ -126,7 +126,7 @@ fn an_undisturbed_plant_drops_nothing() {
 fn a_link_that_keeps_stalling_stops_the_identification() {
     // A stall in every period.
     let stalls: Vec<usize> = (0..40).map(|p| 500 + p * 1000).collect();
-    let mut plant = Stalling::new(stalls);
+    let mut plant = Stalling::new(stalls).unwrap();
     let cfg = SysidConfig {
         transient_periods: 0,
         ..config(0.02)
