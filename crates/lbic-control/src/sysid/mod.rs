@@ -202,9 +202,10 @@ pub struct SysidConfig {
     /// Periods discarded at the start of each realisation (default 2).
     pub transient_periods: usize,
     /// Largest deviation of an observation's time stamp step from the 10 ms control
-    /// period, s, before the period holding it counts as disturbed (default 0.02, two
-    /// periods: a stall that loses whole samples; 0 turns the check off; a loaded machine's
-    /// few-ms jitter of the robot's replies stays below it). A stall of the robot's link or of the caller
+    /// period, s, before the period holding it counts as disturbed (default 0: off, the
+    /// identification as before; 0.02, two periods, catches the stalls that lose whole
+    /// samples: use it on a control computer whose link rarely stalls; on a loaded virtual
+    /// machine, loopback runs met such stalls in a third of the periods and stopped). A stall of the robot's link or of the caller
     /// (`|t_k - t_{k-1} - 10 ms| > tol`) shifts the arm's time base against the
     /// excitation's: that period and the next `transient_periods` periods are dropped and
     /// the realisation runs on until it has `periods` undisturbed ones (at most
@@ -228,7 +229,7 @@ impl Default for SysidConfig {
             signals: 10,
             periods: 10,
             transient_periods: 2,
-            timing_tolerance_s: 0.02,
+            timing_tolerance_s: 0.0,
             target_rel_std: 0.0,
             min_signals: 3,
             seed: 0,
