@@ -20,6 +20,7 @@ use nalgebra::Matrix4;
 
 use super::dynamics::{ChainParams, solve_spd4};
 use super::error::SimError;
+use super::lanes::Lanes;
 
 /// Precomputed constants of the closed-form model.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -194,6 +195,12 @@ impl LagrangeChain {
     #[inline(always)]
     fn sparse(&self, q: &[f64; 4]) -> Sparse {
         let (sn, cs) = lbic_arm::fastmath::sin_cos_lanes([q[1], q[2], q[3], 0.0]);
+        self.sparse_from(sn, cs)
+    }
+
+    /// [`Self::sparse`] from `sn = [sin q1, sin q2, sin q3, _]` and the cosines `cs`.
+    #[inline(always)]
+    fn sparse_from(&self, sn: [f64; 4], cs: [f64; 4]) -> Sparse {
         let ([s1, s2, s3, _], [c1, c2, c3, _]) = (sn, cs);
         let (sp, cp) = (s1 * c2 + c1 * s2, c1 * c2 - s1 * s2);
         let (rx, ry, rz) = (self.rx, self.ry, self.rz);
@@ -257,6 +264,35 @@ impl LagrangeChain {
         extra: &[f64; 4],
     ) -> Result<[f64; 4], SimError> {
         let sp = self.sparse(q);
+        self.dynamics_from(&sp, qd, tau, extra)
+    }
+
+    /// [`Self::forward_dynamics_fast`] with the joint angles as [`Lanes`] (the simulator's
+    /// four-lane fast path): the `sin_cos` of `q1, q2, q3` as one lane operation
+    /// ([`super::lanes::sin_cos`], the same bits as `lbic_arm::fastmath::sin_cos_lanes`),
+    /// the rest the same code, so the same result bit for bit (tested).
+    #[inline(always)]
+    pub(crate) fn forward_dynamics_lanes<V: Lanes>(
+        &self,
+        q: V,
+        qd: &[f64; 4],
+        tau: &[f64; 4],
+        extra: &[f64; 4],
+    ) -> Result<[f64; 4], SimError> {
+        let (sn, cs) = super::lanes::sin_cos(q.shift_down());
+        let sp = self.sparse_from(sn.to_array(), cs.to_array());
+        self.dynamics_from(&sp, qd, tau, extra)
+    }
+
+    /// The bias torques and the structured solve of [`Self::forward_dynamics_fast`].
+    #[inline(always)]
+    fn dynamics_from(
+        &self,
+        sp: &Sparse,
+        qd: &[f64; 4],
+        tau: &[f64; 4],
+        extra: &[f64; 4],
+    ) -> Result<[f64; 4], SimError> {
         let mut h = [0.0; 4];
         let mut quad = [0.0; 3];
         for k in 0..3 {
@@ -384,6 +420,56 @@ mod tests {
                 },
             )
             .unwrap();
+    }
+
+    /// The lane path of the simulator gives the bits of `forward_dynamics_fast`, on scalar
+    /// and (where the CPU has it) AVX lanes, including angles beyond the polynomial
+    /// `sin_cos`'s range (libm).
+    #[test]
+    fn lane_forward_dynamics_is_the_fast_path_bit_for_bit() {
+        use super::super::lanes::Scalar4;
+        let fast = LagrangeChain::new(&ChainParams::default(), 9.81);
+        let bits = |r: &Result<[f64; 4], SimError>| r.as_ref().ok().map(|v| v.map(f64::to_bits));
+        lbic_core::testing::seeded_runner(3000, 29)
+            .run(
+                &(
+                    proptest::array::uniform4(-4.0f64..4.0),
+                    proptest::array::uniform4(-12.0f64..12.0),
+                    proptest::array::uniform4(-40.0f64..40.0),
+                    proptest::array::uniform4(0.0f64..0.05),
+                    0u8..8,
+                ),
+                |(mut q, qd, tau, extra, case)| {
+                    if case == 0 {
+                        q[2] += 3e5;
+                    }
+                    let a = fast.forward_dynamics_fast(&q, &qd, &tau, &extra);
+                    let b = fast.forward_dynamics_lanes(Scalar4(q), &qd, &tau, &extra);
+                    proptest::prop_assert_eq!(bits(&a), bits(&b));
+                    proptest::prop_assert_eq!(a.is_err(), b.is_err());
+                    #[cfg(target_arch = "x86_64")]
+                    if std::is_x86_feature_detected!("avx2") {
+                        // SAFETY: AVX2 is present (checked just above).
+                        let c = unsafe { avx_lanes(&fast, q, &qd, &tau, &extra) };
+                        proptest::prop_assert_eq!(bits(&a), bits(&c));
+                    }
+                    Ok(())
+                },
+            )
+            .unwrap();
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn avx_lanes(
+        fast: &LagrangeChain,
+        q: [f64; 4],
+        qd: &[f64; 4],
+        tau: &[f64; 4],
+        extra: &[f64; 4],
+    ) -> Result<[f64; 4], SimError> {
+        use super::super::lanes::{Avx4, Lanes};
+        fast.forward_dynamics_lanes(Avx4::from_array(q), qd, tau, extra)
     }
 
     #[test]

@@ -14,6 +14,7 @@ pub mod config;
 pub mod dynamics;
 mod error;
 pub mod lagrange;
+mod lanes;
 pub mod muscle;
 pub mod noise;
 pub mod sim;

@@ -30,6 +30,9 @@ use super::config::{ArmSimConfig, MAX_DELAY_PERIODS};
 use super::dynamics::{Chain, GRAVITY_MPS2};
 use super::error::SimError;
 use super::lagrange::LagrangeChain;
+#[cfg(target_arch = "x86_64")]
+use super::lanes::Avx4;
+use super::lanes::{Lanes, Scalar4};
 use super::muscle::{McKibben, NUM_PLAYS, gauge_pa};
 use super::noise::NoiseStream;
 
@@ -43,7 +46,6 @@ pub type MusclePressures = [[f64; 2]; NUM_DOFS];
 /// so its loop over the four DoFs is straight-line code on four lanes.
 #[derive(Debug, Clone, Copy, Default)]
 struct DofLanes {
-    sign: [f64; NUM_DOFS],
     radius: [f64; NUM_DOFS],
     q_rest: [f64; NUM_DOFS],
     e_ago: [f64; NUM_DOFS],
@@ -63,6 +65,11 @@ struct DofLanes {
     q_min: [f64; NUM_DOFS],
     stop_k: [f64; NUM_DOFS],
     stop_c: [f64; NUM_DOFS],
+    /// `s r` (exact: `s = +-1`) and `-k_s`, products the torques use as their first factor.
+    sign_radius: [f64; NUM_DOFS],
+    neg_stop_k: [f64; NUM_DOFS],
+    /// Effective muscle area `A` of the force law per DoF, m^2.
+    area: [f64; NUM_DOFS],
 }
 
 impl DofLanes {
@@ -74,7 +81,6 @@ impl DofLanes {
         let d = &cfg.dofs;
         let f = |g: &dyn Fn(usize) -> f64| -> [f64; NUM_DOFS] { std::array::from_fn(g) };
         Self {
-            sign: f(&|i| d[i].agonist_sign),
             radius: f(&|i| d[i].pulley_radius_m),
             q_rest: cfg.rest_q_rad,
             e_ago: f(&|i| rest_contraction[i][0]),
@@ -100,6 +106,9 @@ impl DofLanes {
             q_min: cfg.joint_limits.min_rad,
             stop_k: f(&|i| d[i].stop_stiffness_nm_per_rad),
             stop_c: f(&|i| d[i].stop_damping_nms),
+            sign_radius: f(&|i| d[i].agonist_sign * d[i].pulley_radius_m),
+            neg_stop_k: f(&|i| -d[i].stop_stiffness_nm_per_rad),
+            area: f(&|i| laws[i].area_m2),
         }
     }
 }
@@ -182,6 +191,67 @@ impl Ode {
             c: std::array::from_fn(|i| self.c[i] + h * k.c[i]),
         }
     }
+}
+
+/// [`Ode`] as [`Lanes`] (lane = DoF), the state of the fast path's substep loop.
+#[derive(Debug, Clone, Copy)]
+struct OdeLanes<V> {
+    q: V,
+    dq: V,
+    c: V,
+}
+
+impl<V: Lanes> OdeLanes<V> {
+    #[inline(always)]
+    fn from_ode(x: &Ode) -> Self {
+        Self {
+            q: V::from_array(x.q),
+            dq: V::from_array(x.dq),
+            c: V::from_array(x.c),
+        }
+    }
+
+    #[inline(always)]
+    fn to_ode(self) -> Ode {
+        Ode {
+            q: self.q.to_array(),
+            dq: self.dq.to_array(),
+            c: self.c.to_array(),
+        }
+    }
+
+    /// [`Ode::rk4_combine`] as lane operations (the same sums in the same order).
+    #[inline(always)]
+    fn rk4_combine(&self, h: f64, k1: &Self, k2: &Self, k3: &Self, k4: &Self) -> Self {
+        let w = V::splat(h / 6.0);
+        let two = V::splat(2.0);
+        let comb = |x: V, a: V, b: V, c: V, d: V| x + w * (a + two * b + two * c + d);
+        Self {
+            q: comb(self.q, k1.q, k2.q, k3.q, k4.q),
+            dq: comb(self.dq, k1.dq, k2.dq, k3.dq, k4.dq),
+            c: comb(self.c, k1.c, k2.c, k3.c, k4.c),
+        }
+    }
+
+    /// [`Ode::axpy`] as lane operations.
+    #[inline(always)]
+    fn axpy(&self, h: f64, k: &Self) -> Self {
+        let h = V::splat(h);
+        Self {
+            q: self.q + h * k.q,
+            dq: self.dq + h * k.dq,
+            c: self.c + h * k.c,
+        }
+    }
+}
+
+/// The pressures as lanes `(agonists, antagonists)` over the DoFs.
+#[inline(always)]
+fn pressure_lanes<V: Lanes>(p: &MusclePressures) -> (V, V) {
+    (
+        V::from_array(std::array::from_fn(|i| p[i][0])),
+        V::from_array(std::array::from_fn(|i| p[i][1])),
+    )
 }
 
 impl ArmModel {
@@ -405,84 +475,87 @@ impl ArmModel {
 
     /// `gauge_pa(p) * A` per muscle (Pa m^2 = N), the pressure factor of the force law
     /// `F = (P A) (a (1 - eps)^2 - b)`: computed once per pressure set instead of once per
-    /// derivative evaluation (the same product, so the same forces bit for bit), as rows
-    /// `[agonists, antagonists]` over the DoFs.
+    /// derivative evaluation (the same product, so the same forces bit for bit), as lanes
+    /// `[agonists, antagonists]` over the DoFs. `gauge_pa(p) = max(1e5 (2e-4 p - 1.7888), 0)`
+    /// with [`Lanes::max0`] (the product is never `-0`: `2e-4 p - 1.7888` is `+0` when zero).
     #[inline(always)]
-    fn pressure_forces(&self, p: &MusclePressures) -> [[f64; NUM_DOFS]; 2] {
-        let area: [f64; NUM_DOFS] = std::array::from_fn(|i| self.laws[i].area_m2);
-        [
-            std::array::from_fn(|i| gauge_pa(p[i][0]) * area[i]),
-            std::array::from_fn(|i| gauge_pa(p[i][1]) * area[i]),
-        ]
+    fn pressure_forces<V: Lanes>(&self, ago: V, ant: V) -> [V; 2] {
+        let c = V::splat;
+        let area = V::from_array(self.lanes.area);
+        let gauge = |p: V| (c(0.0002) * p - c(1.7888)) * c(1e5);
+        [gauge(ago).max0() * area, gauge(ant).max0() * area]
     }
 
     /// [`Self::deriv`] with the pressure factors `pf` of [`Self::pressure_forces`], the
-    /// torques of [`Self::applied_torques`] on four lanes (one per DoF; divisions by
-    /// constants as products with their reciprocals) and the fast forward dynamics
-    /// ([`LagrangeChain::forward_dynamics_fast`]): the same model and equations, equal to
+    /// torques of [`Self::applied_torques`] as lane operations (one lane per DoF; the same
+    /// operations in the same order, divisions by constants as products with their
+    /// reciprocals) and the fast forward dynamics
+    /// ([`LagrangeChain::forward_dynamics_lanes`]): the same model and equations, equal to
     /// the reference path to rounding (trajectories within ~3e-15, tested).
     #[inline(always)]
-    fn deriv_fast(
+    fn deriv_fast<V: Lanes>(
         &self,
-        x: &Ode,
-        pf: &[[f64; NUM_DOFS]; 2],
-        tau_ext: &[f64; NUM_DOFS],
-    ) -> Result<Ode, SimError> {
+        x: &OdeLanes<V>,
+        pf: &[V; 2],
+        tau_ext: V,
+    ) -> Result<OdeLanes<V>, SimError> {
         let en = &self.cfg.enable;
         let l = &self.lanes;
-        let half_h = 0.5 * self.dt_s;
-        // One lane per DoF, no branch inside a loop (the switches are uniform, the end
-        // stops are selects): the terms of applied_torques in its order.
-        let (q, dq) = (&x.q, &x.dq);
-        let mut t = [0.0; NUM_DOFS];
-        let mut tension = [0.0; NUM_DOFS];
+        let v = V::from_array;
+        let zero = V::splat(0.0);
+        let (q, dq) = (x.q, x.dq);
+        // The terms of applied_torques in its order; the switches are uniform, the end
+        // stops are selects.
+        let mut t = zero;
+        let mut tension = zero;
         if en.muscles {
-            for i in 0..NUM_DOFS {
-                let (s, r) = (l.sign[i], l.radius[i]);
-                let de = s * r * (q[i] - l.q_rest[i]) * l.inv_rest_length[i];
-                let one_ago = 1.0 - (l.e_ago[i] + de);
-                let one_ant = 1.0 - (l.e_ant[i] - de);
-                let f_ago = (pf[0][i] * (l.law_a[i] * one_ago * one_ago - l.law_b[i])).max(0.0);
-                let f_ant = (pf[1][i] * (l.law_a[i] * one_ant * one_ant - l.law_b[i])).max(0.0);
-                t[i] = s * r * (f_ago - f_ant);
-                tension[i] = r * (f_ago + f_ant);
-            }
+            // s r (q - q_rest) / L0 as ((s r) (q - q_rest)) (1 / L0): s r is exact (s = +-1).
+            let sr = v(l.sign_radius);
+            let de = sr * (q - v(l.q_rest)) * v(l.inv_rest_length);
+            let one_ago = V::splat(1.0) - (v(l.e_ago) + de);
+            let one_ant = V::splat(1.0) - (v(l.e_ant) - de);
+            let (a, b) = (v(l.law_a), v(l.law_b));
+            let f_ago = (pf[0] * (a * one_ago * one_ago - b)).max0();
+            let f_ant = (pf[1] * (a * one_ant * one_ant - b)).max0();
+            t = sr * (f_ago - f_ant);
+            tension = v(l.radius) * (f_ago + f_ant);
         }
-        for i in 0..NUM_DOFS {
-            t[i] += tau_ext[i];
-        }
-        let mut damping = [0.0; NUM_DOFS];
-        let mut creep_rate = [0.0; NUM_DOFS];
+        t = t + tau_ext;
+        let mut damping = zero;
+        let mut creep_rate = zero;
         if en.friction {
-            for i in 0..NUM_DOFS {
-                let c = l.coulomb[i] + l.per_tension[i] * tension[i];
-                let v = dq[i] * l.inv_smoothing[i];
-                t[i] -= c * v / (1.0 + v * v).sqrt() + l.viscous[i] * dq[i];
-                damping[i] += c * l.inv_smoothing[i] + l.viscous[i];
-                let spring = l.creep_k[i] * (q[i] - x.c[i]);
-                t[i] -= spring;
-                let relax = l.creep_rate[i] + dq[i].abs() * l.k_over_yield[i];
-                creep_rate[i] = relax * (q[i] - x.c[i]);
-            }
+            let inv_s = v(l.inv_smoothing);
+            let visc = v(l.viscous);
+            let c = v(l.coulomb) + v(l.per_tension) * tension;
+            let vel = dq * inv_s;
+            t = t - (c * vel / (V::splat(1.0) + vel * vel).sqrt() + visc * dq);
+            damping = damping + (c * inv_s + visc);
+            let spring = v(l.creep_k) * (q - x.c);
+            t = t - spring;
+            let relax = v(l.creep_rate) + dq.abs() * v(l.k_over_yield);
+            creep_rate = relax * (q - x.c);
         }
         if en.end_stops {
-            for i in 0..NUM_DOFS {
-                let above = q[i] > l.q_max[i];
-                let below = q[i] < l.q_min[i];
-                let t_above = (-l.stop_k[i] * (q[i] - l.q_max[i]) - l.stop_c[i] * dq[i]).min(0.0);
-                let t_below = (l.stop_k[i] * (l.q_min[i] - q[i]) - l.stop_c[i] * dq[i]).max(0.0);
-                let t_stop = if above { t_above } else { t_below };
-                let in_stop = above | below;
-                damping[i] += if in_stop { l.stop_c[i] } else { 0.0 };
-                t[i] = if in_stop { t[i] + t_stop } else { t[i] };
-            }
+            let (q_max, q_min, stop_c) = (v(l.q_max), v(l.q_min), v(l.stop_c));
+            let above = q.gt(q_max);
+            let below = q.lt(q_min);
+            let t_above = (v(l.neg_stop_k) * (q - q_max) - stop_c * dq).min0();
+            let t_below = (v(l.stop_k) * (q_min - q) - stop_c * dq).max0();
+            let t_stop = V::select(above, t_above, t_below);
+            let in_stop = V::or(above, below);
+            damping = damping + V::select(in_stop, stop_c, zero);
+            t = V::select(in_stop, t + t_stop, t);
         }
-        let tau = t;
-        let extra = damping.map(|d| half_h * d);
-        let qdd = self.fast.forward_dynamics_fast(&x.q, &x.dq, &tau, &extra)?;
-        Ok(Ode {
+        let extra = V::splat(0.5 * self.dt_s) * damping;
+        let qdd = self.fast.forward_dynamics_lanes(
+            q,
+            &dq.to_array(),
+            &t.to_array(),
+            &extra.to_array(),
+        )?;
+        Ok(OdeLanes {
             q: x.dq,
-            dq: qdd,
+            dq: V::from_array(qdd),
             c: creep_rate,
         })
     }
@@ -491,7 +564,7 @@ impl ArmModel {
     /// it carries instead: [`Self::substeps_fast`]).
     #[cfg(test)]
     #[inline(always)]
-    fn rk4_fast_impl(
+    fn rk4_fast_impl<V: Lanes>(
         &self,
         x: &Ode,
         h: f64,
@@ -499,16 +572,20 @@ impl ArmModel {
         p1: &MusclePressures,
         tau_ext: &[f64; NUM_DOFS],
     ) -> Result<Ode, SimError> {
-        let pm = midpoint(p0, p1);
+        let (a0, n0) = pressure_lanes::<V>(p0);
+        let (a1, n1) = pressure_lanes::<V>(p1);
+        let half = V::splat(0.5);
         let (f0, fm, f1) = (
-            self.pressure_forces(p0),
-            self.pressure_forces(&pm),
-            self.pressure_forces(p1),
+            self.pressure_forces(a0, n0),
+            self.pressure_forces(half * (a0 + a1), half * (n0 + n1)),
+            self.pressure_forces(a1, n1),
         );
-        self.rk4_fast_forces(x, h, &f0, &fm, &f1, tau_ext)
+        let x = OdeLanes::from_ode(x);
+        let out = self.rk4_fast_forces(&x, h, &f0, &fm, &f1, V::from_array(*tau_ext))?;
+        Ok(out.to_ode())
     }
 
-    /// [`Self::rk4_fast_impl`] compiled with AVX2 enabled (no FMA).
+    /// [`Self::rk4_fast_impl`] on [`Avx4`] lanes, compiled with AVX2 enabled (no FMA).
     #[cfg(all(test, target_arch = "x86_64"))]
     #[target_feature(enable = "avx2")]
     fn rk4_fast_avx2(
@@ -519,21 +596,21 @@ impl ArmModel {
         p1: &MusclePressures,
         tau_ext: &[f64; NUM_DOFS],
     ) -> Result<Ode, SimError> {
-        self.rk4_fast_impl(x, h, p0, p1, tau_ext)
+        self.rk4_fast_impl::<Avx4>(x, h, p0, p1, tau_ext)
     }
 
     /// [`Self::rk4`] on the fast path ([`Self::deriv_fast`]), with the pressure factors
     /// ([`Self::pressure_forces`]) of the start, the midpoint and the end of the step.
     #[inline(always)]
-    fn rk4_fast_forces(
+    fn rk4_fast_forces<V: Lanes>(
         &self,
-        x: &Ode,
+        x: &OdeLanes<V>,
         h: f64,
-        f0: &[[f64; NUM_DOFS]; 2],
-        fm: &[[f64; NUM_DOFS]; 2],
-        f1: &[[f64; NUM_DOFS]; 2],
-        tau_ext: &[f64; NUM_DOFS],
-    ) -> Result<Ode, SimError> {
+        f0: &[V; 2],
+        fm: &[V; 2],
+        f1: &[V; 2],
+        tau_ext: V,
+    ) -> Result<OdeLanes<V>, SimError> {
         let k1 = self.deriv_fast(x, f0, tau_ext)?;
         let k2 = self.deriv_fast(&x.axpy(0.5 * h, &k1), fm, tau_ext)?;
         let k3 = self.deriv_fast(&x.axpy(0.5 * h, &k2), fm, tau_ext)?;
@@ -566,10 +643,10 @@ impl ArmModel {
     /// The substeps of one control period on the fast path, from `x`: per substep the
     /// pressures ([`Self::pressures_substep`]) and one RK4 step ([`Self::rk4_fast_forces`]);
     /// the end pressures' factors of a substep are the next one's start factors (the
-    /// same values), so each substep computes two sets instead of three. Compiled for
-    /// AVX2 when the CPU has it ([`Self::substeps_fast_avx2`], chosen once per control
-    /// period), else the baseline build: AVX2 without FMA, the same IEEE operations in
-    /// the same order, so the same results bit for bit (tested).
+    /// same values), so each substep computes two sets instead of three. With AVX2
+    /// ([`Self::substeps_fast_avx2`], chosen once per control period) on [`Avx4`] lanes,
+    /// else on [`Scalar4`]: the same IEEE operations in the same order, so the same results
+    /// bit for bit (tested).
     fn substeps_fast(&self, state: &mut ArmState, x: Ode) -> Result<Ode, SimError> {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
@@ -577,34 +654,35 @@ impl ArmModel {
             // of calling a function compiled with that target feature.
             return unsafe { self.substeps_fast_avx2(state, x) };
         }
-        self.substeps_fast_impl(state, x)
+        self.substeps_fast_impl::<Scalar4>(state, x)
     }
 
-    /// [`Self::substeps_fast_impl`] compiled with AVX2 enabled (no FMA).
+    /// [`Self::substeps_fast_impl`] on [`Avx4`] lanes, compiled with AVX2 enabled (no FMA).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn substeps_fast_avx2(&self, state: &mut ArmState, x: Ode) -> Result<Ode, SimError> {
-        self.substeps_fast_impl(state, x)
+        self.substeps_fast_impl::<Avx4>(state, x)
     }
 
     /// The work of [`Self::substeps_fast`].
     #[inline(always)]
-    fn substeps_fast_impl(&self, state: &mut ArmState, x: Ode) -> Result<Ode, SimError> {
+    fn substeps_fast_impl<V: Lanes>(&self, state: &mut ArmState, x: Ode) -> Result<Ode, SimError> {
         let n_sub = self.cfg.substeps as usize;
-        let mut x = x;
-        let mut f0 = self.pressure_forces(&state.pressure_eff);
+        let mut x = OdeLanes::<V>::from_ode(&x);
+        let tau = V::from_array(state.tau_noise);
+        let half = V::splat(0.5);
+        let (mut a0, mut n0) = pressure_lanes::<V>(&state.pressure_eff);
+        let mut f0 = self.pressure_forces(a0, n0);
         for shift in self.delay_shift.iter().take(n_sub) {
-            let p_eff0 = state.pressure_eff;
             self.pressures_substep(state, shift);
-            let pm = midpoint(&p_eff0, &state.pressure_eff);
-            let (fm, f1) = (
-                self.pressure_forces(&pm),
-                self.pressure_forces(&state.pressure_eff),
-            );
-            x = self.rk4_fast_forces(&x, self.dt_s, &f0, &fm, &f1, &state.tau_noise)?;
-            f0 = f1;
+            let (a1, n1) = pressure_lanes::<V>(&state.pressure_eff);
+            // The midpoint 0.5 (p0 + p1) of the linear ramp.
+            let fm = self.pressure_forces(half * (a0 + a1), half * (n0 + n1));
+            let f1 = self.pressure_forces(a1, n1);
+            x = self.rk4_fast_forces(&x, self.dt_s, &f0, &fm, &f1, tau)?;
+            (f0, a0, n0) = (f1, a1, n1);
         }
-        Ok(x)
+        Ok(x.to_ode())
     }
 
     /// One RK4 step of length `h` with the effective pressures going linearly from `p0` to `p1`.
@@ -1119,7 +1197,9 @@ mod tests {
             let mut a = x;
             let mut b = x;
             for _ in 0..200 {
-                a = model.rk4_fast_impl(&a, 1e-3, &p0, &p1, &tau).unwrap();
+                a = model
+                    .rk4_fast_impl::<Scalar4>(&a, 1e-3, &p0, &p1, &tau)
+                    .unwrap();
                 // SAFETY: AVX2 is present (checked above).
                 b = unsafe { model.rk4_fast_avx2(&b, 1e-3, &p0, &p1, &tau) }.unwrap();
                 for i in 0..NUM_DOFS {
@@ -1151,7 +1231,7 @@ mod tests {
                     dq: st.dq_radps,
                     c: st.creep_q_rad,
                 };
-                let xa = model.substeps_fast_impl(&mut a, x).unwrap();
+                let xa = model.substeps_fast_impl::<Scalar4>(&mut a, x).unwrap();
                 // SAFETY: AVX2 is present (checked above).
                 let xb = unsafe { model.substeps_fast_avx2(&mut b, x) }.unwrap();
                 let bits = |o: &Ode| [o.q, o.dq, o.c].map(|v| v.map(f64::to_bits));
