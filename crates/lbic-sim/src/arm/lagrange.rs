@@ -281,7 +281,57 @@ impl LagrangeChain {
     ) -> Result<[f64; 4], SimError> {
         let (sn, cs) = super::lanes::sin_cos(q.shift_down());
         let sp = self.sparse_from(sn.to_array(), cs.to_array());
-        self.dynamics_from(&sp, qd, tau, extra)
+        self.dynamics_lanes(&sp, qd, V::from_array(*tau), V::from_array(*extra))
+    }
+
+    /// [`Self::dynamics_from`] with the Coriolis rows, `h`, the diagonal and the right-hand
+    /// side as lane operations: each lane gets the terms of the scalar code in its order
+    /// (selects keep the lanes a term does not reach), the quadratic forms are summed in
+    /// order as scalars. The same bits as the scalar code (tested).
+    #[inline(always)]
+    fn dynamics_lanes<V: Lanes>(
+        &self,
+        sp: &Sparse,
+        qd: &[f64; 4],
+        tau: V,
+        extra: V,
+    ) -> Result<[f64; 4], SimError> {
+        let qv = V::from_array(*qd);
+        let w = qd.map(V::splat);
+        let first3 = V::mask([true, true, true, false]);
+        let first = V::mask([true, false, false, false]);
+        let mut h = V::splat(0.0);
+        let mut quad = [0.0; 3];
+        for k in 0..3 {
+            let [a, b, c, d11, d12, d22] = sp.dm[k];
+            // row = [a q0 + b q1 + b q2 + c q3, b q0 + d11 q1 + d12 q2, b q0 + d12 q1 + d22 q2, c q0].
+            let mut row = V::from_array([a, b, b, c]) * w[0];
+            row = V::select(first3, row + V::from_array([b, d11, d12, d12]) * w[1], row);
+            row = V::select(first3, row + V::from_array([b, d12, d22, d22]) * w[2], row);
+            row = V::select(first, row + V::splat(c) * w[3], row);
+            h = h + row * w[k + 1];
+            let pr = (qv * row).to_array();
+            let mut qf = 0.0;
+            for v in pr {
+                qf += v;
+            }
+            quad[k] = qf;
+        }
+        let last3 = V::mask([false, true, true, true]);
+        let half_quad = V::splat(0.5) * V::from_array([quad[0], quad[0], quad[1], quad[2]]);
+        h = V::select(last3, h - half_quad, h);
+        let g1 = -self.g_upper * sp.sin1 - self.g_far * sp.sin_phi;
+        let g2 = -self.g_far * sp.sin_phi;
+        let middle = V::mask([false, true, true, false]);
+        h = V::select(middle, h + V::from_array([g1, g1, g2, g2]), h);
+        let m = &sp.m;
+        let diag = (V::from_array([m[0][0], m[1][1], m[2][2], m[3][3]]) + extra).to_array();
+        let mut m = sp.m;
+        for i in 0..4 {
+            m[i][i] = diag[i];
+        }
+        let rhs = (tau - h).to_array();
+        solve_chain4(&m, &rhs).ok_or(SimError::SingularMassMatrix)
     }
 
     /// The bias torques and the structured solve of [`Self::forward_dynamics_fast`].

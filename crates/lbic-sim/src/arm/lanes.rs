@@ -60,6 +60,8 @@ pub(crate) trait Lanes:
     fn bit_set(self, bit: u64) -> Self::Mask;
     /// `[x1, x2, x3, 0]`.
     fn shift_down(self) -> Self;
+    /// The mask with lane `i` set iff `m[i]`.
+    fn mask(m: [bool; 4]) -> Self::Mask;
 }
 
 /// The baseline lanes: an array, each operation a loop over the four values.
@@ -155,6 +157,10 @@ impl Lanes for Scalar4 {
     #[inline(always)]
     fn shift_down(self) -> Self {
         Scalar4([self.0[1], self.0[2], self.0[3], 0.0])
+    }
+    #[inline(always)]
+    fn mask(m: [bool; 4]) -> [bool; 4] {
+        m
     }
 }
 
@@ -297,6 +303,12 @@ mod avx {
                 let p = _mm256_permute4x64_pd::<0b00_11_10_01>(self.0);
                 _mm256_blend_pd::<0b1000>(p, _mm256_setzero_pd())
             })
+        }
+        #[inline(always)]
+        fn mask(m: [bool; 4]) -> __m256d {
+            let l = |b: bool| -i64::from(b);
+            // SAFETY: as above.
+            unsafe { _mm256_castsi256_pd(_mm256_set_epi64x(l(m[3]), l(m[2]), l(m[1]), l(m[0]))) }
         }
     }
 }
@@ -441,6 +453,7 @@ mod tests {
             m(x.bit_set(2)),
             x.shift_down().to_array(),
             [f64::from(u8::from(Avx4::all(x.le(y)))); 4],
+            Avx4::select(Avx4::mask([true, false, false, true]), x, y).to_array(),
         ]
     }
 
@@ -467,6 +480,7 @@ mod tests {
             m(x.bit_set(2)),
             x.shift_down().0,
             [f64::from(u8::from(Scalar4::all(x.le(y)))); 4],
+            Scalar4::select(Scalar4::mask([true, false, false, true]), x, y).0,
         ]
     }
 

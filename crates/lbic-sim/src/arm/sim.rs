@@ -664,25 +664,80 @@ impl ArmModel {
         self.substeps_fast_impl::<Avx4>(state, x)
     }
 
-    /// The work of [`Self::substeps_fast`].
+    /// The work of [`Self::substeps_fast`]. The pressures, effective pressures and play
+    /// states are carried as lanes through the period (read from `state` at its start,
+    /// written back at its end, also when a substep fails); per substep the valve's
+    /// commands, the lag and the plays as in [`Self::pressures_substep`] (the same
+    /// operations: `clamp` as its two selects), then the RK4 step.
     #[inline(always)]
     fn substeps_fast_impl<V: Lanes>(&self, state: &mut ArmState, x: Ode) -> Result<Ode, SimError> {
         let n_sub = self.cfg.substeps as usize;
         let mut x = OdeLanes::<V>::from_ode(&x);
         let tau = V::from_array(state.tau_noise);
         let half = V::splat(0.5);
-        let (mut a0, mut n0) = pressure_lanes::<V>(&state.pressure_eff);
-        let mut f0 = self.pressure_forces(a0, n0);
+        let decay = V::from_array(self.lag_decay);
+        let hyst = &self.cfg.hysteresis;
+        let (p_ago, p_ant) = pressure_lanes::<V>(&state.pressure);
+        let mut p = [p_ago, p_ant];
+        let (e_ago, e_ant) = pressure_lanes::<V>(&state.pressure_eff);
+        let mut pe = [e_ago, e_ant];
+        let mut plays: [[V; NUM_PLAYS]; 2] = std::array::from_fn(|side| {
+            std::array::from_fn(|j| V::from_array(std::array::from_fn(|i| state.plays[i][side][j])))
+        });
+        let mut f0 = self.pressure_forces(pe[0], pe[1]);
+        let k = state.steps_since_reset as i64;
+        let mut result = Ok(());
         for shift in self.delay_shift.iter().take(n_sub) {
-            self.pressures_substep(state, shift);
-            let (a1, n1) = pressure_lanes::<V>(&state.pressure_eff);
+            let mut pe1 = pe;
+            for side in 0..2 {
+                // floor((k n_sub + j - delay) / n_sub) = k + floor((j - delay) / n_sub).
+                let cmd = V::from_array(std::array::from_fn(|i| {
+                    state.cmd_ring[(k + shift[i]).rem_euclid(RING as i64) as usize][i][side]
+                }));
+                let pn = cmd + (p[side] - cmd) * decay;
+                p[side] = pn;
+                pe1[side] = if self.cfg.enable.hysteresis {
+                    let mut out = pn;
+                    for j in 0..NUM_PLAYS {
+                        let r = V::splat(hyst.half_widths[j]);
+                        let (lo, hi) = (pn - r, pn + r);
+                        let sj = plays[side][j];
+                        let sj = V::select(sj.lt(lo), lo, sj);
+                        let sj = V::select(sj.gt(hi), hi, sj);
+                        plays[side][j] = sj;
+                        out = out + V::splat(hyst.weights[j]) * (sj - pn);
+                    }
+                    out
+                } else {
+                    pn
+                };
+            }
             // The midpoint 0.5 (p0 + p1) of the linear ramp.
-            let fm = self.pressure_forces(half * (a0 + a1), half * (n0 + n1));
-            let f1 = self.pressure_forces(a1, n1);
-            x = self.rk4_fast_forces(&x, self.dt_s, &f0, &fm, &f1, tau)?;
-            (f0, a0, n0) = (f1, a1, n1);
+            let fm = self.pressure_forces(half * (pe[0] + pe1[0]), half * (pe[1] + pe1[1]));
+            let f1 = self.pressure_forces(pe1[0], pe1[1]);
+            pe = pe1;
+            match self.rk4_fast_forces(&x, self.dt_s, &f0, &fm, &f1, tau) {
+                Ok(next) => x = next,
+                Err(e) => {
+                    result = Err(e);
+                    break;
+                }
+            }
+            f0 = f1;
         }
-        Ok(x.to_ode())
+        let lanes = |v: [V; 2]| [v[0].to_array(), v[1].to_array()];
+        let (p, pe) = (lanes(p), lanes(pe));
+        let plays = plays.map(|side| side.map(V::to_array));
+        for i in 0..NUM_DOFS {
+            for side in 0..2 {
+                state.pressure[i][side] = p[side][i];
+                state.pressure_eff[i][side] = pe[side][i];
+                for j in 0..NUM_PLAYS {
+                    state.plays[i][side][j] = plays[side][j][i];
+                }
+            }
+        }
+        result.map(|()| x.to_ode())
     }
 
     /// One RK4 step of length `h` with the effective pressures going linearly from `p0` to `p1`.
