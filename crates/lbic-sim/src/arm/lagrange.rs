@@ -297,7 +297,12 @@ impl LagrangeChain {
         extra: V,
     ) -> Result<[f64; 4], SimError> {
         let qv = V::from_array(*qd);
-        let w = qd.map(V::splat);
+        let w = [
+            V::splat(qd[0]),
+            V::splat(qd[1]),
+            V::splat(qd[2]),
+            V::splat(qd[3]),
+        ];
         let first3 = V::mask([true, true, true, false]);
         let first = V::mask([true, false, false, false]);
         let mut h = V::splat(0.0);

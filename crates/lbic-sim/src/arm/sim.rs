@@ -681,9 +681,13 @@ impl ArmModel {
         let mut p = [p_ago, p_ant];
         let (e_ago, e_ant) = pressure_lanes::<V>(&state.pressure_eff);
         let mut pe = [e_ago, e_ant];
-        let mut plays: [[V; NUM_PLAYS]; 2] = std::array::from_fn(|side| {
-            std::array::from_fn(|j| V::from_array(std::array::from_fn(|i| state.plays[i][side][j])))
-        });
+        let mut plays = [[V::splat(0.0); NUM_PLAYS]; 2];
+        for side in 0..2 {
+            for j in 0..NUM_PLAYS {
+                let pj = std::array::from_fn(|i| state.plays[i][side][j]);
+                plays[side][j] = V::from_array(pj);
+            }
+        }
         let mut f0 = self.pressure_forces(pe[0], pe[1]);
         let k = state.steps_since_reset as i64;
         let mut result = Ok(());
@@ -725,9 +729,19 @@ impl ArmModel {
             }
             f0 = f1;
         }
-        let lanes = |v: [V; 2]| [v[0].to_array(), v[1].to_array()];
-        let (p, pe) = (lanes(p), lanes(pe));
-        let plays = plays.map(|side| side.map(V::to_array));
+        // Plain loops (a closure passed to `map` is a function of its own, compiled
+        // without AVX: the lane stores would become calls).
+        let mut lanes = [[[0.0; NUM_DOFS]; 2]; 2];
+        let mut play_lanes = [[[0.0; NUM_DOFS]; NUM_PLAYS]; 2];
+        for side in 0..2 {
+            lanes[0][side] = p[side].to_array();
+            lanes[1][side] = pe[side].to_array();
+            for j in 0..NUM_PLAYS {
+                play_lanes[side][j] = plays[side][j].to_array();
+            }
+        }
+        let [p, pe] = lanes;
+        let plays = play_lanes;
         for i in 0..NUM_DOFS {
             for side in 0..2 {
                 state.pressure[i][side] = p[side][i];
@@ -879,6 +893,28 @@ impl ArmModel {
 
     /// The sensor reading of `state` (draws sensor noise from the state's stream).
     pub fn measure(&self, state: &mut ArmState) -> Observation {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above), the only requirement
+            // of calling a function compiled with that target feature.
+            return unsafe { self.measure_avx2(state) };
+        }
+        self.measure_impl(state)
+    }
+
+    /// [`Self::measure_impl`] compiled with AVX2 (no FMA): the encoder's and the pressures'
+    /// `round` becomes inline instructions (the truncation of `x + copysign(0.5 - 2^-54, x)`
+    /// by `roundsd`, exact) instead of a libm call; every value is the same (rounding to an
+    /// integer is exact, the rest is the same IEEE operations and libm calls).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn measure_avx2(&self, state: &mut ArmState) -> Observation {
+        self.measure_impl(state)
+    }
+
+    /// The work of [`Self::measure`].
+    #[inline(always)]
+    fn measure_impl(&self, state: &mut ArmState) -> Observation {
         let mut q = state.q_rad;
         let mut dq = state.dq_radps;
         let mut p = state.pressure;
