@@ -370,7 +370,8 @@ pub(crate) fn sin_cos<V: Lanes>(x: V) -> (V, V) {
     }
     let (xs, mut s4, mut c4) = (x.to_array(), sn.to_array(), cs.to_array());
     for i in 0..4 {
-        if !(xs[i].abs() <= 1e5) {
+        let inside = xs[i].abs() <= 1e5;
+        if !inside {
             (s4[i], c4[i]) = xs[i].sin_cos();
         }
     }
