@@ -17,14 +17,20 @@ struct Stalling {
     extra: usize,
 }
 
+fn quiet() -> TfPlantConfig {
+    TfPlantConfig {
+        noise_std_rad: [0.0; NUM_DOFS],
+        ..TfPlantConfig::default()
+    }
+}
+
 impl Stalling {
     fn new(stall_at: Vec<usize>) -> Result<Self, ControlError> {
-        let quiet = TfPlantConfig {
-            noise_std_rad: [0.0; NUM_DOFS],
-            ..TfPlantConfig::default()
-        };
+        Self::around(TfPlant::set_b(quiet())?, stall_at)
+    }
+    fn around(inner: TfPlant, stall_at: Vec<usize>) -> Result<Self, ControlError> {
         Ok(Self {
-            inner: TfPlant::set_b(quiet)?,
+            inner,
             calls: 0,
             stall_at,
             extra: 10,
@@ -59,13 +65,14 @@ impl Plant for Stalling {
 }
 
 /// One DoF (DoF0, set B), 2 realisations of 2 kept periods after 25 transient ones (the
-/// slowest pole settles), periods of 1000 samples.
+/// slowest pole settles; as many after a stall), periods of 1000 samples.
 fn config(tolerance_s: f64) -> SysidConfig {
     SysidConfig {
         dofs: vec![0],
         signals: 2,
         periods: 2,
         transient_periods: 25,
+        stall_settle_periods: 25,
         timing_tolerance_s: tolerance_s,
         ..SysidConfig::default()
     }
@@ -120,6 +127,40 @@ fn an_undisturbed_plant_drops_nothing() {
     assert_eq!(report.dofs[0].periods_dropped, 0);
     assert_eq!(report.steps, 2 * 27 * 1000);
     assert!(worst_error(&report) <= 1e-9);
+}
+
+#[test]
+fn on_set_a_one_period_after_a_stall_settles_the_arm() {
+    // The default settling after a stall (one period) on the model of the simulated arm
+    // (set A): with a stall in the first kept period of DoF0's first realisation, the FRF
+    // equals the undisturbed identification's to 1e-6.
+    let cfg = SysidConfig {
+        dofs: vec![0, 1, 2, 3],
+        signals: 2,
+        periods: 2,
+        timing_tolerance_s: 0.02,
+        ..SysidConfig::default()
+    };
+    assert_eq!(cfg.stall_settle_periods, 1);
+    let identify = |stalls: Vec<usize>| {
+        let mut plant = Stalling::around(TfPlant::set_a(quiet()).unwrap(), stalls).unwrap();
+        sysid::identify(&mut plant, &cfg, &mut |_| {}).unwrap()
+    };
+    let clean = identify(vec![]);
+    let stalled = identify(vec![2 * 1000 + 400]);
+    assert_eq!(stalled.dofs[0].periods_dropped, 1);
+    assert_eq!(stalled.steps, clean.steps + 2 * 1000);
+    for (d, (a, b)) in stalled.dofs.iter().zip(&clean.dofs).enumerate() {
+        for (p, q) in a.frf.iter().zip(&b.frf) {
+            let (x, y) = (C64::new(p.bla_re, p.bla_im), C64::new(q.bla_re, q.bla_im));
+            let rel = (x - y).abs() / y.abs();
+            assert!(
+                rel <= 1e-6,
+                "DoF{d} at {} Hz: relative difference {rel:e}",
+                p.f_hz
+            );
+        }
+    }
 }
 
 #[test]

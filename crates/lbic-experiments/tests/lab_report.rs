@@ -31,6 +31,7 @@ fn the_lab_report_counts_the_frames_published_while_the_robot_ran() {
                 lock_memory: false,
                 pin_cpu: None,
             },
+            plant_clock: Default::default(),
         },
         Arc::clone(&stop),
     )

@@ -34,6 +34,7 @@ fn lab(
         shot_rest_s: 2.5,
         duration_s: None,
         realtime: Default::default(),
+        plant_clock: Default::default(),
     };
     (start_lab(&opts, stop.clone()).unwrap(), stop)
 }

@@ -2,9 +2,11 @@
 //!
 //! Every exchange period (2 ms, 500 Hz) it reads the command telegrams that arrived (the
 //! sender of the latest valid one is the client) and sends the client one reply (until
-//! the client has sent nothing for 1 s); every
-//! `exchange_ticks_per_step` ticks (5: 10 ms) it steps the plant with the pressure
-//! difference of the latest command. Replies carry the latest observation: angles and
+//! the client has sent nothing for 1 s); it steps the plant (10 ms a step) with the
+//! pressure difference of the latest command, one exchange tick after each step of the
+//! client, or every `exchange_ticks_per_step` ticks (5: 10 ms) when the client holds its
+//! command or with [`PlantClock::Free`] ([`EmulatorOptions::plant_clock`]; module
+//! [`crate::step_clock`] says why). Replies carry the latest observation: angles and
 //! speeds in the robot's degrees through the inverse of the configuration's
 //! [`WireMap`](crate::config::WireMap), measured pressures in bar (the plant's, or the
 //! commanded ones if it reports none), the echoed set points, the supply pressure, a
@@ -31,6 +33,7 @@ use serde::Serialize;
 
 use crate::config::RobotConfig;
 use crate::driver::HwError;
+use crate::step_clock::{PlantClock, StepClock, StepClockStats};
 use crate::telegram::{COMMAND_LEN, Command, JointData, Reply, units_to_bar};
 
 /// Faults to inject.
@@ -118,6 +121,9 @@ pub struct EmulatorOptions {
     pub faults: Faults,
     /// Exchange ticks per plant step (5: the plant at 100 Hz with a 2 ms exchange).
     pub exchange_ticks_per_step: u32,
+    /// Which clock steps the plant ([`PlantClock::FollowClient`] by default: one tick after
+    /// each step of the client; module [`crate::step_clock`]).
+    pub plant_clock: PlantClock,
     /// Real-time settings of the emulator's thread (default: none). A robot is its own
     /// machine; an emulator sharing a loaded machine with the driver can be given
     /// `SCHED_FIFO` and a CPU of its own so that the driver's figures are the driver's.
@@ -132,6 +138,7 @@ impl EmulatorOptions {
             config: RobotConfig::pamy2(),
             faults: Faults::default(),
             exchange_ticks_per_step: 5,
+            plant_clock: PlantClock::default(),
             realtime: crate::rt::RtRequest::default(),
         }
     }
@@ -211,6 +218,10 @@ pub struct EmulatorReport {
     pub non_finite_commands: u64,
     /// What the system granted of [`EmulatorOptions::realtime`].
     pub realtime: crate::rt::RtStatus,
+    /// The clock that stepped the plant.
+    pub plant_clock: PlantClock,
+    /// The steps of the client it saw and how the plant's steps met them.
+    pub step_clock: StepClockStats,
 }
 
 /// A received command and its arrival.
@@ -220,6 +231,11 @@ pub struct LoggedCommand {
     pub at: Instant,
     /// The decoded telegram.
     pub command: Command,
+}
+
+/// The commanded pressures of a telegram, bar, per DoF (agonist, antagonist).
+fn set_points(c: &Command) -> [[f32; 2]; NUM_DOFS] {
+    std::array::from_fn(|d| [c.joints[d].pressure_ago_bar, c.joints[d].pressure_ant_bar])
 }
 
 /// A client that sent no command for this long gets no more replies.
@@ -379,7 +395,11 @@ impl Server {
         let cfg = &self.opts.config;
         let f = &self.opts.faults;
         let period = Duration::from_micros(cfg.timing.exchange_period_us);
-        let ticks_per_step = u64::from(self.opts.exchange_ticks_per_step.max(1));
+        let mut clock = StepClock::new(self.opts.plant_clock, self.opts.exchange_ticks_per_step);
+        rep.plant_clock = clock.clock();
+        // The set points of the latest command at the previous tick (a change is a step of
+        // the client, or a ramp).
+        let mut prev_set: Option<[[f32; 2]; NUM_DOFS]> = None;
         let delay_ticks = (f.delay_ms * 1000.0 / cfg.timing.exchange_period_us as f64)
             .ceil()
             .max(0.0) as u64;
@@ -471,8 +491,11 @@ impl Server {
                     self.control.set_supply_bar(Some(f.low_supply_bar as f32));
                 }
             }
-            // The plant at 100 Hz, with the latest command.
-            if tick.is_multiple_of(ticks_per_step) && client.is_some() {
+            // The plant at 100 Hz, with the latest command, on the plant clock.
+            let set = last_cmd.as_ref().map(|(_, c)| set_points(c));
+            let changed = set.is_some() && set != prev_set;
+            prev_set = set;
+            if client.is_some() && clock.tick(tick, changed) {
                 if let Some((_, c)) = &last_cmd {
                     match self.command_u(c) {
                         Some(v) => u = v,
@@ -544,6 +567,7 @@ impl Server {
                 Instant::now().saturating_duration_since(epoch).as_nanos() / period.as_nanos();
             tick = (tick + 1).max(elapsed as u64);
         }
+        rep.step_clock = clock.stats();
         rep
     }
 

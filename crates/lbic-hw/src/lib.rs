@@ -21,6 +21,7 @@ pub mod driver;
 pub mod emulator;
 pub mod posture;
 pub mod rt;
+pub mod step_clock;
 pub mod supervisor;
 pub mod telegram;
 pub mod tennicam;
@@ -30,6 +31,7 @@ pub mod zmtp;
 pub use config::{ConfigError, RobotConfig, WireMap, parse_robot_url};
 pub use driver::{HwError, LinkStats, Pamy2Driver, RunReport};
 pub use emulator::{Emulator, EmulatorOptions, EmulatorReport, Faults};
+pub use step_clock::PlantClock;
 pub use supervisor::{
     Decision, Event, Reading, StopReason, Supervisor, SupervisorParams, SupervisorState,
 };

@@ -9,7 +9,7 @@
 //!    `transient_periods` are discarded. Outputs are `q - plant.rest_q_rad()`.
 //!    A period in which an observation's time stamp moved by more than
 //!    `timing_tolerance_s` from the 10 ms period (a stall of the robot's link or of
-//!    the caller) is dropped with the `transient_periods` after it, and the
+//!    the caller) is dropped with the `stall_settle_periods` after it, and the
 //!    realisation runs on until it has `periods` undisturbed periods.
 //!    Sample `y_n` is the observation *before* `u_n` is applied, so the FRF is in
 //!    the FACTS convention (`b0` lags one sample).
@@ -207,11 +207,17 @@ pub struct SysidConfig {
     /// samples: use it on a control computer whose link rarely stalls; on a loaded virtual
     /// machine, loopback runs met such stalls in a third of the periods and stopped). A stall of the robot's link or of the caller
     /// (`|t_k - t_{k-1} - 10 ms| > tol`) shifts the arm's time base against the
-    /// excitation's: that period and the next `transient_periods` periods are dropped and
+    /// excitation's: that period and the next `stall_settle_periods` periods are dropped and
     /// the realisation runs on until it has `periods` undisturbed ones (at most
     /// `periods` extra periods; more fail with [`SysidError::TimingFaults`]). A simulated
     /// plant steps exactly 10 ms and never trips it.
     pub timing_tolerance_s: f64,
+    /// Periods dropped after a disturbed one while the arm settles back onto the periodic
+    /// response (default 1: a stall holds the command for some 0.1 s, a perturbation far
+    /// smaller than the start from rest that `transient_periods` covers, and the arm's
+    /// slowest identified pole settles in well under one 10 s period; a plant with slower
+    /// poles needs more).
+    pub stall_settle_periods: usize,
     /// Seed of the multisine phases (stream `"sysid-multisine"`).
     pub seed: u64,
     /// Parametric fit settings.
@@ -230,6 +236,7 @@ impl Default for SysidConfig {
             periods: 10,
             transient_periods: 2,
             timing_tolerance_s: 0.0,
+            stall_settle_periods: 1,
             target_rel_std: 0.0,
             min_signals: 3,
             seed: 0,
@@ -653,7 +660,7 @@ pub fn identify(
                             dropped: dropped_here,
                         });
                     }
-                    settle = config.transient_periods;
+                    settle = settle.max(config.stall_settle_periods);
                 } else if settle > 0 {
                     settle -= 1;
                 } else {

@@ -315,6 +315,9 @@ pub struct LabOptions {
     pub duration_s: Option<f64>,
     /// Real-time settings of the emulated robot's thread (default: none).
     pub realtime: lbic_hw::rt::RtRequest,
+    /// Which clock steps the emulated arm (default: one exchange tick after each step of
+    /// the client; `lbic_hw::step_clock`).
+    pub plant_clock: lbic_hw::PlantClock,
 }
 
 /// What a finished emulator run reports.
@@ -362,6 +365,7 @@ pub fn start_lab(opts: &LabOptions, stop: Arc<AtomicBool>) -> Result<RunningLab>
             eo.faults = opts.faults.clone();
             eo.faults.seed = derive_seed(opts.seed, "faults");
             eo.realtime = opts.realtime;
+            eo.plant_clock = opts.plant_clock;
             let emu = Emulator::spawn(Box::new(world), eo)
                 .with_context(|| format!("emulated robot on {bind}"))?;
             let ctl = emu.control();

@@ -9,7 +9,7 @@ use clap::{Args, Subcommand};
 use lbic_experiments::hardware::lab::{LabOptions, LabReport, start_lab};
 use lbic_experiments::intercept::LauncherKind;
 use lbic_hw::rt::{RtRequest, RtStatus};
-use lbic_hw::{Faults, RobotConfig};
+use lbic_hw::{Faults, PlantClock, RobotConfig};
 
 /// Emulate the Pamy2 robot, the tennicam vision, or both from one simulated world.
 ///
@@ -94,6 +94,29 @@ struct FaultArgs {
     /// (docs/hardware.md, "The 60 s jitter table").
     #[arg(long, value_name = "N")]
     rt_priority: Option<i32>,
+    /// When the emulated arm (a plant of 10 ms steps) takes the latest command:
+    /// `follow-client` one exchange tick (2 ms) after each step of the client, so that a
+    /// command acts within the period as on the continuous arm; `free` on a fixed 10 ms grid
+    /// of its own, whose phase against the client's drifts with every late step (a command
+    /// then acts one period late, or never, near the boundary: the emulator before session
+    /// 10; docs/hardware.md "The plant clock").
+    #[arg(long, value_enum, default_value = "follow-client")]
+    plant_clock: PlantClockArg,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum PlantClockArg {
+    FollowClient,
+    Free,
+}
+
+impl From<PlantClockArg> for PlantClock {
+    fn from(a: PlantClockArg) -> Self {
+        match a {
+            PlantClockArg::FollowClient => PlantClock::FollowClient,
+            PlantClockArg::Free => PlantClock::Free,
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -177,6 +200,7 @@ fn options(
         shot_rest_s: c.shot_rest_s,
         duration_s: c.duration_s,
         realtime: faults.map(|f| f.realtime()).unwrap_or_default(),
+        plant_clock: faults.map(|f| f.plant_clock.into()).unwrap_or_default(),
     })
 }
 
@@ -234,6 +258,15 @@ fn print_report(r: &LabReport) {
         if e.realtime != RtStatus::default() {
             eprintln!("robot thread {}", e.realtime.summary());
         }
+        let c = &e.step_clock;
+        eprintln!(
+            "plant clock {:?}: {} steps of the client seen, {} superseded before the arm used them; {} arm steps following the client, {} on the 10 ms spacing",
+            e.plant_clock,
+            c.client_steps,
+            c.client_steps_superseded,
+            c.plant_steps_following,
+            c.plant_steps_spaced
+        );
     }
     let hits = r.shots.iter().filter(|s| s.intercepted).count();
     let returned = r.shots.iter().filter(|s| s.returned).count();
