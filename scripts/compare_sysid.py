@@ -4,7 +4,8 @@ For each DoF, over 0.2-4 Hz: the largest gain (dB) and phase (deg) difference be
 the two fitted models (DIR/model.json, evaluated on a 0.1 Hz grid with the FACTS
 convention G = z^-(1+delay) B(z^-1) / A(z^-1), 100 Hz) and between the two measured FRFs
 (DIR/frf.csv, the best linear approximation at each excited line); and each model's
-structure. Only the standard library.
+structure. The DoFs are those of DIR/config.json's `sysid.dofs` (a run on a subset of the
+DoFs lists only those in model.json). Only the standard library.
 
     python3 scripts/compare_sysid.py ROBOT_DIR INPROC_DIR
 """
@@ -37,9 +38,10 @@ def main() -> None:
     a, b = sys.argv[1], sys.argv[2]
     ma = json.load(open(f"{a}/model.json"))["dofs"]
     mb = json.load(open(f"{b}/model.json"))["dofs"]
+    dofs = json.load(open(f"{a}/config.json")).get("sysid", {}).get("dofs", list(range(len(ma))))
     fs = [0.2 + 0.1 * i for i in range(39)]
     print("fitted models, 0.2-4 Hz: max gain / phase difference; structures (delay, orders nb/na)")
-    for k, (x, y) in enumerate(zip(ma, mb)):
+    for k, x, y in zip(dofs, ma, mb):
         dg, dp = worst([(response(x, f), response(y, f)) for f in fs])
         sx = f"{x['delay']}, {len(x['num']) - 1}/{len(x['den']) - 1}"
         sy = f"{y['delay']}, {len(y['num']) - 1}/{len(y['den']) - 1}"
@@ -54,7 +56,7 @@ def main() -> None:
 
     fa, fb = frf(a), frf(b)
     print("measured FRFs, 0.2-4 Hz: max gain / phase difference")
-    for k in range(len(ma)):
+    for k in dofs:
         keys = [key for key in fa if key[0] == k and 0.199 <= key[1] <= 4.001 and key in fb]
         dg, dp = worst([(fa[key], fb[key]) for key in keys])
         print(f"  DoF{k}: {dg:.2f} dB, {dp:.1f} deg over {len(keys)} lines")
