@@ -1,7 +1,9 @@
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-/// Why a kinematic query or a parameter set was rejected.
-#[derive(Debug, Clone, PartialEq, Error)]
+/// Why a kinematic query or a parameter set was rejected (serialisable, so the planner's
+/// refusals carrying it can be logged as values).
+#[derive(Debug, Clone, PartialEq, Error, Serialize, Deserialize)]
 pub enum ArmError {
     /// The point is outside the annulus of reach `|l1 - l2| <= d <= l1 + l2`.
     #[error(

@@ -34,16 +34,9 @@ impl Default for Racket {
     }
 }
 
-/// Pose of the blade in the world frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BladePose {
-    /// Blade centre, m.
-    pub centre_m: [f64; 3],
-    /// Unit normal of the blade face.
-    pub normal: [f64; 3],
-    /// Unit vector along the forearm (elbow towards the blade), in the blade plane.
-    pub axis: [f64; 3],
-}
+/// Pose of the blade in the world frame: plain data of the ball-world seam, defined in
+/// `lbic_core::world` (the runtime's racket sweep carries it) and re-exported here.
+pub use lbic_core::world::BladePose;
 
 impl Racket {
     /// Blade pose for the joint angles `q` (q0..q3).

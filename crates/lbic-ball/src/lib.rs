@@ -5,7 +5,8 @@
 //! - [`params`], [`flight`]: `dv/dt = -kd |v| v + km (w x v) - g e_z` with FACTS'
 //!   numbers, RK4, the vacuum parabola;
 //! - [`contact`]: table (linear Gamma or friction law), net, floor and racket
-//!   contacts located in time inside each step (no tunnelling);
+//!   contacts located in time inside each step (no tunnelling); [`racket_sweep`]: the
+//!   ball-world seam's blade sweep over one physics step as a racket motion;
 //! - [`model`]: the filter's spin-free model on `x = (p, v)` with the bounce and the
 //!   saltation Jacobian;
 //! - [`ekf`]: the EKF (180 Hz), with gating, track restarts and rejection reasons;
@@ -37,6 +38,7 @@ pub mod model;
 pub mod offline;
 pub mod params;
 pub mod predict;
+pub mod racket_sweep;
 pub mod segment;
 pub mod spin;
 pub mod spin_online;

@@ -1,5 +1,5 @@
-//! Shared foundations of `lbic`: time, seeds, the plant seam, atomic file writes, the
-//! data-folder lookup.
+//! Shared foundations of `lbic`: time, seeds, the plant, feedforward and ball-world seams,
+//! atomic file writes, the data-folder lookup.
 //!
 //! Everything here is plain data and small pure functions; no crate below
 //! `lbic` or `lbic-runtime` reads the wall clock or spawns threads.
@@ -12,6 +12,7 @@ pub mod seed;
 #[cfg(feature = "testing")]
 pub mod testing;
 pub mod time;
+pub mod world;
 
 pub use feedforward::{Feedforward, FeedforwardError, ZeroFeedforward};
 pub use plant::{Observation, Plant, PlantError, PlantStats};

@@ -12,6 +12,7 @@ use lbic_core::fsio::write_atomic;
 use lbic_policy::Policy;
 use serde::{Deserialize, Serialize};
 
+use crate::files::nullable;
 use crate::labels::references::LabelSplit;
 use crate::labels::store::{DataRef, DataSet, load_data};
 use crate::plant::PlantKind;
@@ -31,6 +32,29 @@ pub struct EvaluateOptions {
     /// The real robot instead of the plant (on the wall clock), see [`crate::hardware`];
     /// one connection per reference.
     pub robot: Option<crate::hardware::RobotSpec>,
+    /// The world: the simulated arm (rest posture, joint ranges) and the geometry of
+    /// eq. (8). Its rest posture must be the data set's (the labels' references are
+    /// deviations from it). Written to DIR/scene.toml.
+    pub scene: crate::scene::Scene,
+}
+
+impl EvaluateOptions {
+    /// Evaluates the policy in `policy` on the data set in `data` in the default scene, on
+    /// the data set's plant, into `out`.
+    pub fn new(
+        data: impl Into<PathBuf>,
+        policy: impl Into<PathBuf>,
+        out: impl Into<PathBuf>,
+    ) -> Self {
+        Self {
+            data: data.into(),
+            policy: policy.into(),
+            out: out.into(),
+            plant: None,
+            robot: None,
+            scene: crate::scene::Scene::default(),
+        }
+    }
 }
 
 /// Eq. (8) errors of one reference, m.
@@ -61,25 +85,36 @@ pub struct PolicyInfo {
     pub kernel_height: usize,
 }
 
-/// DIR/metrics.json: means over each split, m (NaN, written as null, for an empty split).
-#[derive(Debug, Clone, Serialize)]
-pub struct EvaluateMetrics {
+/// DIR/metrics.json without the per-reference rows: means over each split, m (`None`,
+/// written as `null`, for an empty split; a stage file must hold every field, `nullable`).
+/// Written by the stage inside [`EvaluateMetrics`] and read back alone by the reproduction's
+/// metrics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvaluateSummary {
     /// CNN feedforward alone, training references.
-    pub ff_train_m: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub ff_train_m: Option<f64>,
     /// CNN feedforward alone, validation references.
-    pub ff_validation_m: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub ff_validation_m: Option<f64>,
     /// u* replayed, training references.
-    pub ilc_train_m: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub ilc_train_m: Option<f64>,
     /// u* replayed, validation references.
-    pub ilc_validation_m: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub ilc_validation_m: Option<f64>,
     /// LBIC, training references.
-    pub lbic_train_m: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub lbic_train_m: Option<f64>,
     /// LBIC, validation references.
-    pub lbic_validation_m: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub lbic_validation_m: Option<f64>,
     /// The ILC runs' own figures, training references.
-    pub ilc_recorded_train_m: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub ilc_recorded_train_m: Option<f64>,
     /// The ILC runs' own figures, validation references.
-    pub ilc_recorded_validation_m: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub ilc_recorded_validation_m: Option<f64>,
     /// Training references.
     pub train_references: usize,
     /// Validation references.
@@ -93,7 +128,16 @@ pub struct EvaluateMetrics {
     /// Mean wall time of one whole-reference feedforward, ms.
     pub feedforward_ms_mean: f64,
     /// What the numbers are.
-    pub metric: &'static str,
+    pub metric: String,
+}
+
+/// DIR/metrics.json: the summary ([`EvaluateSummary`], its fields at the top level of the
+/// file) and every reference's errors.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvaluateMetrics {
+    /// Means over each split, counts, plant, policy, the metric's definition.
+    #[serde(flatten)]
+    pub summary: EvaluateSummary,
     /// Every reference's errors.
     pub per_reference: Vec<RefErrors>,
 }
@@ -115,14 +159,9 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { f64::NAN } else { s / n as f64 }
 }
 
-/// Eq. (8) error of a run against its reference, m.
-fn ee_error(data: &DataSet, r: &DataRef, run: &TrackingRun) -> f64 {
-    crate::metric::mean_ee_error_rel_m(
-        &lbic_arm::ArmGeometry::default(),
-        &data.rest_q_rad,
-        &r.y_des,
-        &run.y_rad,
-    )
+/// Eq. (8) error of a run against its reference, m (the arm `geom`).
+fn ee_error(geom: &lbic_arm::ArmGeometry, data: &DataSet, r: &DataRef, run: &TrackingRun) -> f64 {
+    crate::metric::mean_ee_error_rel_m(geom, &data.rest_q_rad, &r.y_des, &run.y_rad)
 }
 
 fn per_reference_csv(rows: &[RefErrors]) -> String {
@@ -139,9 +178,20 @@ fn per_reference_csv(rows: &[RefErrors]) -> String {
 
 /// Runs the stage (module doc). Progress: task `"evaluate"`, one unit per reference.
 pub fn run_evaluate(opts: &EvaluateOptions, progress: &dyn Progress) -> Result<EvaluateOutcome> {
+    opts.scene.validate()?;
     // One run per folder: the lock is held until the stage returns.
     let _lock = crate::files::lock_output(&opts.out, progress)?;
     let data = load_data(&opts.data)?;
+    let arm = &opts.scene.arm;
+    if arm.rest_q_rad != data.rest_q_rad {
+        anyhow::bail!(
+            "the scene's arm rests at {:?} rad, the data set in {} was learned at rest {:?} rad: evaluate it in the scene it was learned in",
+            arm.rest_q_rad,
+            data.dir.display(),
+            data.rest_q_rad
+        );
+    }
+    opts.scene.write_beside(&opts.out)?;
     let policy = Policy::load(&opts.policy)
         .with_context(|| format!("loading the policy from {}", opts.policy.display()))?;
     let kind = match opts.plant {
@@ -169,7 +219,8 @@ pub fn run_evaluate(opts: &EvaluateOptions, progress: &dyn Progress) -> Result<E
             .feedforward(&r.y_des)
             .with_context(|| format!("feedforward of reference {}", r.index))?;
         ff_ms.push(t0.elapsed().as_secs_f64() * 1e3);
-        let mut plant = crate::hardware::open_plant(kind, opts.robot.as_ref(), r.plant_seed)?;
+        let mut plant =
+            crate::hardware::open_plant_in(kind, opts.robot.as_ref(), r.plant_seed, arm)?;
         let ilc = replay(plant.as_mut(), &r.u_star, &cfg)
             .with_context(|| format!("ILC replay of reference {}", r.index))?;
         let ff = run_tracking(
@@ -192,19 +243,20 @@ pub fn run_evaluate(opts: &EvaluateOptions, progress: &dyn Progress) -> Result<E
             index: r.index,
             split: r.split,
             q: r.y_des.len(),
-            ilc_m: ee_error(&data, r, &ilc),
-            ff_m: ee_error(&data, r, &ff),
-            lbic_m: ee_error(&data, r, &lbic),
+            ilc_m: ee_error(&arm.geometry, &data, r, &ilc),
+            ff_m: ee_error(&arm.geometry, &data, r, &ff),
+            lbic_m: ee_error(&arm.geometry, &data, r, &lbic),
             ilc_recorded_m: r.ilc_recorded_m,
         });
         runs.push((ilc, lbic));
         progress.advance("evaluate", i as u64 + 1, "");
     }
     progress.end("evaluate");
+    // NaN (an empty split) is `None`: both are written as `null`.
     let split_mean = |split: LabelSplit, f: &dyn Fn(&RefErrors) -> f64| {
-        mean(rows.iter().filter(|e| e.split == split).map(f))
+        Some(mean(rows.iter().filter(|e| e.split == split).map(f))).filter(|m| !m.is_nan())
     };
-    let metrics = EvaluateMetrics {
+    let summary = EvaluateSummary {
         ff_train_m: split_mean(LabelSplit::Train, &|e| e.ff_m),
         ff_validation_m: split_mean(LabelSplit::Validation, &|e| e.ff_m),
         ilc_train_m: split_mean(LabelSplit::Train, &|e| e.ilc_m),
@@ -229,7 +281,10 @@ pub fn run_evaluate(opts: &EvaluateOptions, progress: &dyn Progress) -> Result<E
             kernel_height: policy.net_config().kernel_height,
         },
         feedforward_ms_mean: mean(ff_ms.iter().copied()),
-        metric: "eq. (8): mean Euclidean end-effector distance over the reference, m; ilc = u* replayed open loop on a fresh plant, ff = CNN feedforward alone, lbic = CNN feedforward + tracking PID; ilc_recorded = the ILC run's own figure",
+        metric: "eq. (8): mean Euclidean end-effector distance over the reference, m; ilc = u* replayed open loop on a fresh plant, ff = CNN feedforward alone, lbic = CNN feedforward + tracking PID; ilc_recorded = the ILC run's own figure".into(),
+    };
+    let metrics = EvaluateMetrics {
+        summary,
         per_reference: rows,
     };
     crate::files::write_json(&opts.out.join("metrics.json"), &metrics)?;

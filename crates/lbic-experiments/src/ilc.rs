@@ -463,6 +463,78 @@ fn report_event(
     }
 }
 
+/// Learns the labels of every unfinished reference of `prep` on fresh plants (the scene's
+/// arm, seed `labels::plant_seed`): cold ([`labels::generate`]) or, with `warm_start`, in
+/// rounds ([`labels::warm::generate_warm`], writing DIR/warm_start.{json,csv}). Up to
+/// `opts.jobs` workers (one on a robot). Returns the finished references' summaries and
+/// the warm-start curve.
+fn learn_references(
+    opts: &IlcOptions,
+    prep: &Prepared,
+    models: &[TransferFunction],
+    progress: &dyn Progress,
+) -> Result<(
+    Vec<store::ReferenceSummary>,
+    Option<Vec<labels::warm::WarmRound>>,
+)> {
+    let out = &opts.out;
+    let jobs = if opts.robot.is_some() {
+        1
+    } else if opts.jobs == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        opts.jobs
+    };
+    let k = prep.cfg.ilc.iterations;
+    progress.begin("references", prep.refs.len() as u64);
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let events = |e: LabelEvent| report_event(progress, &done, k, e);
+    let plant_kind = opts.plant;
+    let master = prep.cfg.seed;
+    let robot = opts.robot.clone();
+    let arm = prep.cfg.scene.arm;
+    let plant_for = move |i: usize| {
+        crate::hardware::open_plant_in(
+            plant_kind,
+            robot.as_ref(),
+            labels::plant_seed(master, i),
+            &arm,
+        )
+        .map(|p| p as Box<dyn lbic_core::Plant>)
+    };
+    let (summaries, warm_rounds) = match &prep.cfg.warm_start {
+        None => (
+            labels::generate(
+                out,
+                &prep.cfg,
+                &prep.hash,
+                models,
+                &prep.refs,
+                &plant_for,
+                jobs,
+                None,
+                &events,
+                &Default::default(),
+            )?,
+            None,
+        ),
+        Some(w) => {
+            let (s, curve) = labels::warm::generate_warm(
+                out, &prep.cfg, w, &prep.hash, models, &prep.refs, &plant_for, jobs, &events,
+                progress,
+            )?;
+            crate::files::write_json(&out.join("warm_start.json"), &curve)?;
+            lbic_core::fsio::write_atomic(
+                &out.join("warm_start.csv"),
+                labels::warm::curve_csv(&curve).as_bytes(),
+            )?;
+            (s, Some(curve))
+        }
+    };
+    progress.end("references");
+    Ok((summaries, warm_rounds))
+}
+
 /// Runs the stage (module doc). Progress: `"sysid"` (when identifying), `"references"`
 /// and `"ref N"` per reference.
 pub fn run_ilc(opts: &IlcOptions, progress: &dyn Progress) -> Result<IlcOutcome> {
@@ -517,51 +589,8 @@ pub fn run_ilc(opts: &IlcOptions, progress: &dyn Progress) -> Result<IlcOutcome>
         &out.join("manifest.json"),
         &manifest(&prep, opts, "in_progress", &models),
     )?;
-    let jobs = if opts.robot.is_some() {
-        1
-    } else if opts.jobs == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        opts.jobs
-    };
     let k = prep.cfg.ilc.iterations;
-    progress.begin("references", prep.refs.len() as u64);
-    let done = std::sync::atomic::AtomicU64::new(0);
-    let events = |e: LabelEvent| report_event(progress, &done, k, e);
-    let plant_kind = opts.plant;
-    let master = prep.cfg.seed;
-    let robot = opts.robot.clone();
-    let arm = prep.cfg.scene.arm;
-    let plant_for = move |i: usize| {
-        crate::hardware::open_plant_in(
-            plant_kind,
-            robot.as_ref(),
-            labels::plant_seed(master, i),
-            &arm,
-        )
-        .map(|p| p as Box<dyn lbic_core::Plant>)
-    };
-    let (summaries, warm_rounds) = match &prep.cfg.warm_start {
-        None => (
-            labels::generate(
-                out, &prep.cfg, &prep.hash, &models, &prep.refs, &plant_for, jobs, None, &events,
-            )?,
-            None,
-        ),
-        Some(w) => {
-            let (s, curve) = labels::warm::generate_warm(
-                out, &prep.cfg, w, &prep.hash, &models, &prep.refs, &plant_for, jobs, &events,
-                progress,
-            )?;
-            crate::files::write_json(&out.join("warm_start.json"), &curve)?;
-            lbic_core::fsio::write_atomic(
-                &out.join("warm_start.csv"),
-                labels::warm::curve_csv(&curve).as_bytes(),
-            )?;
-            (s, Some(curve))
-        }
-    };
-    progress.end("references");
+    let (summaries, warm_rounds) = learn_references(opts, &prep, &models, progress)?;
 
     let m = labels::aggregate(&summaries, k);
     let sysid_robot_time_s = match sysid_now {

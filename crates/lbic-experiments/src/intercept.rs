@@ -18,10 +18,12 @@ use lbic_core::fsio::write_atomic;
 use lbic_core::{Feedforward, ZeroFeedforward, derive_seed};
 use lbic_policy::Policy;
 use lbic_runtime::{
-    Bus, ContactBallWorld, InverseModelFeedforward, LoopComponents, RealtimeConfig, RoundConfig,
-    RoundLog, ShmName, TaskTiming, TimedMeasurement, run_round_on, run_round_realtime_on,
+    Bus, InverseModelFeedforward, LoopComponents, RealtimeConfig, RoundConfig, RoundLog, ShmName,
+    TaskTiming, run_round_on, run_round_realtime_on,
 };
-use lbic_sim::ballworld::{BallWorldParams, LauncherParams, LauncherSetting, simulate_ball};
+use lbic_sim::ballworld::{
+    BallWorldParams, ContactBallWorld, LauncherParams, LauncherSetting, simulate_ball,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::plant::{PlantKind, make_plant_in};
@@ -286,15 +288,9 @@ pub fn ball_world(
 ) -> Result<(ContactBallWorld, bool)> {
     let ball = simulate_ball(params, seed, index, None)
         .with_context(|| format!("simulating ball {index}"))?;
-    let meas = ball
-        .measurements
-        .iter()
-        .map(|s| TimedMeasurement::from_seconds(s.t_s, s.available_s, s.p_m))
-        .collect();
-    let t = &ball.truth;
-    let playable = t.first_contact_on_robot_half();
-    let world = ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas)
-        .map_err(|e| anyhow::anyhow!("ball {index}: {e}"))?;
+    let playable = ball.truth.first_contact_on_robot_half();
+    let world =
+        ContactBallWorld::of_simulated(&ball).map_err(|e| anyhow::anyhow!("ball {index}: {e}"))?;
     Ok((world, playable))
 }
 
@@ -523,7 +519,6 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
     }
     let geom = scene.arm.geometry;
     let rest = scene.arm.rest_q_rad;
-    let ball_seed = derive_seed(opts.seed, "ball-world");
     let log_path = out.join("round_log.json");
     let mut fig_log: Option<(u64, RoundLog)> = std::fs::read_to_string(&log_path)
         .ok()
@@ -544,57 +539,15 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
     };
     for i in rows.len() as u64..opts.trials {
         let ff = make_feedforward(opts.feedforward, policy.as_ref())?;
-        if let Some(s) = session.as_mut() {
+        let (log, timing, playable) = match session.as_mut() {
             // On the robot: its vision judges the contacts; every ball counts as playable.
-            let log = s
-                .round(&Bus::new(), &parts, ff)
-                .with_context(|| format!("trial {i}"))?;
-            let row = row_of(i, &log, &geom, &rest, true);
-            if opts
-                .fig_trial
-                .map_or(fig_log.is_none() && row.intercepted, |k| k == i)
-                || (fig_log.is_none() && i + 1 == opts.trials)
-            {
-                write_atomic(&log_path, serde_json::to_string(&(i, &log))?.as_bytes())?;
-                fig_log = Some((i, log));
-            }
-            rows.push(row);
-            write_trials(out, &rows)?;
-            progress.advance("intercept", i + 1, "");
-            continue;
-        }
-        let (mut world, playable) = ball_world(&bw, ball_seed, i)?;
-        let mut plant = make_plant_in(
-            opts.plant,
-            derive_seed(opts.seed, &format!("arm{i}")),
-            &scene.arm,
-        )?;
-        let plant_ref = plant.as_mut();
-        // A fresh bus per trial: the tasks read whatever the slots hold. A region is removed
-        // when its bus is dropped unless kept; the last trial's stays when `shm_keep`.
-        let bus = match &opts.shm {
-            Some(name) => Bus::create_shm_named(name, opts.shm_keep)
-                .map_err(|e| anyhow::anyhow!("--shm {name}: {e}"))?,
-            None => Bus::new(),
-        };
-        let (log, timing) = if opts.realtime {
-            let r = run_round_realtime_on(
-                &bus,
-                &parts,
-                &RealtimeConfig::default(),
-                plant_ref,
-                &mut world,
-                ff,
-                None,
-            )
-            .with_context(|| format!("trial {i}"))?;
-            (r.log, Some(r.timing))
-        } else {
-            (
-                run_round_on(&bus, &parts, plant_ref, &mut world, ff, None)
+            Some(s) => (
+                s.round(&Bus::new(), &parts, ff)
                     .with_context(|| format!("trial {i}"))?,
                 None,
-            )
+                true,
+            ),
+            None => simulated_round(opts, &parts, &bw, &scene, i, ff)?,
         };
         let mut row = row_of(i, &log, &geom, &rest, playable);
         row.timing = timing;
@@ -622,6 +575,55 @@ pub fn run_intercept(opts: &InterceptOptions, progress: &dyn Progress) -> Result
         fig_log,
         config: cfg,
     })
+}
+
+/// Trial `i` on the simulator: ball `i` of the ball world `bw` (seed
+/// `derive_seed(seed, "ball-world")`), a fresh arm of seed `derive_seed(seed, "arm{i}")` in
+/// the scene's arm, a fresh bus (heap or `opts.shm`), the deterministic or the real-time
+/// runner. Returns the round's log, the real-time runner's timing and whether the ball was
+/// playable.
+fn simulated_round(
+    opts: &InterceptOptions,
+    parts: &LoopComponents,
+    bw: &BallWorldParams,
+    scene: &Scene,
+    i: u64,
+    ff: Box<dyn Feedforward + Send>,
+) -> Result<(RoundLog, Option<Vec<TaskTiming>>, bool)> {
+    let (mut world, playable) = ball_world(bw, derive_seed(opts.seed, "ball-world"), i)?;
+    let mut plant = make_plant_in(
+        opts.plant,
+        derive_seed(opts.seed, &format!("arm{i}")),
+        &scene.arm,
+    )?;
+    let plant_ref = plant.as_mut();
+    // A fresh bus per trial: the tasks read whatever the slots hold. A region is removed
+    // when its bus is dropped unless kept; the last trial's stays when `shm_keep`.
+    let bus = match &opts.shm {
+        Some(name) => Bus::create_shm_named(name, opts.shm_keep)
+            .map_err(|e| anyhow::anyhow!("--shm {name}: {e}"))?,
+        None => Bus::new(),
+    };
+    let (log, timing) = if opts.realtime {
+        let r = run_round_realtime_on(
+            &bus,
+            parts,
+            &RealtimeConfig::default(),
+            plant_ref,
+            &mut world,
+            ff,
+            None,
+        )
+        .with_context(|| format!("trial {i}"))?;
+        (r.log, Some(r.timing))
+    } else {
+        (
+            run_round_on(&bus, parts, plant_ref, &mut world, ff, None)
+                .with_context(|| format!("trial {i}"))?,
+            None,
+        )
+    };
+    Ok((log, timing, playable))
 }
 
 /// The summary of `rows`.

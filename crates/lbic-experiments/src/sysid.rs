@@ -33,6 +33,9 @@ pub struct SysidOptions {
     pub quick: bool,
     /// The real robot instead of `plant` (on the wall clock), see [`crate::hardware`].
     pub robot: Option<crate::hardware::RobotSpec>,
+    /// The world: the simulated arm's rest posture (the identification's operating point)
+    /// and joint ranges are its arm's (a robot is its own arm). Written to DIR/scene.toml.
+    pub scene: crate::scene::Scene,
 }
 
 impl SysidOptions {
@@ -45,6 +48,7 @@ impl SysidOptions {
             config: SysidConfig::default(),
             quick: false,
             robot: None,
+            scene: crate::scene::Scene::default(),
         }
     }
 }
@@ -207,20 +211,27 @@ pub fn identify_plant(
     report
 }
 
-/// Runs the stage: resolves the configuration, identifies the plant and writes
-/// DIR/config.json, DIR/model.json, DIR/frf.csv and DIR/report.json (under the folder's
-/// lock, [`crate::files::lock_output`]).
+/// Runs the stage: resolves the configuration, identifies the plant (the simulator in the
+/// scene's arm) and writes DIR/config.json, DIR/scene.toml, DIR/model.json, DIR/frf.csv and
+/// DIR/report.json (under the folder's lock, [`crate::files::lock_output`]).
 pub fn run_sysid(opts: &SysidOptions, progress: &dyn Progress) -> Result<SysidOutcome> {
+    opts.scene.validate()?;
     let cfg = resolve_sysid_config(
         opts.config.clone(),
         opts.quick,
         opts.seed,
         &crate::hardware::pressure_limits(opts.robot.as_ref()),
     )?;
-    let mut plant = crate::hardware::open_plant(opts.plant, opts.robot.as_ref(), opts.seed)?;
+    let mut plant = crate::hardware::open_plant_in(
+        opts.plant,
+        opts.robot.as_ref(),
+        opts.seed,
+        &opts.scene.arm,
+    )?;
     let out = &opts.out;
     // One run per folder: the lock is held until the stage returns.
     let _lock = crate::files::lock_output(out, progress)?;
+    opts.scene.write_beside(out)?;
     let resolved = ResolvedConfig {
         plant: opts.plant,
         seed: opts.seed,

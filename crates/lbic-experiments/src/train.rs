@@ -482,17 +482,11 @@ mod tests {
         let p = lbic_policy::Policy::load(&out).unwrap();
         assert_eq!(p.net_config().kernel_height, 7);
         let e = crate::evaluate::run_evaluate(
-            &crate::evaluate::EvaluateOptions {
-                data: data.clone(),
-                policy: out.clone(),
-                out: eval.clone(),
-                plant: None,
-                robot: None,
-            },
+            &crate::evaluate::EvaluateOptions::new(&data, &out, &eval),
             &crate::progress::Silent,
         )
         .unwrap();
-        let m = &e.metrics;
+        let m = &e.metrics.summary;
         for (k, v) in [
             ("ff_train_m", m.ff_train_m),
             ("ff_validation_m", m.ff_validation_m),
@@ -501,13 +495,17 @@ mod tests {
             ("lbic_train_m", m.lbic_train_m),
             ("lbic_validation_m", m.lbic_validation_m),
         ] {
-            assert!(v.is_finite() && v > 0.0 && v < 1.0, "{k} = {v}");
+            assert!(v.is_some_and(|v| v > 0.0 && v < 1.0), "{k} = {v:?}");
         }
         // The file says the same as the returned metrics.
         let file: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(eval.join("metrics.json")).unwrap())
                 .unwrap();
-        assert_eq!(file["lbic_train_m"].as_f64(), Some(m.lbic_train_m));
+        assert_eq!(file["lbic_train_m"].as_f64(), m.lbic_train_m);
+        // ... and reads back as the same summary.
+        let back: crate::evaluate::EvaluateSummary =
+            crate::files::read_json(&eval.join("metrics.json")).unwrap();
+        assert_eq!(&back, m);
         // Weights with flipped bytes fail their recorded checksum, naming the file (issue
         // 18: they used to load and move the error from 0.102 to 0.127 m).
         let wpath = out.join("policy.safetensors");
@@ -518,13 +516,7 @@ mod tests {
             *b ^= 0x01;
         }
         std::fs::write(&wpath, &bad).unwrap();
-        let eval_opts = crate::evaluate::EvaluateOptions {
-            data: data.clone(),
-            policy: out.clone(),
-            out: eval.clone(),
-            plant: None,
-            robot: None,
-        };
+        let eval_opts = crate::evaluate::EvaluateOptions::new(&data, &out, &eval);
         let err = crate::evaluate::run_evaluate(&eval_opts, &crate::progress::Silent).unwrap_err();
         assert!(format!("{err:#}").contains("policy.safetensors"), "{err:#}");
         std::fs::write(&wpath, &good).unwrap();

@@ -32,6 +32,7 @@ fn the_lab_report_counts_the_frames_published_while_the_robot_ran() {
                 pin_cpu: None,
             },
             plant_clock: Default::default(),
+            scene: Default::default(),
         },
         Arc::clone(&stop),
     )

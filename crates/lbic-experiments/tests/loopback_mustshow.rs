@@ -35,6 +35,7 @@ fn lab(
         duration_s: None,
         realtime: Default::default(),
         plant_clock: Default::default(),
+        scene: Default::default(),
     };
     (start_lab(&opts, stop.clone()).unwrap(), stop)
 }

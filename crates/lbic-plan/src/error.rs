@@ -1,10 +1,12 @@
 //! Errors of the planner, the interception extraction and the data loader.
 
 use lbic_arm::ArmError;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-/// Why a segment solve, a plan or a re-plan was rejected.
-#[derive(Debug, Clone, PartialEq, Error)]
+/// Why a segment solve, a plan or a re-plan was rejected. Serialisable: the online loop's
+/// round logs record a refused plan as this value (`lbic_runtime::RejectReason::Planner`).
+#[derive(Debug, Clone, PartialEq, Error, Serialize, Deserialize)]
 pub enum PlanError {
     /// A parameter or input value is invalid (non-finite, negative, out of its range).
     #[error("invalid planner input `{field}` = {value}: {reason}")]

@@ -471,12 +471,9 @@ fn sysid(
 ) -> PyResult<String> {
     let opts = lib((|| {
         Ok(SysidOptions {
-            out,
-            plant: plant_kind(plant)?,
-            seed,
             config: parse_config(config, "sysid config")?,
             quick,
-            robot: None,
+            ..SysidOptions::new(out, plant_kind(plant)?, seed)
         })
     })())?;
     let reporter = PyProgress::new(progress);
@@ -622,11 +619,8 @@ fn evaluate(
 ) -> PyResult<String> {
     let opts = lib((|| {
         Ok(EvaluateOptions {
-            data,
-            policy,
-            out,
             plant: plant.map(plant_kind).transpose()?,
-            robot: None,
+            ..EvaluateOptions::new(data, policy, out)
         })
     })())?;
     let reporter = PyProgress::new(progress);

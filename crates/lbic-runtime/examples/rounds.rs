@@ -6,12 +6,9 @@
 use lbic_arm::PressureLimits;
 use lbic_control::presets::set_a;
 use lbic_core::ZeroFeedforward;
-use lbic_runtime::{
-    ContactBallWorld, InverseModelFeedforward, LoopComponents, LoopScene, RoundConfig,
-    TimedMeasurement, run_round,
-};
+use lbic_runtime::{InverseModelFeedforward, LoopComponents, LoopScene, RoundConfig, run_round};
 use lbic_sim::arm::ArmSim;
-use lbic_sim::ballworld::{BallWorldParams, LauncherParams, simulate_ball};
+use lbic_sim::ballworld::{BallWorldParams, ContactBallWorld, LauncherParams, simulate_ball};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -43,15 +40,7 @@ fn main() {
     let mut sim_s = 0.0;
     for i in 0..n {
         let ball = simulate_ball(&bw, seed, i, None).unwrap();
-        let meas = ball
-            .measurements
-            .iter()
-            .map(|s| TimedMeasurement::from_seconds(s.t_s, s.available_s, s.p_m))
-            .collect();
-        let t = &ball.truth;
-        let mut world =
-            ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas)
-                .unwrap();
+        let mut world = ContactBallWorld::of_simulated(&ball).unwrap();
         let mut plant =
             ArmSim::with_seed(lbic_core::derive_seed(seed, &format!("arm{i}"))).unwrap();
         let ff: Box<dyn lbic_core::Feedforward + Send> = if inverse {

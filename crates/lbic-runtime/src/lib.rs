@@ -45,9 +45,8 @@
 //! `error -> schedule`.
 //!
 //! The runtime never depends on the simulator: the ball side is the [`world::BallSensor`] /
-//! [`world::BallWorld`] seam; [`world::ContactBallWorld`] is a simulated ball built from
-//! `lbic-ball` types (the true flight with swept racket contact) fed with vision samples
-//! computed elsewhere (e.g. by `lbic-sim`).
+//! [`world::BallWorld`] seam (defined in `lbic_core::world`, re-exported in [`world`]); the
+//! simulated ball with swept racket contact is `lbic_sim::ballworld::ContactBallWorld`.
 
 pub mod aim;
 pub mod components;
@@ -87,4 +86,4 @@ pub use schedule::{Rates, Schedule, Task};
 pub use shm::{ShmBus, ShmError, ShmLayout, ShmMessage, ShmName, ShmRegion};
 pub use slot::{Latest, ReadError, Slot, SlotView};
 pub use tasks::{LoopTasks, RoundEnd};
-pub use world::{BallSensor, BallWorld, ContactBallWorld, ReplaySensor, TimedMeasurement};
+pub use world::{BallSensor, BallWorld, ReplaySensor, TimedMeasurement};

@@ -32,14 +32,8 @@ pub const MAX_REF_SAMPLES: usize = 400;
 /// Measurements kept in the vision window (the predictor reads every new one).
 pub const VISION_WINDOW: usize = 32;
 
-/// One ball position measurement.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
-pub struct Measurement {
-    /// Capture time stamp (launch clock), ns.
-    pub t_capture_ns: TimeNs,
-    /// Measured ball centre in the world frame, m.
-    pub p_m: [f64; 3],
-}
+/// One ball position measurement (the ball-world seam's, [`lbic_core::world`]).
+pub use lbic_core::world::Measurement;
 impl_words!(Measurement {
     t_capture_ns: i64,
     p_m: [f64; 3]

@@ -12,7 +12,9 @@
 use lbic_arm::ArmScene;
 use lbic_core::TimeNs;
 use lbic_core::time::{CONTROL_PERIOD_NS, ns_to_s, s_to_ns};
-use lbic_plan::{CylinderPlan, HitSelection, HitTarget, PlanConfig, PlanTuning, Planner};
+use lbic_plan::{
+    CylinderPlan, HitSelection, HitTarget, PlanConfig, PlanError, PlanTuning, Planner,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::aim::ReturnAim;
@@ -230,8 +232,11 @@ pub enum RejectReason {
         /// Samples of the (stitched) reference.
         samples: usize,
     },
-    /// The planner refused the target (its message: unreachable, too late, ...).
-    Planner(String),
+    /// The planner refused the target (unreachable, too late, a joint range, ...). Its
+    /// text in a log is the error's fields by name, e.g.
+    /// `{"Planner":{"TooLate":{"t_now_s":...,"t_hit_s":...}}}`; `Display` gives the
+    /// planner's message.
+    Planner(PlanError),
 }
 
 impl std::fmt::Display for RejectReason {
@@ -427,7 +432,7 @@ impl PlanningComponent {
                     }
                     Err(e) => {
                         st.rejected += 1;
-                        kept(PlanEvent::Rejected(RejectReason::Planner(e.to_string())))
+                        kept(PlanEvent::Rejected(RejectReason::Planner(e)))
                     }
                 }
             }
@@ -467,7 +472,7 @@ impl PlanningComponent {
                     Err(e) => {
                         st.rejected += 1;
                         kept(PlanEvent::Waiting(WaitReason::PlanRefused(
-                            RejectReason::Planner(e.to_string()),
+                            RejectReason::Planner(e),
                         )))
                     }
                 }
@@ -660,6 +665,32 @@ mod tests {
             c.reference_end_ns(&st),
             Some(110_000_000 + (st.q_rel_rad.len() as i64 - 1) * 10_000_000)
         );
+    }
+
+    #[test]
+    fn a_refused_plan_is_logged_as_the_planners_typed_error() {
+        let c = PlanningComponent::new(PlanningParams::default(), &LoopScene::default()).unwrap();
+        let mut st = PlanningState::default();
+        // The apex 10 ms after the plan's origin (110 ms): too late to plan.
+        let t1 = 103_333_333;
+        let event = c
+            .step(&mut st, Some(&pred([0.6, 0.2, 1.07], 120_000_000, t1)), t1)
+            .event;
+        let PlanEvent::Waiting(WaitReason::PlanRefused(why @ RejectReason::Planner(e))) = &event
+        else {
+            panic!("a too-late apex must be refused by the planner: {event:?}");
+        };
+        assert!(matches!(e, PlanError::TooLate { .. }), "{e:?}");
+        // Display is the planner's message; the log holds the error's fields and reads back.
+        assert_eq!(why.to_string(), e.to_string());
+        let json = serde_json::to_string(&event).unwrap();
+        assert!(
+            json.starts_with(r#"{"Waiting":{"PlanRefused":{"Planner":{"TooLate":{"t_now_s":"#),
+            "{json}"
+        );
+        assert_eq!(serde_json::from_str::<PlanEvent>(&json).unwrap(), event);
+        assert_eq!(st.rejected, 1);
+        assert_eq!(st.t0_ns, None);
     }
 
     #[test]

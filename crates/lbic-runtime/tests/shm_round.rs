@@ -17,9 +17,10 @@ use lbic_runtime::messages::{Measurement, VisionWindow};
 use lbic_runtime::shm::{ShmError, ShmLayout, ShmName, ShmRegion, names};
 use lbic_runtime::world::{BallTruth, Landing, RacketHit, RacketSweep};
 use lbic_runtime::{
-    BallSensor, BallWorld, Bus, ContactBallWorld, LoopComponents, RealtimeConfig, RoundConfig,
-    run_round, run_round_on, run_round_realtime_on,
+    BallSensor, BallWorld, Bus, LoopComponents, RealtimeConfig, RoundConfig, run_round,
+    run_round_on, run_round_realtime_on,
 };
+use lbic_sim::ballworld::ContactBallWorld;
 
 /// Region paths in /dev/shm unique to this test process and test, removed on drop.
 struct TempDir(String, RefCell<Vec<PathBuf>>);

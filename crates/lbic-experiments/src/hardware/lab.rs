@@ -3,7 +3,7 @@
 //! robot's telegrams at 500 Hz and steps it at 100 Hz) that also holds the launcher and
 //! the ball: every 10 ms step it moves the simulated arm, moves the ball (1 ms steps
 //! against table, net, floor and the racket blade swept between the arm's poses,
-//! `lbic_runtime::ContactBallWorld`) and publishes the vision's frames of that step
+//! `lbic_sim::ballworld::ContactBallWorld`) and publishes the vision's frames of that step
 //! (180 Hz, the ball in the vision frame with 1.5 mm of seeded Gaussian noise per axis, or
 //! `null` when there is no ball; `time` = the capture's wall-clock Unix ns) on a tennicam
 //! PUB socket.
@@ -18,15 +18,15 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use anyhow::{Context, Result};
-use lbic_arm::{ArmGeometry, REST_Q_RAD, Racket};
+use lbic_arm::{ArmGeometry, Racket};
 use lbic_core::time::s_to_ns;
 use lbic_core::{NUM_DOFS, Observation, Plant, PlantError, PlantStats, TimeNs, derive_seed};
 use lbic_hw::tennicam::{Frame, FrameTransform};
 use lbic_hw::tennicam_net::{TennicamPublisher, unix_ns};
 use lbic_hw::{Emulator, EmulatorOptions, EmulatorReport, Faults, RobotConfig};
+use lbic_runtime::BallWorld;
 use lbic_runtime::world::RacketSweep;
-use lbic_runtime::{BallWorld, ContactBallWorld};
-use lbic_sim::ballworld::BallWorldParams;
+use lbic_sim::ballworld::{BallWorldParams, ContactBallWorld};
 use rand::RngExt;
 use serde::Serialize;
 
@@ -73,6 +73,7 @@ pub struct LabWorld {
     geometry: ArmGeometry,
     racket: Racket,
     net_y_m: f64,
+    rest_q_rad: [f64; NUM_DOFS],
     params: BallWorldParams,
     ball_seed: u64,
     next_ball: u64,
@@ -92,26 +93,29 @@ pub struct LabWorld {
 }
 
 impl LabWorld {
-    /// The world of master seed `seed` (arm `crate::sim_plant(seed)`, balls of
-    /// `launcher`), publishing its vision on `publisher` (none: no vision).
+    /// The world of master seed `seed` in `scene` (arm `crate::plant::sim_plant_in(seed,
+    /// &scene.arm)`, the scene's table and racket, balls of its launcher with the setting
+    /// `launcher_kind` applied), publishing its vision on `publisher` (none: no vision).
     pub fn new(
         seed: u64,
+        scene: &Scene,
         launcher_kind: LauncherKind,
         shot_rest_s: f64,
         publisher: Option<TennicamPublisher>,
     ) -> Result<Self> {
-        // The emulated lab is the default scene (its launcher with the setting applied).
-        let scene = crate::intercept::scene_with_launcher(&Scene::default(), launcher_kind);
+        scene.validate()?;
+        let scene = crate::intercept::scene_with_launcher(scene, launcher_kind);
         let params = scene.ball_world(&BallWorldParams::default());
         params.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
         if !(shot_rest_s.is_finite() && shot_rest_s >= 0.0) {
             anyhow::bail!("--shot-rest-s must be finite and >= 0, got {shot_rest_s}");
         }
         Ok(Self {
-            arm: crate::sim_plant(seed)?,
+            arm: crate::plant::sim_plant_in(seed, &scene.arm)?,
             geometry: scene.arm.geometry,
             racket: scene.arm.racket,
             net_y_m: scene.for_loop().net_y_m(),
+            rest_q_rad: scene.arm.rest_q_rad,
             params,
             ball_seed: derive_seed(seed, "ball-world"),
             next_ball: 0,
@@ -254,7 +258,8 @@ impl LabWorld {
         self.advance_ball(t0, t1, &sweep)?;
         self.last_pose = Some(pose);
         self.t_ns = t1;
-        let at_rest = (0..NUM_DOFS).all(|d| (obs.q_rad[d] - REST_Q_RAD[d]).abs() < REST_TOL_RAD);
+        let at_rest =
+            (0..NUM_DOFS).all(|d| (obs.q_rad[d] - self.rest_q_rad[d]).abs() < REST_TOL_RAD);
         self.at_rest_since = match (at_rest, self.at_rest_since) {
             (false, _) => None,
             (true, None) => Some(t1),
@@ -318,6 +323,9 @@ pub struct LabOptions {
     /// Which clock steps the emulated arm (default: one exchange tick after each step of
     /// the client; `lbic_hw::step_clock`).
     pub plant_clock: lbic_hw::PlantClock,
+    /// The world: the simulated arm (rest posture, joint ranges, geometry, racket), the
+    /// table and net, and the launcher (before `launcher`'s setting). In the report.
+    pub scene: Scene,
 }
 
 /// What a finished emulator run reports.
@@ -329,11 +337,14 @@ pub struct LabReport {
     pub frames: u64,
     /// Every shot with its outcome.
     pub shots: Vec<ShotRecord>,
+    /// The scene the world was built in ([`LabOptions::scene`]).
+    pub scene: Scene,
 }
 
 /// A running emulator (`lbic emulate`): call [`RunningLab::wait`] to serve until stopped.
 pub struct RunningLab {
     emulator: Option<Emulator>,
+    scene: Scene,
     shots: Arc<Mutex<Vec<ShotRecord>>>,
     published: Arc<std::sync::atomic::AtomicU64>,
     vision_thread: Option<std::thread::JoinHandle<()>>,
@@ -355,7 +366,13 @@ pub fn start_lab(opts: &LabOptions, stop: Arc<AtomicBool>) -> Result<RunningLab>
         None => None,
     };
     let vision_endpoint = publisher.as_ref().map(|p| p.endpoint().to_string());
-    let world = LabWorld::new(opts.seed, opts.launcher, opts.shot_rest_s, publisher)?;
+    let world = LabWorld::new(
+        opts.seed,
+        &opts.scene,
+        opts.launcher,
+        opts.shot_rest_s,
+        publisher,
+    )?;
     let shots = world.shots();
     let published = Arc::clone(&world.published);
     match &opts.bind {
@@ -380,6 +397,7 @@ pub fn start_lab(opts: &LabOptions, stop: Arc<AtomicBool>) -> Result<RunningLab>
             });
             Ok(RunningLab {
                 emulator: Some(emu),
+                scene: opts.scene,
                 shots,
                 published,
                 vision_thread: None,
@@ -410,6 +428,7 @@ pub fn start_lab(opts: &LabOptions, stop: Arc<AtomicBool>) -> Result<RunningLab>
                 .context("spawning the vision world")?;
             Ok(RunningLab {
                 emulator: None,
+                scene: opts.scene,
                 shots,
                 published,
                 vision_thread: Some(t),
@@ -444,6 +463,7 @@ impl RunningLab {
             robot,
             frames,
             shots: self.shots(),
+            scene: self.scene,
         }
     }
 }

@@ -313,28 +313,11 @@ pub fn ee_error(geom: &ArmGeometry, r: &LabelReference, y: &[Vec<f64>]) -> f64 {
 /// Learns every unfinished reference of `refs` with up to `jobs` workers (module doc)
 /// and returns the summaries of all finished references in index order. `plant_for(i)`
 /// builds reference `i`'s plant; `stop_after` caps the references started in this call
-/// (a stand-in for a killed run in tests).
+/// (a stand-in for a killed run in tests); reference `i` starts from `starts[&i]` when
+/// present (a warm start, [`warm`]), else from the model inverse (empty `starts`: the
+/// paper's cold start).
 #[allow(clippy::too_many_arguments)]
 pub fn generate(
-    out: &Path,
-    cfg: &LabelConfig,
-    hash: &str,
-    nominal: &[TransferFunction],
-    refs: &[LabelReference],
-    plant_for: &(dyn Fn(usize) -> Result<Box<dyn Plant>> + Sync),
-    jobs: usize,
-    stop_after: Option<usize>,
-    events: &(dyn Fn(LabelEvent) + Sync),
-) -> Result<Vec<ReferenceSummary>> {
-    let none = std::collections::BTreeMap::new();
-    generate_with(
-        out, cfg, hash, nominal, refs, plant_for, jobs, stop_after, events, &none,
-    )
-}
-
-/// [`generate`] with warm starts: reference `i` starts from `starts[&i]` when present.
-#[allow(clippy::too_many_arguments)]
-pub fn generate_with(
     out: &Path,
     cfg: &LabelConfig,
     hash: &str,

@@ -411,100 +411,10 @@ pub fn load_data(dir: &Path) -> Result<DataSet> {
         .get("references")
         .and_then(|r| r.as_array())
         .with_context(|| format!("{}: no `references` list", mpath.display()))?;
-    let mut refs = Vec::with_capacity(entries.len());
-    for e in entries {
-        let index = e
-            .get("index")
-            .and_then(|v| v.as_u64())
-            .with_context(|| format!("{}: a reference without `index`", mpath.display()))?
-            as usize;
-        // A reference without a split is a training reference (older manifests).
-        let split = match e.get("split").and_then(|v| v.as_str()) {
-            None => LabelSplit::Train,
-            Some(s) => s
-                .parse::<LabelSplit>()
-                .map_err(|why| anyhow::anyhow!("{}: reference {index}: {why}", mpath.display()))?,
-        };
-        let series = match e.get("series").and_then(|v| v.as_str()) {
-            Some(f) if !f.trim().is_empty() => dir.join(f),
-            _ => bail!(
-                "{}: reference {index} names no `series` file",
-                mpath.display()
-            ),
-        };
-        let summary_path = e
-            .get("summary")
-            .and_then(|v| v.as_str())
-            .map(|p| dir.join(p));
-        for named in std::iter::once(&series).chain(&summary_path) {
-            if !named.is_file() {
-                bail!(
-                    "{}: reference {index} names {}, which is not a file",
-                    mpath.display(),
-                    named.display()
-                );
-            }
-        }
-        let summary: Option<serde_json::Value> = match &summary_path {
-            Some(p) => Some(crate::files::read_json(p)?),
-            None => None,
-        };
-        let field = |name: &str| summary.as_ref().and_then(|s| s.get(name));
-        let series_text = std::fs::read_to_string(&series)
-            .with_context(|| format!("reading {}", series.display()))?;
-        if let Some(p) = &summary_path {
-            let recorded = field("series_fnv1a64").and_then(|v| v.as_str());
-            check_fnv(&series, &series_text, recorded, p, index)?;
-        }
-        let cols: std::collections::HashMap<String, Vec<f64>> =
-            parse_csv_columns(&series, &series_text)?
-                .into_iter()
-                .collect();
-        let col = |name: &str| -> Result<&Vec<f64>> {
-            cols.get(name)
-                .with_context(|| format!("{}: column `{name}` missing", series.display()))
-        };
-        let t_s = col("t_s")?.clone();
-        let yd = [
-            col("ydes_q0_rad")?,
-            col("ydes_q1_rad")?,
-            col("ydes_q2_rad")?,
-        ];
-        let us = [col("ustar0_pu")?, col("ustar1_pu")?, col("ustar2_pu")?];
-        let q = t_s.len();
-        if q == 0 || yd.iter().chain(&us).any(|c| c.len() != q) {
-            bail!("{}: empty or ragged columns", series.display());
-        }
-        check_series_values(&series, &t_s, &yd, &us)?;
-        let y_des = (0..q).map(|k| [yd[0][k], yd[1][k], yd[2][k]]).collect();
-        let u_star = (0..q).map(|k| [us[0][k], us[1][k], us[2][k]]).collect();
-        if let Some(sq) = field("q").and_then(|v| v.as_u64())
-            && sq as usize != q
-        {
-            bail!(
-                "{}: {q} samples, its summary records a horizon of {sq} (file cut short?)",
-                series.display()
-            );
-        }
-        let plant_seed = match field("plant_seed").and_then(|v| v.as_u64()) {
-            Some(s) => s,
-            None if summary.is_none() => index as u64,
-            None => bail!(
-                "{}: the summary of reference {index} has no `plant_seed`",
-                summary_path.as_deref().unwrap_or(&mpath).display()
-            ),
-        };
-        let ilc_recorded_m = field("ee_error_final_m").and_then(|v| v.as_f64());
-        refs.push(DataRef {
-            index,
-            split,
-            t_s,
-            y_des,
-            u_star,
-            plant_seed,
-            ilc_recorded_m,
-        });
-    }
+    let mut refs = entries
+        .iter()
+        .map(|e| load_ref(dir, &mpath, e))
+        .collect::<Result<Vec<_>>>()?;
     refs.sort_by_key(|r| r.index);
     Ok(DataSet {
         dir: dir.to_path_buf(),
@@ -515,6 +425,102 @@ pub fn load_data(dir: &Path) -> Result<DataSet> {
             .and_then(|v| v.as_bool())
             .unwrap_or(false),
         refs,
+    })
+}
+
+/// One entry `e` of the manifest `mpath` of the data set in `dir` ([`load_data`]): its
+/// series (checksum, columns, values, horizon) and its summary's seed and figure.
+fn load_ref(dir: &Path, mpath: &Path, e: &serde_json::Value) -> Result<DataRef> {
+    let index = e
+        .get("index")
+        .and_then(|v| v.as_u64())
+        .with_context(|| format!("{}: a reference without `index`", mpath.display()))?
+        as usize;
+    // A reference without a split is a training reference (older manifests).
+    let split = match e.get("split").and_then(|v| v.as_str()) {
+        None => LabelSplit::Train,
+        Some(s) => s
+            .parse::<LabelSplit>()
+            .map_err(|why| anyhow::anyhow!("{}: reference {index}: {why}", mpath.display()))?,
+    };
+    let series = match e.get("series").and_then(|v| v.as_str()) {
+        Some(f) if !f.trim().is_empty() => dir.join(f),
+        _ => bail!(
+            "{}: reference {index} names no `series` file",
+            mpath.display()
+        ),
+    };
+    let summary_path = e
+        .get("summary")
+        .and_then(|v| v.as_str())
+        .map(|p| dir.join(p));
+    for named in std::iter::once(&series).chain(&summary_path) {
+        if !named.is_file() {
+            bail!(
+                "{}: reference {index} names {}, which is not a file",
+                mpath.display(),
+                named.display()
+            );
+        }
+    }
+    let summary: Option<serde_json::Value> = match &summary_path {
+        Some(p) => Some(crate::files::read_json(p)?),
+        None => None,
+    };
+    let field = |name: &str| summary.as_ref().and_then(|s| s.get(name));
+    let series_text = std::fs::read_to_string(&series)
+        .with_context(|| format!("reading {}", series.display()))?;
+    if let Some(p) = &summary_path {
+        let recorded = field("series_fnv1a64").and_then(|v| v.as_str());
+        check_fnv(&series, &series_text, recorded, p, index)?;
+    }
+    let cols: std::collections::HashMap<String, Vec<f64>> =
+        parse_csv_columns(&series, &series_text)?
+            .into_iter()
+            .collect();
+    let col = |name: &str| -> Result<&Vec<f64>> {
+        cols.get(name)
+            .with_context(|| format!("{}: column `{name}` missing", series.display()))
+    };
+    let t_s = col("t_s")?.clone();
+    let yd = [
+        col("ydes_q0_rad")?,
+        col("ydes_q1_rad")?,
+        col("ydes_q2_rad")?,
+    ];
+    let us = [col("ustar0_pu")?, col("ustar1_pu")?, col("ustar2_pu")?];
+    let q = t_s.len();
+    if q == 0 || yd.iter().chain(&us).any(|c| c.len() != q) {
+        bail!("{}: empty or ragged columns", series.display());
+    }
+    check_series_values(&series, &t_s, &yd, &us)?;
+    let y_des = (0..q).map(|k| [yd[0][k], yd[1][k], yd[2][k]]).collect();
+    let u_star = (0..q).map(|k| [us[0][k], us[1][k], us[2][k]]).collect();
+    if let Some(sq) = field("q").and_then(|v| v.as_u64())
+        && sq as usize != q
+    {
+        bail!(
+            "{}: {q} samples, its summary records a horizon of {sq} (file cut short?)",
+            series.display()
+        );
+    }
+    let plant_seed = match field("plant_seed").and_then(|v| v.as_u64()) {
+        Some(s) => s,
+        None if summary.is_none() => index as u64,
+        None => bail!(
+            "{}: the summary of reference {index} has no `plant_seed`",
+            summary_path.as_deref().unwrap_or(mpath).display()
+        ),
+    };
+    let ilc_recorded_m = field("ee_error_final_m").and_then(|v| v.as_f64());
+    Ok(DataRef {
+        index,
+        split,
+        t_s,
+        y_des,
+        u_star,
+        plant_seed,
+        ilc_recorded_m,
     })
 }
 

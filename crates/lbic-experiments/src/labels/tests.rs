@@ -66,7 +66,19 @@ fn resume_after_a_killed_run_gives_the_same_data_set() {
     let quiet = |_: LabelEvent| {};
     // Uninterrupted, two workers.
     let a = tmp("full");
-    let full = generate(&a, &cfg, "h1", &models, &refs, &plant_for, 2, None, &quiet).unwrap();
+    let full = generate(
+        &a,
+        &cfg,
+        "h1",
+        &models,
+        &refs,
+        &plant_for,
+        2,
+        None,
+        &quiet,
+        &Default::default(),
+    )
+    .unwrap();
     assert_eq!(full.len(), 3);
     // Killed after one reference: simulate the leftovers of a crash in the middle of
     // the next one (a series file without its summary, a stray temporary file).
@@ -81,6 +93,7 @@ fn resume_after_a_killed_run_gives_the_same_data_set() {
         1,
         Some(1),
         &quiet,
+        &Default::default(),
     )
     .unwrap();
     assert_eq!(part.len(), 1);
@@ -93,12 +106,36 @@ fn resume_after_a_killed_run_gives_the_same_data_set() {
             skipped.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         }
     };
-    let resumed = generate(&b, &cfg, "h1", &models, &refs, &plant_for, 1, None, &count).unwrap();
+    let resumed = generate(
+        &b,
+        &cfg,
+        "h1",
+        &models,
+        &refs,
+        &plant_for,
+        1,
+        None,
+        &count,
+        &Default::default(),
+    )
+    .unwrap();
     assert_eq!(skipped.load(std::sync::atomic::Ordering::SeqCst), 1);
     assert_eq!(resumed, full);
     assert_eq!(files(&a), files(&b));
     // Another configuration must not mix into this folder.
-    let e = generate(&b, &cfg, "h2", &models, &refs, &plant_for, 1, None, &quiet).unwrap_err();
+    let e = generate(
+        &b,
+        &cfg,
+        "h2",
+        &models,
+        &refs,
+        &plant_for,
+        1,
+        None,
+        &quiet,
+        &Default::default(),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("config hash"), "{e}");
     // The files read back and match the summaries.
     let cols = store::read_csv_columns(&store::ref_paths(&a, 0)[0]).unwrap();
@@ -129,12 +166,36 @@ fn resume_after_a_killed_run_gives_the_same_data_set() {
             text.trim_end().rfind('\n').unwrap() + 1
         };
         std::fs::write(path, &text[..cut]).unwrap();
-        let e = generate(&a, &cfg, "h1", &models, &refs, &plant_for, 1, None, &quiet).unwrap_err();
+        let e = generate(
+            &a,
+            &cfg,
+            "h1",
+            &models,
+            &refs,
+            &plant_for,
+            1,
+            None,
+            &quiet,
+            &Default::default(),
+        )
+        .unwrap_err();
         assert!(format!("{e:#}").contains(name), "{name}: {e:#}");
         std::fs::write(path, &good).unwrap();
     }
     assert_eq!(
-        generate(&a, &cfg, "h1", &models, &refs, &plant_for, 1, None, &quiet).unwrap(),
+        generate(
+            &a,
+            &cfg,
+            "h1",
+            &models,
+            &refs,
+            &plant_for,
+            1,
+            None,
+            &quiet,
+            &Default::default()
+        )
+        .unwrap(),
         full
     );
     let _ = std::fs::remove_dir_all(&a);
@@ -382,7 +443,19 @@ fn warm_labels_learn_in_rounds_and_resume_to_the_same_data_set() {
     // Killed after the first round: the rest resumes and gives the same files.
     let b = tmp("warm-resumed");
     let two: Vec<_> = refs[..2].to_vec();
-    generate(&b, &cfg, "h1", &models, &two, &plant_for, 1, None, &quiet).unwrap();
+    generate(
+        &b,
+        &cfg,
+        "h1",
+        &models,
+        &two,
+        &plant_for,
+        1,
+        None,
+        &quiet,
+        &Default::default(),
+    )
+    .unwrap();
     let (resumed, curve_b) = warm::generate_warm(
         &b, &cfg, &w, "h1", &models, &refs, &plant_for, 1, &quiet, &silent,
     )

@@ -347,7 +347,7 @@ pub fn generate_warm(
             }
         }
         let round_refs: Vec<LabelReference> = members.iter().map(|r| (*r).clone()).collect();
-        let done = super::generate_with(
+        let done = super::generate(
             out,
             cfg,
             hash,

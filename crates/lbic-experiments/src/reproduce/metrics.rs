@@ -16,13 +16,13 @@ use serde::{Deserialize, Serialize};
 
 use super::{ReproduceSettings, StageLog};
 use crate::baseline::Fig10;
-use crate::evaluate::PolicyInfo;
 use crate::files::read_json;
 use crate::paper;
 use crate::sysid::{SysidSummary, load_sysid_summary};
 use crate::train::Selection;
 use lbic_runtime::TaskTiming;
 
+pub use crate::evaluate::EvaluateSummary;
 pub use crate::files::nullable;
 pub use crate::intercept::{InterceptFile, InterceptPaper};
 
@@ -122,50 +122,6 @@ pub struct OnlineCandidate {
     pub returned: u64,
     /// Rounds played.
     pub trials: u64,
-}
-
-/// DIR/evaluate/metrics.json without the per-reference rows (means over each split, m;
-/// `null` for an empty split).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EvaluateSummary {
-    /// CNN feedforward alone, training references.
-    #[serde(deserialize_with = "nullable")]
-    pub ff_train_m: Option<f64>,
-    /// CNN feedforward alone, validation references.
-    #[serde(deserialize_with = "nullable")]
-    pub ff_validation_m: Option<f64>,
-    /// u* replayed, training references.
-    #[serde(deserialize_with = "nullable")]
-    pub ilc_train_m: Option<f64>,
-    /// u* replayed, validation references.
-    #[serde(deserialize_with = "nullable")]
-    pub ilc_validation_m: Option<f64>,
-    /// LBIC, training references.
-    #[serde(deserialize_with = "nullable")]
-    pub lbic_train_m: Option<f64>,
-    /// LBIC, validation references.
-    #[serde(deserialize_with = "nullable")]
-    pub lbic_validation_m: Option<f64>,
-    /// The ILC runs' own figures, training references.
-    #[serde(deserialize_with = "nullable")]
-    pub ilc_recorded_train_m: Option<f64>,
-    /// The ILC runs' own figures, validation references.
-    #[serde(deserialize_with = "nullable")]
-    pub ilc_recorded_validation_m: Option<f64>,
-    /// Training references.
-    pub train_references: usize,
-    /// Validation references.
-    pub validation_references: usize,
-    /// The labels were synthetic.
-    pub synthetic_labels: bool,
-    /// The plant run on.
-    pub plant: String,
-    /// The policy.
-    pub policy: PolicyInfo,
-    /// Mean wall time of one whole-reference feedforward, ms.
-    pub feedforward_ms_mean: f64,
-    /// What the numbers are.
-    pub metric: String,
 }
 
 /// The real-time rounds' section.

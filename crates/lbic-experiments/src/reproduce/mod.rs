@@ -57,9 +57,9 @@ pub struct ReproduceOptions {
     pub rl_baseline: Option<PathBuf>,
     /// Episodes in the baseline's rolling rates.
     pub rl_window: usize,
-    /// The world of the labels, the policy's online validation and the interception
-    /// trials (written to DIR/scene.toml). The identification and the evaluation run on
-    /// the default simulated arm.
+    /// The world of every stage (written to DIR/scene.toml and each stage's folder): the
+    /// simulated arm of the identification, the labels and the evaluation, the policy's
+    /// online validation and the interception trials.
     pub scene: crate::scene::Scene,
 }
 
@@ -282,6 +282,7 @@ fn run_stage(
                 &SysidOptions {
                     quick: o.quick,
                     config: o.protocol.sysid(),
+                    scene: o.scene,
                     ..SysidOptions::new(&dir, PlantKind::Sim, o.seed)
                 },
                 reporter,
@@ -320,11 +321,8 @@ fn run_stage(
         Stage::Evaluate => {
             let r = run_evaluate(
                 &EvaluateOptions {
-                    data: out.join("ilc"),
-                    policy: out.join("policy"),
-                    out: dir.clone(),
-                    plant: None,
-                    robot: None,
+                    scene: o.scene,
+                    ..EvaluateOptions::new(out.join("ilc"), out.join("policy"), &dir)
                 },
                 reporter,
             )?;

@@ -3,16 +3,14 @@
 
 use lbic_arm::PressureLimits;
 use lbic_control::presets::set_a;
-use lbic_runtime::{ContactBallWorld, InverseModelFeedforward, TimedMeasurement};
+use lbic_runtime::{InverseModelFeedforward, TimedMeasurement};
 use lbic_sim::arm::ArmSim;
-use lbic_sim::ballworld::{BallWorldParams, SimulatedBall, simulate_ball};
+use lbic_sim::ballworld::{BallWorldParams, ContactBallWorld, SimulatedBall, simulate_ball};
 
 /// The simulated ball number `index` under `seed` as a runtime ball world.
 pub fn ball_world(seed: u64, index: u64) -> ContactBallWorld {
     let ball = simulate_ball(&BallWorldParams::default(), seed, index, None).unwrap();
-    let meas = timed(&ball);
-    let t = &ball.truth;
-    ContactBallWorld::new(ball.launch, t.flight, t.table, t.contacts, t.dt_s, meas).unwrap()
+    ContactBallWorld::of_simulated(&ball).unwrap()
 }
 
 /// The vision samples of the simulated ball number `index` under `seed` (those

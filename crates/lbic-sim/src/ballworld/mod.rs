@@ -1,12 +1,15 @@
 //! The simulated ball world: flight truth with contacts, the launcher and the
-//! vision system, all seeded (streams "launcher", "truth", "vision" of one master
+//! vision system, and the online loop's ball world over them ([`ContactBallWorld`], the
+//! ball-world seam of `lbic_core::world` with the racket in the loop), all seeded (streams "launcher", "truth", "vision" of one master
 //! seed via [`lbic_core::rng_for`]).
 
+pub mod contact_world;
 pub mod launcher;
 pub mod setting;
 pub mod truth;
 pub mod vision;
 
+pub use contact_world::ContactBallWorld;
 pub use launcher::LauncherParams;
 pub use setting::LauncherSetting;
 pub use truth::{TruthParams, TruthTrajectory, simulate_truth};

@@ -54,9 +54,15 @@ struct Common {
     #[arg(long)]
     duration_s: Option<f64>,
     /// Write the emulator's report (link counters, faults injected, every shot and its
-    /// outcome) to this JSON file at the end.
+    /// outcome, the scene) to this JSON file at the end.
     #[arg(long)]
     log: Option<PathBuf>,
+    /// The scene as TOML (sections arm, table, flight, launcher; missing ones take the
+    /// defaults): the emulated arm's rest posture, joint ranges, geometry and racket, the
+    /// table and net, the launcher (--launcher's setting applied to it), as in `lbic
+    /// intercept --scene`. See docs/scene.md. In the --log report.
+    #[arg(long, value_name = "FILE")]
+    scene: Option<PathBuf>,
 }
 
 /// Faults of the robot link.
@@ -201,6 +207,7 @@ fn options(
         duration_s: c.duration_s,
         realtime: faults.map(|f| f.realtime()).unwrap_or_default(),
         plant_clock: faults.map(|f| f.plant_clock.into()).unwrap_or_default(),
+        scene: super::scene_arg(c.scene.as_deref())?,
     })
 }
 

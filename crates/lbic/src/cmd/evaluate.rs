@@ -11,6 +11,7 @@ use lbic_experiments::PlantKind;
 use lbic_experiments::evaluate::{EvaluateOptions, EvaluateOutcome, RefErrors, run_evaluate};
 use lbic_experiments::labels::references::LabelSplit;
 use lbic_experiments::labels::store::{DataRef, DataSet};
+use lbic_experiments::reproduce::report::fmt_num;
 
 use crate::plot::{self, Panel, Series, Style};
 use crate::progress::Bars;
@@ -21,7 +22,7 @@ use crate::progress::Bars;
 /// reference's seed, run (a) the ILC input u* replayed open loop, (b) the CNN feedforward
 /// alone and (c) LBIC: CNN feedforward + tracking PID (FACTS gains) at 100 Hz; compute the
 /// eq. (8) error (mean end-effector distance, m). Writes DIR/metrics.json, DIR/per_reference.csv,
-/// DIR/fig4_errors.png and DIR/fig5_ref_NNN.png.
+/// DIR/scene.toml, DIR/fig4_errors.png and DIR/fig5_ref_NNN.png.
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
     /// The labelled data set (folder with manifest.json).
@@ -39,6 +40,12 @@ pub struct EvaluateArgs {
     /// Reference shown in Fig. 5 (default: the first validation reference).
     #[arg(long)]
     pub fig5_index: Option<usize>,
+    /// The scene as TOML (sections arm, table, flight, launcher; missing ones take the
+    /// defaults); the evaluation reads its arm: the simulated arm (rest posture, joint
+    /// ranges) and the geometry of eq. (8). Its rest must be the data set's. See
+    /// docs/scene.md. Written to DIR/scene.toml.
+    #[arg(long, value_name = "FILE")]
+    pub scene: Option<PathBuf>,
     #[command(flatten)]
     pub robot: super::robot::RobotArgs,
 }
@@ -81,20 +88,23 @@ pub fn run(args: &EvaluateArgs) -> Result<()> {
                 out: args.out.clone(),
                 plant: args.plant,
                 robot: robot.clone(),
+                scene: super::scene_arg(args.scene.as_deref())?,
             },
             &Bars::new(),
         ),
     )?;
     let fig5_path = super::under_lock(&args.out, || figures(&args.out, &e, args.fig5_index))?;
-    let m = &e.metrics;
+    let m = &e.metrics.summary;
+    // `-` for an empty split.
+    let f = |v: Option<f64>| fmt_num(v, 4);
     crate::emit(&format!(
-        "eq. (8) mean error, train / validation: ILC {:.4} / {:.4} m, feedforward only {:.4} / {:.4} m, LBIC {:.4} / {:.4} m{}; wrote {}/{{metrics.json,per_reference.csv,fig4_errors.png,{}}}",
-        m.ilc_train_m,
-        m.ilc_validation_m,
-        m.ff_train_m,
-        m.ff_validation_m,
-        m.lbic_train_m,
-        m.lbic_validation_m,
+        "eq. (8) mean error, train / validation: ILC {} / {} m, feedforward only {} / {} m, LBIC {} / {} m{}; wrote {}/{{metrics.json,per_reference.csv,fig4_errors.png,{}}}",
+        f(m.ilc_train_m),
+        f(m.ilc_validation_m),
+        f(m.ff_train_m),
+        f(m.ff_validation_m),
+        f(m.lbic_train_m),
+        f(m.lbic_validation_m),
         if e.data.synthetic {
             " (SYNTHETIC labels)"
         } else {

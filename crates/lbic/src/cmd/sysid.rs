@@ -21,7 +21,7 @@ use crate::progress::Bars;
 /// approximation of the FRF with its noise and nonlinearity variances, and a parametric
 /// fit (delay 0-5, orders up to 3, chosen by fit). Writes DIR/model.json (the nominal
 /// model for ILC), DIR/frf.csv, DIR/frf.png (Bode plot: measured FRF, identified model
-/// and set A), DIR/report.json and DIR/config.json.
+/// and set A), DIR/report.json, DIR/config.json and DIR/scene.toml.
 #[derive(Debug, Args)]
 // Negative numbers are values ("--t-hit -1" gets the range error, not "unexpected argument").
 #[command(allow_negative_numbers = true)]
@@ -41,6 +41,11 @@ pub struct SysidArgs {
     /// Few signals and periods (3 x 3): a smoke run in seconds, not the real identification.
     #[arg(long)]
     pub quick: bool,
+    /// The scene as TOML (sections arm, table, flight, launcher; missing ones take the
+    /// defaults); the identification reads its arm: the simulated arm's rest posture (the
+    /// operating point) and joint ranges. See docs/scene.md. Written to DIR/scene.toml.
+    #[arg(long, value_name = "FILE")]
+    pub scene: Option<PathBuf>,
     #[command(flatten)]
     pub robot: super::robot::RobotArgs,
 }
@@ -163,6 +168,7 @@ impl SysidArgs {
             config,
             quick: self.quick,
             robot: self.robot.spec(None)?,
+            scene: super::scene_arg(self.scene.as_deref())?,
         })
     }
 }
