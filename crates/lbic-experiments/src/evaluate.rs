@@ -298,3 +298,42 @@ pub fn run_evaluate(opts: &EvaluateOptions, progress: &dyn Progress) -> Result<E
         runs,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scene_whose_rest_is_not_the_data_sets_is_refused_naming_both() {
+        let root = std::env::temp_dir().join(format!("lbic-eval-scene-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let data = root.join("data");
+        crate::labels::store::write_synthetic(&data, 1).unwrap();
+        let mut scene = crate::scene::Scene::default();
+        scene.arm.rest_q_rad[1] += 0.1;
+        let opts = EvaluateOptions {
+            scene,
+            ..EvaluateOptions::new(&data, root.join("policy"), root.join("moved"))
+        };
+        let msg = format!(
+            "{:#}",
+            run_evaluate(&opts, &crate::progress::Silent).unwrap_err()
+        );
+        assert!(
+            msg.contains("rests at") && msg.contains("learned at rest"),
+            "{msg}"
+        );
+        assert!(!root.join("moved").join("scene.toml").exists());
+        // The default scene rests where the labels were learned: past the check (and its
+        // scene written) to the missing policy.
+        let opts = EvaluateOptions::new(&data, root.join("policy"), root.join("same"));
+        let msg = format!(
+            "{:#}",
+            run_evaluate(&opts, &crate::progress::Silent).unwrap_err()
+        );
+        assert!(msg.contains("loading the policy"), "{msg}");
+        let back = crate::scene::Scene::load(&root.join("same").join("scene.toml")).unwrap();
+        assert_eq!(back, crate::scene::Scene::default());
+        let _ = std::fs::remove_dir_all(&root);
+    }
+}
