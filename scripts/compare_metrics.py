@@ -8,7 +8,7 @@ into two groups:
   times, or the real-time runner's jitter and rate figures): they move between runs of
   the same code on a loaded machine;
 - results: everything else. Folder names are compared after replacing each file's own
-  output folder (its `options.out`) by `DIR`.
+  folder (the one holding that metrics.json) by `DIR`.
 Exit status 0 when no result differs, 1 otherwise. Only the standard library.
 
     python3 scripts/compare_metrics.py BEFORE/metrics.json AFTER/metrics.json
@@ -16,6 +16,7 @@ Exit status 0 when no result differs, 1 otherwise. Only the standard library.
 
 import json
 import math
+import os
 import re
 import sys
 
@@ -49,8 +50,8 @@ def main() -> int:
         return 2
     trees = [json.load(open(p)) for p in sys.argv[1:3]]
     flat = []
-    for t in trees:
-        out = str(t.get("options", {}).get("out", "")).rstrip("/")
+    for p, t in zip(sys.argv[1:3], trees):
+        out = os.path.dirname(os.path.abspath(p))
         d = {}
         for k, v in leaves(t):
             if isinstance(v, str) and out:
