@@ -74,9 +74,10 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     if y < 0.0 { -r } else { r }
 }
 
-/// fdlibm's `__kernel_sin` coefficients `S1..S6`: `sin r = r + r^3 sum S_k r^(2k-2)`.
+/// fdlibm's `__kernel_sin` coefficients `S1..S6`: `sin r = r + r^3 sum S_k r^(2k-2)`
+/// (also the simulator's lane `sin_cos`, which must give the same bits).
 #[allow(clippy::excessive_precision)]
-const SIN: [f64; 6] = [
+pub const SIN: [f64; 6] = [
     -1.666_666_666_666_663_243_48e-1,
     8.333_333_333_322_489_461_24e-3,
     -1.984_126_982_985_794_931_34e-4,
@@ -85,9 +86,10 @@ const SIN: [f64; 6] = [
     1.589_690_995_211_550_102_21e-10,
 ];
 
-/// fdlibm's `__kernel_cos` coefficients `C1..C6`: `cos r = 1 - r^2/2 + r^4 sum C_k r^(2k-2)`.
+/// fdlibm's `__kernel_cos` coefficients `C1..C6`: `cos r = 1 - r^2/2 + r^4 sum C_k r^(2k-2)`
+/// (also the simulator's lane `sin_cos`).
 #[allow(clippy::excessive_precision)]
-const COS: [f64; 6] = [
+pub const COS: [f64; 6] = [
     4.166_666_666_666_660_190_37e-2,
     -1.388_888_888_887_410_957_49e-3,
     2.480_158_728_947_672_941_78e-5,

@@ -17,6 +17,9 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
+// fdlibm's kernel coefficients: the scalar `sin_cos`'s own, so that both give the same bits.
+use lbic_arm::fastmath::{COS, SIN};
+
 /// Four `f64` lanes with the IEEE operations of the simulator's fast path.
 pub(crate) trait Lanes:
     Copy
@@ -312,28 +315,6 @@ mod avx {
         }
     }
 }
-
-/// fdlibm's `__kernel_sin` coefficients (the same digits as `lbic_arm::fastmath`'s).
-#[allow(clippy::excessive_precision)]
-const SIN: [f64; 6] = [
-    -1.666_666_666_666_663_243_48e-1,
-    8.333_333_333_322_489_461_24e-3,
-    -1.984_126_982_985_794_931_34e-4,
-    2.755_731_370_707_006_767_89e-6,
-    -2.505_076_025_340_686_341_95e-8,
-    1.589_690_995_211_550_102_21e-10,
-];
-
-/// fdlibm's `__kernel_cos` coefficients (the same digits as `lbic_arm::fastmath`'s).
-#[allow(clippy::excessive_precision)]
-const COS: [f64; 6] = [
-    4.166_666_666_666_660_190_37e-2,
-    -1.388_888_888_887_410_957_49e-3,
-    2.480_158_728_947_672_941_78e-5,
-    -2.755_731_435_139_066_330_35e-7,
-    2.087_572_321_298_174_827_90e-9,
-    -1.135_964_755_778_819_482_65e-11,
-];
 
 /// `(sin x, cos x)` per lane: `lbic_arm::fastmath::sin_cos_lanes` (Cody-Waite reduction
 /// by `pi/2` in three parts, fdlibm's kernels, the quadrant from the two low bits of the
